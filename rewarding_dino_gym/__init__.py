@@ -1,0 +1,37 @@
+"""rewarding_dino_gym: learned, language-conditioned, image-based dense rewards (Rewarding DINO) for Gymnasium.
+
+Heavy dependencies (torch, timm, sentence-transformers, SB3) load only when a class that needs them is used,
+so ``import rewarding_dino_gym`` stays fast.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+__version__ = "0.1.0"
+
+_LAZY = {
+    "RewardModel": ("rewarding_dino_gym.model", "RewardModel"),
+    "RewardModelConfig": ("rewarding_dino_gym.model", "RewardModelConfig"),
+    "EncoderMismatchError": ("rewarding_dino_gym.model", "EncoderMismatchError"),
+    "ImageEncoder": ("rewarding_dino_gym.encoders", "ImageEncoder"),
+    "TextEncoder": ("rewarding_dino_gym.encoders", "TextEncoder"),
+    "RewardHead": ("rewarding_dino_gym.head", "RewardHead"),
+    "HeadConfig": ("rewarding_dino_gym.head", "HeadConfig"),
+    "ranknet_loss": ("rewarding_dino_gym.losses", "ranknet_loss"),
+    "RenderSpec": ("rewarding_dino_gym.render", "RenderSpec"),
+    "MultiViewRenderer": ("rewarding_dino_gym.render", "MultiViewRenderer"),
+}
+
+__all__ = sorted(_LAZY)
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        import importlib
+
+        module, attr = _LAZY[name]
+        value = getattr(importlib.import_module(module), attr)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'rewarding_dino_gym' has no attribute {name!r}")

@@ -1,0 +1,55 @@
+"""``rdino``: one subcommand per pipeline stage (collect -> embed -> train -> evaluate -> score, and quickstart).
+
+Each subcommand is a thin layer over a stage's config dataclass and library function; stage modules are
+imported only when their subcommand runs, so ``rdino --help`` stays fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import logging
+import os
+import sys
+from collections.abc import Callable, Sequence
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+# subcommand -> (module, help). Each module defines add_arguments(parser) and run(args) -> int.
+SUBCOMMANDS: dict[str, tuple[str, str]] = {
+    "smoke": ("rewarding_dino_gym.smoke", "render one Meta-World frame (2 views) and score it"),
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="rdino", description="Rewarding DINO: learned image+language rewards")
+    parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name, (module, help_text) in SUBCOMMANDS.items():
+        p = sub.add_parser(name, help=help_text, description=help_text)
+        p.set_defaults(_module=module)
+        # Argument definitions live next to each stage; importing them is cheap (no torch at module level).
+        importlib.import_module(module).add_arguments(p)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO, format="%(levelname)s %(message)s")
+    logging.getLogger("OpenGL").setLevel(logging.WARNING)  # "Platform import failed" noise at exit
+    if not getattr(args, "command", None):
+        parser.print_help()
+        return 2
+    run: Callable[[argparse.Namespace], int] = importlib.import_module(args._module).run
+    try:
+        return int(run(args) or 0)
+    except (ValueError, FileNotFoundError, TypeError) as e:  # user errors: a message, not a traceback
+        if args.verbose:
+            raise
+        print(f"rdino {args.command}: error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,45 @@
+"""Meta-World helpers: making MT1 envs, the TCP position, experts."""
+
+from __future__ import annotations
+
+import os
+from typing import Any
+
+import numpy as np
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+
+def make_metaworld_env(task: str, seed: int = 0, max_episode_steps: int | None = None, **kwargs: Any) -> Any:
+    """One Meta-World v3 MT1 env without rendering (we render ourselves; see render.py).
+
+    ``seed`` fixes the env's randomness (Meta-World draws one of 50 object/goal variants per reset from it).
+    """
+    import gymnasium as gym
+    import metaworld  # noqa: F401  (registers Meta-World/MT1)
+
+    names = metaworld_task_names()
+    if task not in names:
+        raise ValueError(f"unknown Meta-World task {task!r}; v3 tasks are e.g. {names[:5]} ... ({len(names)} in all)")
+    return gym.make("Meta-World/MT1", env_name=task, seed=int(seed), max_episode_steps=max_episode_steps,
+                    terminate_on_success=False, **kwargs)
+
+
+def metaworld_task_names() -> list[str]:
+    import metaworld
+
+    return sorted(metaworld.MT1.ENV_NAMES) if hasattr(metaworld.MT1, "ENV_NAMES") else sorted(
+        metaworld.ALL_V3_ENVIRONMENTS)
+
+
+def tcp_position(env: Any) -> np.ndarray:
+    """Tool-centre point (between the fingers), metres."""
+    return np.asarray(env.unwrapped.tcp_center, dtype=np.float64).copy()
+
+
+def expert_policy(task: str) -> Any:
+    from metaworld.policies import ENV_POLICY_MAP
+
+    if task not in ENV_POLICY_MAP:
+        raise ValueError(f"no scripted expert for {task!r}")
+    return ENV_POLICY_MAP[task]()

@@ -1,0 +1,257 @@
+"""``RewardModel``: frozen image + text encoders and a FiLM reward head, built from a config.
+
+Weights are kept apart from architecture (as timm does): ``save_pretrained(dir)`` writes ``config.json`` (the
+full :class:`RewardModelConfig`, the encoder fingerprint and how the training pixels were rendered) and
+``head.safetensors``; nothing is pickled. The encoders are frozen and rebuilt from the config on load, and a
+head refuses to load onto an encoder whose fingerprint, image size or view count differs from its own.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from .encoders import DEFAULT_ENCODER, DEFAULT_TEXT_ENCODER, ImageEncoder, TextEncoder, check_images
+from .head import HeadConfig, RewardHead
+from .render import RenderSpec
+
+log = logging.getLogger(__name__)
+
+CONFIG_NAME = "config.json"
+HEAD_NAME = "head.safetensors"
+FORMAT_VERSION = 1
+
+
+class EncoderMismatchError(ValueError):
+    """A head was asked to run on an encoder other than the one it was trained on."""
+
+
+@dataclass
+class RewardModelConfig:
+    """Everything needed to rebuild a :class:`RewardModel` apart from the head weights.
+
+    Attributes:
+        encoder_name: timm model name (any ViT with patch tokens).
+        encoder_weights: "hub", "random" (seeded surrogate) or a local weights file.
+        image_size: square side the encoder sees; a multiple of the patch size.
+        num_views: camera views per sample.
+        seed: seeds the surrogate encoder and the head initialisation.
+        encoder_kwargs: extra timm build arguments (tests use ``{"depth": 1}`` for a tiny encoder).
+        text_encoder: sentence-transformers model name.
+        render: how the pixels were made (cameras, resolution, quality flags, flips, jitter); see RenderSpec.
+        head: the head's shape; ``num_tokens``/``token_dim`` are filled from the encoder when built.
+        encoder_fingerprint: set when the head is bound to an encoder; checked on load.
+        surrogate: True when the encoder is the random-init surrogate, not pretrained DINOv3.
+        metadata: free-form provenance (tasks, prompts, dataset, training recipe, calibration).
+    """
+
+    encoder_name: str = DEFAULT_ENCODER
+    encoder_weights: str = "random"
+    image_size: int = 224
+    num_views: int = 2
+    seed: int = 0
+    encoder_kwargs: dict[str, Any] = field(default_factory=dict)
+    text_encoder: str = DEFAULT_TEXT_ENCODER
+    render: RenderSpec = field(default_factory=RenderSpec)
+    head: HeadConfig | None = None
+    encoder_fingerprint: str | None = None
+    surrogate: bool | None = None
+    metadata: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if isinstance(self.render, dict):
+            self.render = RenderSpec(**self.render)
+        if isinstance(self.head, dict):
+            self.head = HeadConfig(**self.head)
+        if self.num_views < 1:
+            raise ValueError(f"num_views must be >= 1, got {self.num_views}")
+        if len(self.render.cameras) != self.num_views:
+            raise ValueError(f"render.cameras {list(self.render.cameras)} must name num_views={self.num_views} "
+                             "cameras, one per view")
+        if self.render.width != self.image_size or self.render.height != self.image_size:
+            raise ValueError(f"render size {self.render.width}x{self.render.height} differs from image_size="
+                             f"{self.image_size}; render at the size the encoder sees")
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["render"] = self.render.to_dict()
+        d["head"] = self.head.to_dict() if self.head else None
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> RewardModelConfig:
+        d = {k: v for k, v in d.items() if k != "format_version"}
+        return cls(**d)
+
+
+class RewardModel:
+    """Language-conditioned image reward model (Rewarding DINO).
+
+    Inference contract: ``score(views, prompt)`` takes a sequence of ``num_views`` uint8 arrays
+    ``(N, H, W, 3)`` (one per camera, in ``config.render.cameras`` order, at ``image_size``) and returns
+    float32 scores ``(N,)``; it runs in eval mode without gradients. Higher means closer to the goal; the
+    scale is arbitrary (RankNet training fixes only the order and, through the temperature, the spread).
+
+    Example:
+        >>> import numpy as np
+        >>> from rewarding_dino_gym import RewardModel, RewardModelConfig
+        >>> from rewarding_dino_gym.render import RenderSpec
+        >>> cfg = RewardModelConfig(image_size=32, encoder_kwargs={"depth": 1},
+        ...                         render=RenderSpec(width=32, height=32))
+        >>> model = RewardModel.from_config(cfg)  # doctest: +SKIP
+        >>> views = [np.zeros((4, 32, 32, 3), np.uint8)] * 2
+        >>> model.score(views, "open the drawer").shape  # doctest: +SKIP
+        (4,)
+    """
+
+    def __init__(self, config: RewardModelConfig, image_encoder: ImageEncoder, head: RewardHead,
+                 text_encoder: TextEncoder | None = None) -> None:
+        self.config = config
+        self.image_encoder = image_encoder
+        self.head = head.to(image_encoder.device).eval()
+        self._text_encoder = text_encoder
+        self._check_binding()
+
+    # ----------------------------------------------------------------------------------------- building
+    @staticmethod
+    def build_image_encoder(config: RewardModelConfig, device: str | torch.device | None = "cpu",
+                            bf16: bool = False, weights: str | None = None) -> ImageEncoder:
+        return ImageEncoder(config.encoder_name, weights or config.encoder_weights, config.image_size,
+                            seed=config.seed, device=device, bf16=bf16, model_kwargs=config.encoder_kwargs)
+
+    @classmethod
+    def from_config(cls, config: RewardModelConfig, image_encoder: ImageEncoder | None = None,
+                    text_encoder: TextEncoder | None = None, device: str | torch.device | None = "cpu",
+                    bf16: bool = False) -> RewardModel:
+        """A model with a freshly initialised (seeded) head bound to the config's encoder."""
+        enc = image_encoder or cls.build_image_encoder(config, device, bf16)
+        h, w = enc.grid(config.image_size, config.image_size)
+        base = config.head or HeadConfig()
+        head_cfg = HeadConfig(**{**base.to_dict(), "num_views": config.num_views, "num_tokens": h * w,
+                                 "token_dim": enc.embed_dim})
+        config.head = head_cfg
+        config.encoder_fingerprint = enc.fingerprint
+        config.surrogate = enc.surrogate
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(config.seed)
+            head = RewardHead(head_cfg)
+        return cls(config, enc, head, text_encoder)
+
+    def _check_binding(self) -> None:
+        cfg, enc = self.config, self.image_encoder
+        if cfg.head is None:
+            raise ValueError("config.head is missing; build new models with RewardModel.from_config")
+        if enc.image_size != cfg.image_size:
+            raise EncoderMismatchError(f"head expects image_size={cfg.image_size}, encoder has {enc.image_size}")
+        if cfg.head.num_views != cfg.num_views:
+            raise EncoderMismatchError(f"head was built for {cfg.head.num_views} views, config says {cfg.num_views}")
+        if cfg.encoder_fingerprint and enc.fingerprint != cfg.encoder_fingerprint:
+            raise EncoderMismatchError(
+                f"head was trained on encoder {cfg.encoder_fingerprint} ({cfg.encoder_name}, weights="
+                f"{cfg.encoder_weights}) but the given encoder is {enc.fingerprint} (weights={enc.weights}); "
+                "a head only works on the exact encoder it was trained on: retrain it on this encoder "
+                "(rdino embed + rdino train) or load the matching encoder weights")
+
+    @property
+    def text_encoder(self) -> TextEncoder:
+        if self._text_encoder is None:
+            self._text_encoder = TextEncoder(self.config.text_encoder)
+        return self._text_encoder
+
+    @property
+    def device(self) -> torch.device:
+        return self.image_encoder.device
+
+    @property
+    def surrogate(self) -> bool:
+        return bool(self.image_encoder.surrogate)
+
+    # ----------------------------------------------------------------------------------------- inference
+    def check_views(self, views: Sequence[np.ndarray]) -> int:
+        """Validate the per-view uint8 batches; return N."""
+        if isinstance(views, np.ndarray):
+            raise TypeError("views must be a sequence of per-camera arrays (N, H, W, 3), one per view, not one array")
+        if len(views) != self.config.num_views:
+            raise ValueError(f"expected {self.config.num_views} views ({list(self.config.render.cameras)}), "
+                             f"got {len(views)}")
+        size = self.config.image_size
+        n = None
+        for cam, v in zip(self.config.render.cameras, views):
+            check_images(v, f"view {cam!r}")
+            if v.shape[1:3] != (size, size):
+                raise ValueError(f"view {cam!r} is {v.shape[1]}x{v.shape[2]}, the model expects {size}x{size}; "
+                                 "render at the model's resolution (or use rdino score, which resizes)")
+            if n is not None and v.shape[0] != n:
+                raise ValueError(f"views have different batch sizes: {n} vs {v.shape[0]}")
+            n = v.shape[0]
+        return int(n)
+
+    def encode_views(self, views: Sequence[np.ndarray]) -> torch.Tensor:
+        """Tokens ``(N, V, T, D)`` from one encoder pass over all views stacked into one batch."""
+        n = self.check_views(views)
+        tokens, _ = self.image_encoder.encode(np.concatenate(list(views), axis=0))
+        return tokens.view(len(views), n, *tokens.shape[1:]).transpose(0, 1)
+
+    def goal_embedding(self, prompt: str) -> torch.Tensor:
+        return torch.from_numpy(self.text_encoder.embed([prompt])[0]).to(self.device)
+
+    def score_tokens(self, tokens: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
+        """Head scores ``(N,)`` from tokens ``(N, V, T, D)`` and goal ``(N, G)`` or ``(G,)``; keeps gradients."""
+        return self.head(tokens.to(self.device), goal.to(self.device))
+
+    @torch.inference_mode()
+    def score_from_tokens(self, tokens: torch.Tensor, prompt: str) -> np.ndarray:
+        """Inference on cached tokens: float32 ``(N,)``, eval mode, no gradient."""
+        self.head.eval()
+        return self.head(tokens.to(self.device), self.goal_embedding(prompt)).float().cpu().numpy()
+
+    def score(self, views: Sequence[np.ndarray], prompt: str, batch_size: int = 64) -> np.ndarray:
+        """Scores float32 ``(N,)`` for per-view uint8 ``(N, H, W, 3)`` arrays under ``prompt``."""
+        n = self.check_views(views)
+        out = [self.score_from_tokens(self.encode_views([v[i : i + batch_size] for v in views]), prompt)
+               for i in range(0, n, batch_size)]
+        return np.concatenate(out) if out else np.zeros(0, np.float32)
+
+    # ----------------------------------------------------------------------------------------- persistence
+    def save_pretrained(self, directory: str | Path, dtype: torch.dtype = torch.float32) -> Path:
+        """Write ``config.json`` + ``head.safetensors`` (``dtype`` float16 halves the file)."""
+        from safetensors.torch import save_file
+
+        directory = Path(directory)
+        directory.mkdir(parents=True, exist_ok=True)
+        state = {k: v.detach().to("cpu", dtype).contiguous() for k, v in self.head.state_dict().items()}
+        tmp = directory / (HEAD_NAME + ".tmp")
+        save_file(state, str(tmp), metadata={"format": "pt", "encoder_fingerprint": str(self.config.encoder_fingerprint)})
+        tmp.replace(directory / HEAD_NAME)
+        d = {"format_version": FORMAT_VERSION, **self.config.to_dict()}
+        (directory / CONFIG_NAME).write_text(json.dumps(d, indent=2) + "\n")
+        return directory
+
+    @staticmethod
+    def load_config(directory: str | Path) -> RewardModelConfig:
+        path = Path(directory) / CONFIG_NAME
+        if not path.is_file():
+            raise FileNotFoundError(f"no {CONFIG_NAME} in {directory}: not a model directory written by "
+                                    "RewardModel.save_pretrained (or rdino train)")
+        return RewardModelConfig.from_dict(json.loads(path.read_text()))
+
+    @classmethod
+    def from_pretrained(cls, directory: str | Path, image_encoder: ImageEncoder | None = None,
+                        text_encoder: TextEncoder | None = None, encoder_weights: str | None = None,
+                        device: str | torch.device | None = "cpu", bf16: bool = False) -> RewardModel:
+        """Load a head and rebuild its encoders; ``encoder_weights`` overrides the config's source."""
+        from safetensors.torch import load_file
+
+        config = cls.load_config(directory)
+        enc = image_encoder or cls.build_image_encoder(config, device, bf16, weights=encoder_weights)
+        head = RewardHead(config.head)
+        state = load_file(str(Path(directory) / HEAD_NAME))
+        head.load_state_dict({k: v.float() for k, v in state.items()})
+        return cls(config, enc, head, text_encoder)

@@ -1,0 +1,215 @@
+"""Multi-camera rendering of a MuJoCo state, and the record of how pixels were made (:class:`RenderSpec`).
+
+Everything that shapes the pixels the encoder sees (cameras, resolution, quality flags, flips, camera-pose
+jitter) lives in a :class:`RenderSpec` that datasets and model configs store; the shaping wrapper renders from
+the model's spec, so a model never scores frames rendered differently from its training data.
+
+MuJoCo pitfalls handled here (see FACTS.md):
+
+* when one ``mujoco.Renderer`` is garbage-collected while another lives, the survivor silently renders all-zero
+  frames. Renderers therefore live in a process-wide pool, one per (model, resolution), and are only ever freed
+  all together (:func:`release_renderers`), never one by one while others live. A constant frame raises
+  :class:`BlankFrameError` instead of being stored or scored.
+* Meta-World's corner cameras render upside down; ``rotate180`` turns them upright.
+* shadows, reflections and MSAA off ("fast") renders a 224 px frame ~10x faster.
+"""
+
+from __future__ import annotations
+
+import gc
+import os
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+GRIPPER_CAMERA = "gripperPOV"
+METAWORLD_CAMERAS = ("topview", "corner", "corner2", "corner3", "corner4", "behindGripper", "gripperPOV")
+UPSIDE_DOWN = ("corner", "corner2", "corner3", "corner4")
+
+
+class BlankFrameError(RuntimeError):
+    """A rendered frame is constant (all black, typically the MuJoCo multi-renderer failure)."""
+
+
+@dataclass
+class RenderSpec:
+    """How frames are rendered. Stored in datasets and model configs.
+
+    Attributes:
+        cameras: named MuJoCo cameras, in view order.
+        width, height: pixels.
+        fast: shadows, reflections and MSAA off (~10x faster; a model must be scored with what it was trained on).
+        rotate180: cameras whose frames are turned 180 degrees (Meta-World's corner cameras are upside down).
+        gripper_camera: the camera whose pose is jittered per episode during collection.
+        jitter_pos: per-axis uniform position offset bound in metres (0 = off).
+        jitter_rot_deg: per-axis uniform rotation offset bound in degrees (0 = off).
+    """
+
+    cameras: tuple[str, ...] = (GRIPPER_CAMERA, "corner")
+    width: int = 224
+    height: int = 224
+    fast: bool = True
+    rotate180: tuple[str, ...] = UPSIDE_DOWN
+    gripper_camera: str = GRIPPER_CAMERA
+    jitter_pos: float = 0.0
+    jitter_rot_deg: float = 0.0
+
+    def __post_init__(self) -> None:
+        self.cameras = tuple(self.cameras)
+        self.rotate180 = tuple(self.rotate180)
+        if not self.cameras:
+            raise ValueError("RenderSpec.cameras must name at least one camera")
+        if len(set(self.cameras)) != len(self.cameras):
+            raise ValueError(f"RenderSpec.cameras has duplicates: {list(self.cameras)}")
+        if self.width < 1 or self.height < 1:
+            raise ValueError(f"render size must be positive, got {self.width}x{self.height}")
+        if self.jitter_pos < 0 or self.jitter_rot_deg < 0:
+            raise ValueError("jitter bounds must be >= 0")
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["cameras"], d["rotate180"] = list(self.cameras), list(self.rotate180)
+        return d
+
+    def pixels_match(self, other: RenderSpec) -> list[str]:
+        """Fields (other than camera choice and jitter bounds) whose values differ: [] if pixels agree."""
+        keys = ("width", "height", "fast", "rotate180")
+        return [k for k in keys if getattr(self, k) != getattr(other, k)]
+
+    def with_cameras(self, cameras: tuple[str, ...] | list[str]) -> RenderSpec:
+        return RenderSpec(**{**self.to_dict(), "cameras": tuple(cameras)})
+
+
+@dataclass
+class _PoolEntry:
+    renderer: Any
+    model: Any
+
+
+_POOL: dict[tuple[int, int, int], _PoolEntry] = {}
+
+
+def _get_renderer(model: Any, width: int, height: int, fast: bool) -> Any:
+    import mujoco
+
+    key = (id(model), width, height)
+    entry = _POOL.get(key)
+    if entry is not None and entry.model is model:
+        return entry.renderer
+    # Offscreen buffers above 640x480 need a larger framebuffer; MSAA samples are fixed at context creation.
+    model.vis.global_.offwidth = max(int(model.vis.global_.offwidth), width)
+    model.vis.global_.offheight = max(int(model.vis.global_.offheight), height)
+    if fast:
+        model.vis.quality.offsamples = 0
+    renderer = mujoco.Renderer(model, height=height, width=width)
+    # The pool keeps a reference to the model so its id cannot be reused by another model while we live.
+    _POOL[key] = _PoolEntry(renderer, model)
+    return renderer
+
+
+def release_renderers() -> None:
+    """Close every pooled renderer at once (safe: no survivor is left to break), e.g. between tasks."""
+    for entry in _POOL.values():
+        entry.renderer.close()
+    _POOL.clear()
+    gc.collect()
+
+
+def mujoco_handles(env: Any) -> tuple[Any, Any]:
+    """``(model, data)`` of a gymnasium MuJoCo env (through wrappers), or a clear error."""
+    base = getattr(env, "unwrapped", env)
+    model, data = getattr(base, "model", None), getattr(base, "data", None)
+    if model is None or data is None or not hasattr(model, "ncam"):
+        raise TypeError(f"{type(base).__name__} is not a MuJoCo env: it exposes no mujoco `model`/`data` "
+                        "(expected env.unwrapped.model and env.unwrapped.data, as gymnasium MuJoCo envs and "
+                        "Meta-World have)")
+    return model, data
+
+
+def camera_names(model: Any) -> list[str]:
+    import mujoco
+
+    return [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_CAMERA, i) for i in range(model.ncam)]
+
+
+class MultiViewRenderer:
+    """Renders the spec's cameras of an env's current MuJoCo state.
+
+    Works for any gymnasium MuJoCo env exposing ``model``/``data`` (Meta-World included). Frames are uint8
+    ``(H, W, 3)``, upright. Constant frames raise :class:`BlankFrameError`.
+
+    Example:
+        >>> import gymnasium as gym
+        >>> env = gym.make("InvertedPendulum-v5")
+        >>> _ = env.reset(seed=0)
+        >>> r = MultiViewRenderer(RenderSpec(cameras=("track",), width=32, height=32))  # doctest: +SKIP
+        >>> [f.shape for f in r.render(env)]  # doctest: +SKIP
+        [(32, 32, 3)]
+    """
+
+    def __init__(self, spec: RenderSpec) -> None:
+        self.spec = spec
+        self._nominal: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+    def check_cameras(self, env: Any) -> None:
+        model, _ = mujoco_handles(env)
+        names = camera_names(model)
+        unknown = [c for c in self.spec.cameras if c not in names]
+        if unknown:
+            raise ValueError(f"unknown camera(s) {unknown}; this model has {names}")
+
+    def render(self, env: Any) -> list[np.ndarray]:
+        import mujoco
+
+        model, data = mujoco_handles(env)
+        s = self.spec
+        renderer = _get_renderer(model, s.width, s.height, s.fast)
+        frames = []
+        for cam in s.cameras:
+            try:
+                renderer.update_scene(data, camera=cam)
+            except (ValueError, KeyError) as e:
+                raise ValueError(f"unknown camera {cam!r}; this model has {camera_names(model)}") from e
+            if s.fast:
+                renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
+                renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
+            img = renderer.render()
+            if cam in s.rotate180:
+                img = img[::-1, ::-1]
+            img = np.ascontiguousarray(img)
+            if img.min() == img.max():
+                raise BlankFrameError(
+                    f"camera {cam!r} rendered a constant frame (value {int(img.min())}): typically a second "
+                    "mujoco.Renderer was garbage-collected in this process. Keep one renderer per process "
+                    "(rewarding_dino_gym.render pools them) or call release_renderers() before making new ones.")
+            frames.append(img)
+        return frames
+
+    # ------------------------------------------------------------------------------- gripper-camera jitter
+    def jitter_gripper_camera(self, env: Any, rng: np.random.Generator) -> np.ndarray:
+        """Offset the gripper camera's pose within the spec's bounds; returns ``[dx, dy, dz, rx, ry, rz]``.
+
+        Offsets are applied to the nominal pose (remembered on first use), so they never accumulate.
+        """
+        import mujoco
+
+        model, _ = mujoco_handles(env)
+        cam_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, self.spec.gripper_camera)
+        if cam_id < 0:
+            raise ValueError(f"gripper camera {self.spec.gripper_camera!r} not in {camera_names(model)}")
+        key = id(model)
+        if key not in self._nominal:
+            self._nominal[key] = (model.cam_pos[cam_id].copy(), model.cam_quat[cam_id].copy())
+        pos0, quat0 = self._nominal[key]
+        dpos = rng.uniform(-self.spec.jitter_pos, self.spec.jitter_pos, 3)
+        drot = rng.uniform(-self.spec.jitter_rot_deg, self.spec.jitter_rot_deg, 3)
+        dq = np.zeros(4)
+        mujoco.mju_euler2Quat(dq, np.deg2rad(drot), "xyz")
+        q = np.zeros(4)
+        mujoco.mju_mulQuat(q, quat0, dq)
+        model.cam_pos[cam_id] = pos0 + dpos
+        model.cam_quat[cam_id] = q
+        return np.concatenate([dpos, drot]).astype(np.float32)
