@@ -16,11 +16,11 @@ import numpy as np
 import torch
 
 sys.path.insert(0, str(Path(__file__).parent))
-from common import best_time, machine, table  # noqa: E402
+from common import best_time, machine, table
 
-from rewarding_dino_gym.encoders import ImageEncoder  # noqa: E402
-from rewarding_dino_gym.model import RewardModel, RewardModelConfig  # noqa: E402
-from rewarding_dino_gym.render import RenderSpec  # noqa: E402
+from rewarding_dino_gym.encoders import ImageEncoder
+from rewarding_dino_gym.model import RewardModel, RewardModelConfig
+from rewarding_dino_gym.render import RenderSpec
 
 
 def sync(device: torch.device) -> None:

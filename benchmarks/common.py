@@ -26,12 +26,13 @@ def best_time(fn: Callable[[], object], repeats: int = 5, warmup: int = 1) -> fl
 def machine() -> str:
     import torch
 
-    dev = torch.cuda.get_device_name(0) if torch.cuda.is_available() else f"CPU x{os.cpu_count()} ({platform.processor() or platform.machine()})"
+    cpu = f"CPU x{os.cpu_count()} ({platform.processor() or platform.machine()})"
+    dev = torch.cuda.get_device_name(0) if torch.cuda.is_available() else cpu
     return f"{dev}, torch {torch.__version__}, {torch.get_num_threads()} threads"
 
 
 def table(headers: list[str], rows: list[list[object]]) -> str:
     cells = [[str(c) for c in r] for r in [headers, *rows]]
     widths = [max(len(r[i]) for r in cells) for i in range(len(headers))]
-    line = lambda r: "| " + " | ".join(c.ljust(w) for c, w in zip(r, widths)) + " |"  # noqa: E731
+    line = lambda r: "| " + " | ".join(c.ljust(w) for c, w in zip(r, widths)) + " |"
     return "\n".join([line(cells[0]), "|" + "|".join("-" * (w + 2) for w in widths) + "|", *map(line, cells[1:])])

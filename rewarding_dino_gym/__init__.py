@@ -8,6 +8,10 @@ from __future__ import annotations
 
 from typing import Any
 
+from ._compat import keep_triton_out
+
+keep_triton_out()
+
 __version__ = "0.1.0"
 
 _LAZY = {

@@ -18,6 +18,8 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 # subcommand -> (module, help). Each module defines add_arguments(parser) and run(args) -> int.
 SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "smoke": ("rewarding_dino_gym.smoke", "render one Meta-World frame (2 views) and score it"),
+    "collect": ("rewarding_dino_gym.collect", "collect multi-camera Meta-World trajectories (random + expert)"),
+    "data": ("rewarding_dino_gym.dataset", "summarise a dataset and write coverage plots"),
 }
 
 

@@ -228,7 +228,8 @@ class RewardModel:
         directory.mkdir(parents=True, exist_ok=True)
         state = {k: v.detach().to("cpu", dtype).contiguous() for k, v in self.head.state_dict().items()}
         tmp = directory / (HEAD_NAME + ".tmp")
-        save_file(state, str(tmp), metadata={"format": "pt", "encoder_fingerprint": str(self.config.encoder_fingerprint)})
+        meta = {"format": "pt", "encoder_fingerprint": str(self.config.encoder_fingerprint)}
+        save_file(state, str(tmp), metadata=meta)
         tmp.replace(directory / HEAD_NAME)
         d = {"format_version": FORMAT_VERSION, **self.config.to_dict()}
         (directory / CONFIG_NAME).write_text(json.dumps(d, indent=2) + "\n")

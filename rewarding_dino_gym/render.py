@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import gc
 import os
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
@@ -89,13 +89,13 @@ class _PoolEntry:
     model: Any
 
 
-_POOL: dict[tuple[int, int, int], _PoolEntry] = {}
+_POOL: dict[tuple[int, int, int, bool], _PoolEntry] = {}
 
 
 def _get_renderer(model: Any, width: int, height: int, fast: bool) -> Any:
     import mujoco
 
-    key = (id(model), width, height)
+    key = (id(model), width, height, fast)
     entry = _POOL.get(key)
     if entry is not None and entry.model is model:
         return entry.renderer

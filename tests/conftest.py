@@ -8,7 +8,7 @@ import warnings
 os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 
-import pytest  # noqa: E402
+import pytest
 
 TINY = {"depth": 1}
 

@@ -1,0 +1,24 @@
+"""Process-level workarounds that must run before torch, timm or MuJoCo initialise."""
+
+from __future__ import annotations
+
+import os
+import sys
+
+
+def keep_triton_out() -> bool:
+    """Make ``import triton`` fail (torch then treats triton as absent) on machines without an NVIDIA driver.
+
+    Why: triton's bundled LLVM and Mesa's llvmpipe (MuJoCo's headless EGL renderer on CPU machines) cannot live
+    in one process: importing triton after a MuJoCo frame was rendered segfaults, and rendering after triton was
+    imported fails with an EGL error. timm imports torchvision, which imports torch._dynamo, which imports
+    triton when installed (the CUDA build of torch installs it). Triton only serves GPU ``torch.compile``, so on
+    a CPU machine nothing is lost. ``RDINO_ALLOW_TRITON=1`` turns this off; it is also off when an NVIDIA
+    device node exists (NVIDIA's EGL has no llvmpipe).
+    """
+    if os.environ.get("RDINO_ALLOW_TRITON") == "1" or os.path.exists("/dev/nvidiactl"):
+        return False
+    if "triton" in sys.modules:
+        return False  # already imported by the caller; nothing we can undo
+    sys.modules["triton"] = None  # type: ignore[assignment]  # "import triton" now raises ImportError
+    return True

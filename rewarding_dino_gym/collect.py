@@ -1,0 +1,319 @@
+"""``rdino collect``: Meta-World trajectories from random and expert policies, rendered from several cameras.
+
+Collection is split into chunks of episodes, one shard each. A chunk's content depends only on (seed, task,
+chunk number): its env, policy and camera-jitter RNGs are seeded from those, so a killed run resumes by redoing
+exactly the chunks without a complete shard and the result equals an uninterrupted run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing as mp
+import os
+import time
+import zlib
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .dataset import (
+    FORMAT_VERSION,
+    META_NAME,
+    build_index,
+    complete_shards,
+    summary_text,
+    write_shard,
+)
+from .render import GRIPPER_CAMERA, MultiViewRenderer, RenderSpec, release_renderers
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+
+# ------------------------------------------------------------------------------------------------- policies
+class RandomRepeatPolicy:
+    """A uniformly random action, repeated ``n`` times (the paper's collection hyperparameter).
+
+    A naive random policy barely moves the arm; repeating an action for ``n`` steps covers more space.
+    """
+
+    kind = "random"
+
+    def __init__(self, low: np.ndarray, high: np.ndarray, n: int, rng: np.random.Generator) -> None:
+        if n < 1:
+            raise ValueError(f"action repeat n must be >= 1, got {n}")
+        self.low, self.high, self.n, self.rng = np.asarray(low), np.asarray(high), int(n), rng
+        self._action: np.ndarray | None = None
+        self._left = 0
+
+    def reset(self) -> None:
+        self._left = 0
+
+    def __call__(self, obs: np.ndarray, info: dict[str, Any]) -> tuple[np.ndarray, int]:
+        if self._left == 0:
+            self._action = self.rng.uniform(self.low, self.high).astype(np.float32)
+            self._left = self.n
+        self._left -= 1
+        return self._action.copy(), 0
+
+
+class ExpertSwitchPolicy:
+    """Scripted expert that hands over to a random policy while the task is solved, and back when it is not.
+
+    ``expert`` is any object with ``get_action(obs)`` (Meta-World's scripted policies). ``info["success"]`` of
+    the last step decides who acts; the second return value says who did (1 expert, 0 random).
+    """
+
+    kind = "expert"
+
+    def __init__(self, expert: Any, fallback: RandomRepeatPolicy, low: np.ndarray, high: np.ndarray) -> None:
+        self.expert, self.fallback, self.low, self.high = expert, fallback, low, high
+
+    def reset(self) -> None:
+        self.fallback.reset()
+
+    def __call__(self, obs: np.ndarray, info: dict[str, Any]) -> tuple[np.ndarray, int]:
+        if bool(info.get("success", False)):
+            return self.fallback(obs, info)[0], 0
+        self.fallback.reset()  # a fresh random action next time the task is solved
+        return np.clip(self.expert.get_action(obs), self.low, self.high).astype(np.float32), 1
+
+
+# ------------------------------------------------------------------------------------------------- config
+@dataclass
+class CollectConfig:
+    """What ``rdino collect`` collects.
+
+    Attributes:
+        out: dataset directory.
+        tasks: Meta-World v3 task names.
+        random_episodes / expert_episodes: per task.
+        max_steps: episode length cap (Meta-World truncates at 500).
+        render: cameras, resolution, fast mode and gripper-camera jitter bounds.
+        action_repeat: random-policy repeat n; None takes each task's value from the catalogue.
+        episodes_per_chunk: episodes per shard (the resume granularity).
+        seed: the dataset seed; every chunk's RNGs derive from it.
+        workers: parallel worker processes (1 = in this process).
+        eps_c / eps_r: dedup bin sizes for TCP position (m) and normalised reward.
+    """
+
+    out: Path
+    tasks: list[str]
+    random_episodes: int = 2
+    expert_episodes: int = 2
+    max_steps: int = 500
+    render: RenderSpec = field(default_factory=lambda: RenderSpec(
+        cameras=(GRIPPER_CAMERA, "corner", "corner2"), jitter_pos=0.01, jitter_rot_deg=3.0))
+    action_repeat: int | None = None
+    episodes_per_chunk: int = 2
+    seed: int = 0
+    workers: int = 1
+    eps_c: float = 0.01
+    eps_r: float = 0.01
+
+    def __post_init__(self) -> None:
+        self.out = Path(self.out)
+        if isinstance(self.render, dict):
+            self.render = RenderSpec(**self.render)
+        if not self.tasks:
+            raise ValueError("no tasks given; pass e.g. --tasks drawer-open-v3")
+        for name in ("random_episodes", "expert_episodes"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
+        if self.random_episodes + self.expert_episodes == 0:
+            raise ValueError("nothing to collect: random_episodes and expert_episodes are both 0")
+        if self.max_steps < 1 or self.episodes_per_chunk < 1 or self.workers < 1:
+            raise ValueError("max_steps, episodes_per_chunk and workers must be >= 1")
+
+    def repeat_for(self, task: str) -> int:
+        from .tasks import catalogue
+
+        if self.action_repeat is not None:
+            return self.action_repeat
+        info = catalogue().get(task)
+        return info.action_repeat if info else 10
+
+    def num_chunks(self) -> int:
+        return -(-(self.random_episodes + self.expert_episodes) // self.episodes_per_chunk)
+
+    def meta(self) -> dict[str, Any]:
+        return {"format_version": FORMAT_VERSION, "tasks": list(self.tasks), "render": self.render.to_dict(),
+                "random_episodes": self.random_episodes, "expert_episodes": self.expert_episodes,
+                "max_steps": self.max_steps, "episodes_per_chunk": self.episodes_per_chunk, "seed": self.seed,
+                "action_repeat": {t: self.repeat_for(t) for t in self.tasks}, "eps_c": self.eps_c,
+                "eps_r": self.eps_r, "num_chunks": self.num_chunks()}
+
+
+def chunk_seed(seed: int, task: str, chunk: int) -> int:
+    return int(np.random.SeedSequence([seed, zlib.crc32(task.encode()), chunk]).generate_state(1)[0])
+
+
+# ------------------------------------------------------------------------------------------------- episodes
+def run_episode(env: Any, policy: Callable, renderer: MultiViewRenderer, max_steps: int,
+                tcp_fn: Callable[[Any], np.ndarray]) -> dict[str, list]:
+    """Roll one episode; record the state after every step (reward, success, TCP, action, state, images)."""
+    rec: dict[str, list] = {k: [] for k in ("reward", "success", "tcp", "action", "state", "acting", "images")}
+    obs, info = env.reset()
+    policy.reset()
+    for _ in range(max_steps):
+        action, acting = policy(obs, info)
+        obs, reward, terminated, truncated, info = env.step(action)
+        rec["reward"].append(float(reward))
+        rec["success"].append(bool(info.get("success", False)))
+        rec["tcp"].append(tcp_fn(env))
+        rec["action"].append(np.asarray(action, np.float32))
+        rec["state"].append(np.asarray(obs, np.float32))
+        rec["acting"].append(acting)
+        rec["images"].append(renderer.render(env))
+        if terminated or truncated:
+            break
+    return rec
+
+
+def collect_chunk(config: CollectConfig, task: str, chunk: int) -> int:
+    """Collect one chunk of episodes and write its shard; returns the number of frames."""
+    from .envs import expert_policy, make_metaworld_env, tcp_position
+
+    c = config
+    rng = np.random.default_rng(chunk_seed(c.seed, task, chunk))
+    env = make_metaworld_env(task, seed=int(rng.integers(2**31)))
+    try:
+        renderer = MultiViewRenderer(c.render)
+        renderer.check_cameras(env)
+        low, high = env.action_space.low, env.action_space.high
+        episodes = range(chunk * c.episodes_per_chunk,
+                         min((chunk + 1) * c.episodes_per_chunk, c.random_episodes + c.expert_episodes))
+        cols: dict[str, list] = {k: [] for k in ("reward", "success", "tcp", "action", "state", "acting",
+                                                "episode", "step", "policy", "ep_cam_jitter")}
+        images: dict[str, list] = {cam: [] for cam in c.render.cameras}
+        for ep in episodes:
+            rand = RandomRepeatPolicy(low, high, c.repeat_for(task), rng)
+            expert = ep >= c.random_episodes
+            policy = ExpertSwitchPolicy(expert_policy(task), rand, low, high) if expert else rand
+            jitter = (renderer.jitter_gripper_camera(env, rng) if c.render.jitter_pos or c.render.jitter_rot_deg
+                      else np.zeros(6, np.float32))
+            rec = run_episode(env, policy, renderer, c.max_steps, tcp_position)
+            n = len(rec["reward"])
+            for k in ("reward", "success", "tcp", "action", "state", "acting"):
+                cols[k].extend(rec[k])
+            cols["episode"].extend([ep] * n)
+            cols["step"].extend(range(n))
+            cols["policy"].extend([int(expert)] * n)
+            cols["ep_cam_jitter"].append(jitter)
+            for frames in rec["images"]:
+                for cam, img in zip(c.render.cameras, frames):
+                    images[cam].append(img)
+    finally:
+        env.close()
+        release_renderers()  # the next chunk has a new MuJoCo model; free all renderers together (see render.py)
+    dtypes = {"reward": np.float32, "success": bool, "tcp": np.float32, "action": np.float32, "state": np.float32,
+              "acting": np.int8, "episode": np.int32, "step": np.int32, "policy": np.int8, "ep_cam_jitter": np.float32}
+    arrays = {k: np.asarray(v, dtypes[k]) for k, v in cols.items()}
+    arrays.update({f"img_{cam}": np.stack(v) for cam, v in images.items()})
+    write_shard(c.out, task, chunk, arrays)
+    return len(arrays["reward"])
+
+
+def _worker(job: tuple[dict, str, int]) -> tuple[str, int, int]:
+    cfg_dict, task, chunk = job
+    return task, chunk, collect_chunk(CollectConfig(**cfg_dict), task, chunk)
+
+
+# ------------------------------------------------------------------------------------------------- orchestration
+def prepare(config: CollectConfig) -> list[tuple[str, int]]:
+    """Write/verify dataset.json, remove partial shards, and list the chunks still to collect."""
+    out = config.out
+    out.mkdir(parents=True, exist_ok=True)
+    meta_path = out / META_NAME
+    meta = config.meta()
+    if meta_path.is_file():
+        old = json.loads(meta_path.read_text())
+        if old != meta:
+            diff = sorted(k for k in set(old) | set(meta) if old.get(k) != meta.get(k))
+            raise ValueError(f"{out} holds a dataset collected with other settings (differs in {diff}); "
+                             "resume with the same arguments or choose a new --out")
+    else:
+        meta_path.write_text(json.dumps(meta, indent=1) + "\n")
+    for p in out.glob("shards/*/*.tmp.npz"):
+        p.unlink()  # partial shards of a killed run: redone below
+    done = {(t, c) for t, c, _ in complete_shards(out)}
+    return [(t, c) for t in config.tasks for c in range(config.num_chunks()) if (t, c) not in done]
+
+
+def collect(config: CollectConfig, progress: bool = True) -> dict[str, Any]:
+    """Collect every missing chunk (in ``workers`` processes), then rebuild the index; returns the stats."""
+    from tqdm import tqdm
+
+    todo = prepare(config)
+    total = len(config.tasks) * config.num_chunks()
+    t0, frames = time.perf_counter(), 0
+    bar = tqdm(total=total, initial=total - len(todo), unit="chunk", desc="collect", disable=not progress)
+    cfg_dict = {**asdict(config), "render": config.render.to_dict(), "out": str(config.out)}
+    jobs = [(cfg_dict, t, c) for t, c in todo]
+    if config.workers == 1:
+        results = map(_worker, jobs)
+        pool = None
+    else:
+        # spawn: a forked child would inherit the parent's GL/EGL state
+        pool = mp.get_context("spawn").Pool(config.workers)
+        results = pool.imap_unordered(_worker, jobs)
+    try:
+        for task, _chunk, n in results:
+            frames += n
+            bar.update(1)
+            bar.set_postfix(task=task, steps_per_s=f"{frames / (time.perf_counter() - t0):.0f}")
+    finally:
+        bar.close()
+        if pool is not None:
+            pool.terminate()
+    stats = build_index(config.out)
+    stats["collected_frames"] = frames
+    stats["seconds"] = time.perf_counter() - t0
+    return stats
+
+
+# ------------------------------------------------------------------------------------------------- CLI
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--out", required=True, type=Path, help="dataset directory (re-run the same command to resume)")
+    p.add_argument("--tasks", nargs="+", default=["drawer-open-v3"], help="Meta-World v3 tasks, or 'paper'")
+    p.add_argument("--random-episodes", type=int, default=2)
+    p.add_argument("--expert-episodes", type=int, default=2)
+    p.add_argument("--max-steps", type=int, default=500)
+    p.add_argument("--cameras", nargs="+", default=[GRIPPER_CAMERA, "corner", "corner2"])
+    p.add_argument("--size", type=int, default=224, help="square render resolution")
+    p.add_argument("--no-fast", action="store_true", help="render with shadows, reflections and MSAA (slow)")
+    p.add_argument("--jitter-pos", type=float, default=0.01, help="gripper-camera position jitter bound (m)")
+    p.add_argument("--jitter-rot", type=float, default=3.0, help="gripper-camera rotation jitter bound (deg)")
+    p.add_argument("--action-repeat", type=int, default=None, help="default: per task from the catalogue")
+    p.add_argument("--episodes-per-chunk", type=int, default=2)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--workers", type=int, default=1)
+
+
+def config_from_args(args: argparse.Namespace) -> CollectConfig:
+    from .tasks import catalogue, training_tasks
+
+    tasks = training_tasks() + [t for t in catalogue() if t not in training_tasks()] if args.tasks == ["paper"] \
+        else list(args.tasks)
+    render = RenderSpec(cameras=tuple(args.cameras), width=args.size, height=args.size, fast=not args.no_fast,
+                        jitter_pos=args.jitter_pos, jitter_rot_deg=args.jitter_rot)
+    return CollectConfig(out=args.out, tasks=tasks, random_episodes=args.random_episodes,
+                         expert_episodes=args.expert_episodes, max_steps=args.max_steps, render=render,
+                         action_repeat=args.action_repeat, episodes_per_chunk=args.episodes_per_chunk,
+                         seed=args.seed, workers=args.workers)
+
+
+def run(args: argparse.Namespace) -> int:
+    from .envs import metaworld_task_names
+
+    config = config_from_args(args)
+    unknown = [t for t in config.tasks if t not in metaworld_task_names()]
+    if unknown:
+        raise ValueError(f"unknown Meta-World task(s) {unknown}")
+    stats = collect(config)
+    print(summary_text(config.out))
+    print(f"collected {stats['collected_frames']} new frames in {stats['seconds']:.0f} s")
+    return 0

@@ -1,0 +1,39 @@
+"""The task catalogue: the paper's Meta-World tasks, their prompts, held-out paraphrases and action repeats."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from functools import lru_cache
+from importlib import resources
+
+
+@dataclass(frozen=True)
+class TaskInfo:
+    name: str
+    split: str  # "train" or "held_out"
+    prompts: tuple[str, ...]  # training prompts
+    held_out_prompts: tuple[str, ...]  # paraphrases never used in training
+    action_repeat: int
+
+
+@lru_cache(maxsize=1)
+def catalogue() -> dict[str, TaskInfo]:
+    doc = json.loads(resources.files("rewarding_dino_gym").joinpath("data/tasks.json").read_text())
+    return {t["name"]: TaskInfo(t["name"], t["split"], tuple(t["prompts"]), tuple(t["held_out_prompts"]),
+                                int(t["action_repeat"])) for t in doc["tasks"]}
+
+
+def task_info(name: str) -> TaskInfo:
+    cat = catalogue()
+    if name not in cat:
+        raise ValueError(f"task {name!r} is not in the catalogue; known tasks: {sorted(cat)}")
+    return cat[name]
+
+
+def training_tasks() -> list[str]:
+    return [n for n, t in catalogue().items() if t.split == "train"]
+
+
+def held_out_tasks() -> list[str]:
+    return [n for n, t in catalogue().items() if t.split == "held_out"]
