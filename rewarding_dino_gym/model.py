@@ -26,6 +26,7 @@ log = logging.getLogger(__name__)
 
 CONFIG_NAME = "config.json"
 HEAD_NAME = "head.safetensors"
+CALIBRATION_NAME = "calibration.json"
 FORMAT_VERSION = 1
 
 
@@ -117,6 +118,7 @@ class RewardModel:
         self.image_encoder = image_encoder
         self.head = head.to(image_encoder.device).eval()
         self._text_encoder = text_encoder
+        self.calibrator: Any = None  # metrics.Calibrator, fitted by rdino evaluate
         self._check_binding()
 
     # ----------------------------------------------------------------------------------------- building
@@ -219,6 +221,22 @@ class RewardModel:
                for i in range(0, n, batch_size)]
         return np.concatenate(out) if out else np.zeros(0, np.float32)
 
+    def preference_probability(self, views_a: Sequence[np.ndarray], views_b: Sequence[np.ndarray], prompt: str,
+                               method: str = "isotonic") -> np.ndarray:
+        """Calibrated P(state a preferred over state b) ``(N,)`` for two batches of views of the same shape.
+
+        The calibrator maps the score difference through isotonic regression (default) or temperature
+        scaling, both fitted by ``rdino evaluate`` on held-out pairs and stored as ``calibration.json``.
+        """
+        if self.calibrator is None:
+            raise ValueError("this model has no calibration; run `rdino evaluate MODEL DATASET --out REPORT` "
+                             f"to fit one (it writes {CALIBRATION_NAME} into the model directory)")
+        n_a, n_b = self.check_views(views_a), self.check_views(views_b)
+        if n_a != n_b:
+            raise ValueError(f"views_a has {n_a} states, views_b {n_b}; pass equally many")
+        delta = self.score(views_a, prompt) - self.score(views_b, prompt)
+        return self.calibrator.probability(delta, method).astype(np.float32)
+
     # ----------------------------------------------------------------------------------------- persistence
     def save_pretrained(self, directory: str | Path, dtype: torch.dtype = torch.float32) -> Path:
         """Write ``config.json`` + ``head.safetensors`` (``dtype`` float16 halves the file)."""
@@ -233,6 +251,8 @@ class RewardModel:
         tmp.replace(directory / HEAD_NAME)
         d = {"format_version": FORMAT_VERSION, **self.config.to_dict()}
         (directory / CONFIG_NAME).write_text(json.dumps(d, indent=2) + "\n")
+        if self.calibrator is not None:
+            (directory / CALIBRATION_NAME).write_text(json.dumps(self.calibrator.to_dict()) + "\n")
         return directory
 
     @staticmethod
@@ -255,4 +275,10 @@ class RewardModel:
         head = RewardHead(config.head)
         state = load_file(str(Path(directory) / HEAD_NAME))
         head.load_state_dict({k: v.float() for k, v in state.items()})
-        return cls(config, enc, head, text_encoder)
+        model = cls(config, enc, head, text_encoder)
+        cal_path = Path(directory) / CALIBRATION_NAME
+        if cal_path.is_file():
+            from .metrics import Calibrator
+
+            model.calibrator = Calibrator.from_dict(json.loads(cal_path.read_text()))
+        return model

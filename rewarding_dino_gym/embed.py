@@ -1,0 +1,224 @@
+"""``rdino embed``: run the frozen image encoder once over every stored image into a feature cache.
+
+Cache layout (a directory, default ``<dataset>/features``)::
+
+    cache.json              # encoder description + fingerprint, dataset, cameras, token shape, rows selection
+    rows.npy                # dataset index rows in the cache (row i of every token file is dataset row rows[i])
+    tokens_<camera>.npy     # float16 (R, T, D), memory-mappable (np.load(..., mmap_mode="r"))
+    done.npy                # bool (num shards,): shards whose tokens are all written and flushed
+
+Work proceeds shard by shard, batches never straddle shards, and ``done.npy`` is replaced atomically after
+each shard's tokens are flushed; a killed run therefore resumes at the first unfinished shard and writes the
+same bytes an uninterrupted run would.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .dataset import Dataset
+from .encoders import DEFAULT_ENCODER, default_weights_source
+
+CACHE_NAME = "cache.json"
+
+
+@dataclass
+class EmbedConfig:
+    """What ``rdino embed`` encodes.
+
+    Attributes:
+        dataset: dataset directory.
+        out: cache directory (default ``<dataset>/features``).
+        encoder_name / encoder_weights / seed / encoder_kwargs: the frozen encoder (see ImageEncoder).
+        cameras: cameras to embed (default: all the dataset has).
+        kept_only: embed only frames kept by dedup (training sets); all frames for evaluation sets.
+        batch_size: images per encoder pass.
+        bf16: bf16 autocast (1.3-1.5x faster on this CPU, relative error ~0.003).
+        device: "auto" picks CUDA when present.
+    """
+
+    dataset: Path
+    out: Path | None = None
+    encoder_name: str = DEFAULT_ENCODER
+    encoder_weights: str = field(default_factory=default_weights_source)
+    seed: int = 0
+    encoder_kwargs: dict[str, Any] = field(default_factory=dict)
+    cameras: tuple[str, ...] | None = None
+    kept_only: bool = False
+    batch_size: int = 16
+    bf16: bool = True
+    device: str = "auto"
+
+    def __post_init__(self) -> None:
+        self.dataset = Path(self.dataset)
+        self.out = Path(self.out) if self.out else self.dataset / "features"
+        if self.batch_size < 1:
+            raise ValueError(f"batch_size must be >= 1, got {self.batch_size}")
+
+
+class FeatureCache:
+    """Read side of a feature cache: memory-mapped float16 tokens per camera, rows into the dataset index.
+
+    Example:
+        >>> cache = FeatureCache("data/train/features")  # doctest: +SKIP
+        >>> cache.tokens["gripperPOV"].shape  # doctest: +SKIP
+        (1234, 196, 384)
+    """
+
+    def __init__(self, root: str | Path) -> None:
+        self.root = Path(root)
+        if not (self.root / CACHE_NAME).is_file():
+            raise FileNotFoundError(f"{self.root} is not a feature cache (no {CACHE_NAME}); make it with rdino embed")
+        self.meta: dict[str, Any] = json.loads((self.root / CACHE_NAME).read_text())
+        if not self.complete:
+            raise ValueError(f"feature cache {self.root} is incomplete; re-run the same `rdino embed` to finish it")
+        self.rows = np.load(self.root / "rows.npy")
+        self.tokens = {c: np.load(self.root / f"tokens_{c}.npy", mmap_mode="r") for c in self.meta["cameras"]}
+        self._cache_row = np.full(int(self.meta["dataset_frames"]), -1, np.int64)
+        self._cache_row[self.rows] = np.arange(len(self.rows))
+
+    @property
+    def complete(self) -> bool:
+        done = self.root / "done.npy"
+        return done.is_file() and bool(np.load(done).all())
+
+    @property
+    def fingerprint(self) -> str:
+        return str(self.meta["encoder"]["fingerprint"])
+
+    @property
+    def cameras(self) -> list[str]:
+        return list(self.meta["cameras"])
+
+    def cache_rows(self, dataset_rows: np.ndarray) -> np.ndarray:
+        """Cache rows for dataset rows; a clear error for rows that were not embedded."""
+        out = self._cache_row[np.asarray(dataset_rows)]
+        if (out < 0).any():
+            raise ValueError(f"{int((out < 0).sum())} dataset rows are not in the cache (embedded with "
+                             f"kept_only={self.meta['kept_only']}); re-embed without --kept-only")
+        return out
+
+    def check_camera(self, camera: str) -> None:
+        if camera not in self.tokens:
+            raise ValueError(f"camera {camera!r} is not in the feature cache {self.root}; it has {self.cameras}")
+
+
+def _open_tokens(path: Path, shape: tuple[int, ...]) -> np.memmap:
+    if path.is_file():
+        arr = np.load(path, mmap_mode="r+")
+        if arr.shape != shape:
+            raise ValueError(f"{path} has shape {arr.shape}, expected {shape}; delete the cache to rebuild it")
+        return arr
+    return np.lib.format.open_memmap(path, mode="w+", dtype=np.float16, shape=shape)
+
+
+def _save_atomic(path: Path, arr: np.ndarray) -> None:
+    tmp = path.with_suffix(".tmp.npy")
+    np.save(tmp, arr)
+    tmp.replace(path)
+
+
+def _prepare(config: EmbedConfig, ds: Dataset, encoder: Any) -> tuple[dict[str, Any], np.ndarray, np.ndarray]:
+    """Write or verify cache.json; return (meta, rows, done)."""
+    out = config.out
+    if ds.render.width != encoder.image_size or ds.render.height != encoder.image_size:
+        raise ValueError(f"dataset images are {ds.render.width}x{ds.render.height} but the encoder is set to "
+                         f"{encoder.image_size}; collect at the encoder's size (or pass that size)")
+    cameras = list(config.cameras or ds.cameras)
+    for c in cameras:
+        if c not in ds.cameras:
+            raise ValueError(f"camera {c!r} is not in the dataset {ds.root}; it has {list(ds.cameras)}")
+    rows = np.flatnonzero(ds.index["kept"]) if config.kept_only else np.arange(ds.num_frames)
+    grid = encoder.grid(encoder.image_size, encoder.image_size)
+    meta = {"encoder": encoder.describe(), "dataset": str(ds.root.resolve()), "dataset_frames": ds.num_frames,
+            "cameras": cameras, "kept_only": bool(config.kept_only), "num_rows": int(len(rows)),
+            "tokens": grid[0] * grid[1], "grid": list(grid), "dim": encoder.embed_dim, "dtype": "float16",
+            "render": ds.render.to_dict(), "bf16": bool(config.bf16)}
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / CACHE_NAME
+    if path.is_file():
+        old = json.loads(path.read_text())
+        for key, what in (("encoder", "encoder"), ("cameras", "cameras"), ("kept_only", "row selection"),
+                          ("dataset_frames", "dataset"), ("bf16", "precision")):
+            if old.get(key) != meta[key]:
+                raise ValueError(f"{out} holds features from another {what} ({key}: {old.get(key)} vs {meta[key]}); "
+                                 "a cache never mixes encoders, image sizes or selections: use a new --out")
+        rows_old = np.load(out / "rows.npy")
+        if not np.array_equal(rows_old, rows):
+            raise ValueError(f"{out} was made for other dataset rows; use a new --out")
+    else:
+        np.save(out / "rows.npy", rows)
+        path.write_text(json.dumps(meta, indent=1) + "\n")
+    done_path = out / "done.npy"
+    done = np.load(done_path) if done_path.is_file() else np.zeros(len(ds.shards), bool)
+    return meta, rows, done
+
+
+def embed(config: EmbedConfig, encoder: Any | None = None, progress: bool = True) -> FeatureCache:
+    """Embed every selected image of the dataset; resumes a killed run; returns the cache."""
+    from tqdm import tqdm
+
+    from .encoders import ImageEncoder
+
+    ds = Dataset(config.dataset)
+    enc = encoder or ImageEncoder(config.encoder_name, config.encoder_weights, ds.render.width, seed=config.seed,
+                                  device=config.device, bf16=config.bf16, model_kwargs=config.encoder_kwargs)
+    meta, rows, done = _prepare(config, ds, enc)
+    shape = (len(rows), meta["tokens"], meta["dim"])
+    tokens = {c: _open_tokens(config.out / f"tokens_{c}.npy", shape) for c in meta["cameras"]}
+    shard_of = ds.index["shard"][rows]
+    todo = [s for s in range(len(ds.shards)) if not done[s]]
+    total = int(np.isin(shard_of, todo).sum()) * len(tokens)
+    bar = tqdm(total=total, unit="img", desc="embed", disable=not progress)
+    t0, n_img = time.perf_counter(), 0
+    for s in todo:
+        cache_rows = np.flatnonzero(shard_of == s)
+        frames = ds.index["frame"][rows[cache_rows]]
+        for cam, arr in tokens.items():
+            images = ds.load_images(s, cam)[frames]
+            for i in range(0, len(images), config.batch_size):
+                out, _ = enc.encode(images[i : i + config.batch_size])
+                arr[cache_rows[i : i + config.batch_size]] = out.cpu().numpy().astype(np.float16)
+                n_img += len(out)
+                bar.update(len(out))
+                bar.set_postfix(img_per_s=f"{n_img / (time.perf_counter() - t0):.1f}")
+            arr.flush()
+        done[s] = True
+        _save_atomic(config.out / "done.npy", done)
+    bar.close()
+    if not (config.out / "done.npy").is_file():  # a dataset with no shards
+        _save_atomic(config.out / "done.npy", done)
+    return FeatureCache(config.out)
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("dataset", type=Path)
+    p.add_argument("--out", type=Path, default=None, help="cache directory (default DATASET/features)")
+    p.add_argument("--encoder", default=DEFAULT_ENCODER)
+    p.add_argument("--weights", default=None, help="hub | random | FILE (default $RDINO_DINOV3_WEIGHTS or random)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--cameras", nargs="+", default=None)
+    p.add_argument("--kept-only", action="store_true", help="only frames kept by dedup (training sets)")
+    p.add_argument("--batch-size", type=int, default=16)
+    p.add_argument("--fp32", action="store_true", help="no bf16 autocast")
+    p.add_argument("--device", default="auto")
+
+
+def run(args: argparse.Namespace) -> int:
+    cfg = EmbedConfig(dataset=args.dataset, out=args.out, encoder_name=args.encoder,
+                      encoder_weights=args.weights or default_weights_source(), seed=args.seed,
+                      cameras=tuple(args.cameras) if args.cameras else None, kept_only=args.kept_only,
+                      batch_size=args.batch_size, bf16=not args.fp32, device=args.device)
+    cache = embed(cfg)
+    enc = cache.meta["encoder"]
+    label = " (SURROGATE: random-init, not pretrained DINOv3)" if enc["surrogate"] else ""
+    print(f"feature cache {cache.root}: {len(cache.rows)} rows x {cache.cameras}, encoder {enc['name']} "
+          f"fingerprint {enc['fingerprint']}{label}")
+    return 0

@@ -1,0 +1,270 @@
+"""``rdino evaluate``: reward quality of a model on a separately collected dataset (paper, "Results").
+
+Scores come from the feature cache (the head alone runs here; the encoder ran once in ``rdino embed``). Every
+model number stands beside trivial baselines on the same pairs (policy kind, step index, both), because on a
+single task those alone reach ~0.8 pairwise accuracy: the smallest |dr| bins and random-trajectory Kendall tau
+are the informative figures and the report leads with them.
+
+Outputs in ``out``: ``report.json``, ``report.md`` and PNG plots; the fitted calibrators go to the model
+directory as ``calibration.json`` (used by ``RewardModel.preference_probability``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .metrics import (
+    Calibrator,
+    expected_calibration_error,
+    kendall_tau_b,
+    pairwise_accuracy,
+    sample_pairs,
+    stratified_accuracy,
+)
+
+BASELINES = ("policy_kind", "step_index", "policy_then_step")
+
+
+@dataclass
+class EvalConfig:
+    """What ``rdino evaluate`` evaluates.
+
+    Attributes:
+        model: model directory (save_pretrained format).
+        dataset: evaluation dataset (collected with another seed than training).
+        out: report directory.
+        features: the dataset's feature cache; made with the model's encoder when missing.
+        pairs_per_task: random pairs per task for accuracy and calibration.
+        best_config: pick the best camera configuration and prompt per task (as the paper does); the report says so.
+        calibration_fraction: share of calibration pairs used to fit (the rest is the test split).
+        curves: trajectories per task drawn in the reward-curve plot.
+    """
+
+    model: Path
+    dataset: Path
+    out: Path
+    features: Path | None = None
+    pairs_per_task: int = 20_000
+    best_config: bool = False
+    calibration_fraction: float = 0.5
+    seed: int = 0
+    curves: int = 2
+
+    def __post_init__(self) -> None:
+        self.model, self.dataset, self.out = Path(self.model), Path(self.dataset), Path(self.out)
+        self.features = Path(self.features) if self.features else None
+
+
+def ensure_features(config: EvalConfig, model: Any, ds: Any) -> Any:
+    """The evaluation set's feature cache for this model's encoder (embedded here if missing)."""
+    from .embed import EmbedConfig, FeatureCache, embed
+
+    path = config.features or ds.root / f"features_{model.config.encoder_fingerprint}"
+    cams = [c for c in [model.config.render.gripper_camera, *model.config.metadata.get("second_view_choices",
+                        model.config.render.cameras[1:])] if c in ds.cameras]
+    if (path / "cache.json").is_file():
+        cache = FeatureCache(path)
+    else:
+        enc = model.image_encoder
+        cache = embed(EmbedConfig(dataset=ds.root, out=path, encoder_weights=enc.weights, seed=enc.seed,
+                                  encoder_name=enc.name, encoder_kwargs=enc.model_kwargs, cameras=tuple(cams)),
+                      encoder=enc)
+    if cache.fingerprint != model.config.encoder_fingerprint:
+        raise ValueError(f"feature cache {path} was made with encoder {cache.fingerprint}, the model needs "
+                         f"{model.config.encoder_fingerprint}; pass another --features or let evaluate embed")
+    return cache
+
+
+def score_rows(model: Any, cache: Any, rows: np.ndarray, second: str, prompts: list[str],
+               batch: int = 256) -> dict[str, np.ndarray]:
+    """Scores of dataset rows under each prompt, views (gripper, second), from cached tokens."""
+    import torch
+
+    grip = model.config.render.gripper_camera
+    goals = {p: model.goal_embedding(p) for p in prompts}
+    out = {p: np.empty(len(rows), np.float32) for p in prompts}
+    crow = cache.cache_rows(rows)
+    model.head.eval()
+    with torch.inference_mode():
+        for i in range(0, len(rows), batch):
+            r = crow[i : i + batch]
+            tok = torch.from_numpy(np.stack([cache.tokens[grip][r], cache.tokens[second][r]], 1)).float()
+            for p in prompts:
+                out[p][i : i + batch] = model.head(tok, goals[p]).numpy()
+    return out
+
+
+def baseline_scores(ix: dict[str, np.ndarray], rows: np.ndarray) -> dict[str, np.ndarray]:
+    pol, step = ix["policy"][rows].astype(float), ix["step"][rows].astype(float)
+    return {"policy_kind": pol, "step_index": step, "policy_then_step": pol * 1e6 + step}
+
+
+def trajectory_taus(ix: dict[str, np.ndarray], rows: np.ndarray, scores: np.ndarray) -> dict[str, list[float]]:
+    """Kendall tau-b per trajectory, split by policy kind."""
+    out: dict[str, list[float]] = {"random": [], "expert": []}
+    traj = ix["traj"][rows]
+    for t in np.unique(traj):
+        m = traj == t
+        kind = "expert" if ix["policy"][rows][m][0] == 1 else "random"
+        order = np.argsort(ix["step"][rows][m])
+        tau = kendall_tau_b(scores[m][order], ix["reward_norm"][rows][m][order])
+        if np.isfinite(tau):
+            out[kind].append(tau)
+    return out
+
+
+def _mean(x: list[float]) -> float | None:
+    return float(np.mean(x)) if len(x) else None
+
+
+def evaluate_task(model: Any, cache: Any, ds: Any, task: str, config: EvalConfig,
+                  rng: np.random.Generator) -> dict[str, Any]:
+    """Accuracy (model and baselines), taus, prompt generalisation for one task; plus its pairs for pooling."""
+    from .tasks import task_info
+
+    ix = ds.index
+    rows = ds.task_rows(task)
+    rows = rows[np.isin(rows, cache.rows)]
+    info = task_info(task)
+    seconds = [c for c in model.config.metadata.get("second_view_choices", model.config.render.cameras[1:])
+               if c in cache.cameras]
+    r = ix["reward_norm"][rows]
+    a, b = sample_pairs(np.zeros(len(rows)), r, config.pairs_per_task, rng, oriented=True)
+    scores = {cam: score_rows(model, cache, rows, cam, [*info.prompts, *info.held_out_prompts]) for cam in seconds}
+    acc = {(cam, p): pairwise_accuracy(s[a], s[b], r[a], r[b]) for cam, d in scores.items() for p, s in d.items()}
+    default_cam = model.config.render.cameras[1] if model.config.render.cameras[1] in seconds else seconds[0]
+    if config.best_config:
+        cam, prompt = max(((c, p) for c, p in acc if p in info.prompts), key=lambda k: acc[k])
+    else:
+        cam, prompt = default_cam, info.prompts[0]
+    s = scores[cam][prompt]
+    base = baseline_scores(ix, rows)
+    gen = {}
+    for split, plist in (("train_prompts", info.prompts), ("held_out_prompts", info.held_out_prompts)):
+        taus = [trajectory_taus(ix, rows, scores[cam][p]) for p in plist]
+        gen[split] = {"accuracy": float(np.mean([acc[cam, p] for p in plist])),
+                      "tau_expert": _mean([t for d in taus for t in d["expert"]]),
+                      "tau_random": _mean([t for d in taus for t in d["random"]])}
+    taus = trajectory_taus(ix, rows, s)
+    return {
+        "task": task, "camera": cam, "prompt": prompt, "pairs": int(len(a)), "frames": int(len(rows)),
+        "accuracy": acc[cam, prompt],
+        "baselines": {k: pairwise_accuracy(v[a], v[b], r[a], r[b]) for k, v in base.items()},
+        "stratified": stratified_accuracy(s[a], s[b], r[a], r[b]),
+        "tau": taus, "tau_mean": {k: _mean(v) for k, v in taus.items()},
+        "tau_step_baseline": {k: _mean(v) for k, v in trajectory_taus(ix, rows, base["step_index"]).items()},
+        "prompt_generalisation": gen,
+        "_pairs": (s[a], s[b], r[a], r[b], {k: (v[a], v[b]) for k, v in base.items()}),
+        "_curves": (rows, s),
+    }
+
+
+def calibrate(results: list[dict[str, Any]], config: EvalConfig, rng: np.random.Generator) -> tuple[Calibrator, dict]:
+    """Fit temperature + isotonic on a calibration split of (randomly oriented) pairs; ECE on the test split."""
+    sa, sb, ra, rb = (np.concatenate([res["_pairs"][k] for res in results]) for k in range(4))
+    flip = rng.random(len(sa)) < 0.5  # pairs were sampled oriented; calibration needs both labels
+    ds_ = np.where(flip, sb - sa, sa - sb)
+    y = np.where(flip, 0.0, 1.0)
+    order = rng.permutation(len(ds_))
+    cut = int(config.calibration_fraction * len(order))
+    fit_i, test_i = order[:cut], order[cut:]
+    cal = Calibrator.fit(ds_[fit_i], y[fit_i])
+    out = {"fit_pairs": int(len(fit_i)), "test_pairs": int(len(test_i)), "temperature": cal.temperature,
+           "ece_binning": "15 equal-width bins of predicted probability on the test split"}
+    tau_train = 2.0
+    for name, p in (("raw_sigmoid_ds_over_2", 1 / (1 + np.exp(-np.clip(ds_[test_i] / tau_train, -50, 50)))),
+                    ("temperature_fit", cal.probability(ds_[test_i], "temperature")),
+                    ("isotonic", cal.probability(ds_[test_i], "isotonic"))):
+        ece, table = expected_calibration_error(p, y[test_i])
+        out[name] = {"ece": ece, "reliability": table}
+    return cal, out
+
+
+def pooled(results: list[dict[str, Any]]) -> dict[str, Any]:
+    sa, sb, ra, rb = (np.concatenate([res["_pairs"][k] for res in results]) for k in range(4))
+    base = {k: (np.concatenate([res["_pairs"][4][k][0] for res in results]),
+                np.concatenate([res["_pairs"][4][k][1] for res in results])) for k in BASELINES}
+    return {"accuracy": pairwise_accuracy(sa, sb, ra, rb), "pairs": int(len(sa)),
+            "stratified": stratified_accuracy(sa, sb, ra, rb),
+            "baselines": {k: pairwise_accuracy(a, b, ra, rb) for k, (a, b) in base.items()},
+            "baselines_stratified": {k: stratified_accuracy(a, b, ra, rb) for k, (a, b) in base.items()},
+            "tau_mean": {k: _mean([t for res in results for t in res["tau"][k]]) for k in ("expert", "random")},
+            "tau_step_baseline": {k: _mean([res["tau_step_baseline"][k] for res in results
+                                            if res["tau_step_baseline"][k] is not None]) for k in ("expert", "random")}}
+
+
+def evaluate(config: EvalConfig, model: Any | None = None, progress: bool = True) -> dict[str, Any]:
+    """Run the whole evaluation; writes report.json, report.md, plots and the model's calibration.json."""
+    from tqdm import tqdm
+
+    from .dataset import Dataset
+    from .model import RewardModel
+    from .report import write_plots, write_report
+
+    model = model or RewardModel.from_pretrained(config.model)
+    ds = Dataset(config.dataset)
+    cache = ensure_features(config, model, ds)
+    rng = np.random.default_rng(config.seed)
+    trained = set(model.config.metadata.get("tasks", ds.tasks))
+    results = [evaluate_task(model, cache, ds, t, config, rng) for t in tqdm(ds.tasks, desc="evaluate",
+                                                                            disable=not progress)]
+    known = [r for r in results if r["task"] in trained]
+    held = [r for r in results if r["task"] not in trained]
+    cal, calib = calibrate(known or results, config, rng)
+    model.calibrator = cal
+    (config.model / "calibration.json").write_text(json.dumps({**cal.to_dict(), "fitted_on": str(ds.root)}) + "\n")
+    report = {
+        "model": str(config.model.resolve()), "dataset": str(ds.root.resolve()),
+        "encoder": {k: model.config.__dict__[k] for k in ("encoder_name", "encoder_weights", "encoder_fingerprint",
+                                                          "surrogate", "image_size")},
+        "selection": ("best camera configuration and prompt per task (selected on these pairs, as in the paper)"
+                      if config.best_config else "default camera configuration, first training prompt"),
+        "cameras": list(model.config.render.cameras),
+        "trained_tasks": sorted(trained), "held_out_tasks": [r["task"] for r in held],
+        "overall": pooled(known) if known else None, "held_out": pooled(held) if held else None,
+        "calibration": calib,
+        "prompt_generalisation": _prompt_deltas(known),
+        "tasks": [{k: v for k, v in r.items() if not k.startswith("_")} for r in results],
+    }
+    config.out.mkdir(parents=True, exist_ok=True)
+    (config.out / "report.json").write_text(json.dumps(report, indent=1) + "\n")
+    write_plots(report, results, ds, config.out, config.curves)
+    write_report(report, config.out)
+    return report
+
+
+def _prompt_deltas(results: list[dict[str, Any]]) -> dict[str, Any] | None:
+    if not results:
+        return None
+    out = {}
+    for key in ("accuracy", "tau_expert", "tau_random"):
+        tr = [r["prompt_generalisation"]["train_prompts"][key] for r in results]
+        ho = [r["prompt_generalisation"]["held_out_prompts"][key] for r in results]
+        tr, ho = [x for x in tr if x is not None], [x for x in ho if x is not None]
+        if tr and ho:
+            out[key] = {"train_prompts": float(np.mean(tr)), "held_out_prompts": float(np.mean(ho)),
+                        "delta": float(np.mean(ho) - np.mean(tr))}
+    return out
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("model", type=Path, help="model directory")
+    p.add_argument("dataset", type=Path, help="evaluation dataset (collected with another seed)")
+    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--features", type=Path, default=None)
+    p.add_argument("--pairs-per-task", type=int, default=20_000)
+    p.add_argument("--best-config", action="store_true", help="best camera config + prompt per task (paper)")
+    p.add_argument("--seed", type=int, default=0)
+
+
+def run(args: argparse.Namespace) -> int:
+    report = evaluate(EvalConfig(model=args.model, dataset=args.dataset, out=args.out, features=args.features,
+                                 pairs_per_task=args.pairs_per_task, best_config=args.best_config, seed=args.seed))
+    print((args.out / "report.md").read_text())
+    return 0 if report else 1

@@ -1,0 +1,488 @@
+"""``rdino train``: RankNet training of the reward head on a feature cache (the encoder never runs here).
+
+Recipe (paper, "Model Training"): AdamW (default betas, decoupled weight decay 0.03), lr 3e-4, loss temperature
+2, batch 512 pairs, an epoch = 100,000 pairs, 3000 epochs. Every epoch draws its pairs from an RNG seeded by
+(seed, epoch), so resuming from the last epoch's checkpoint (head, optimiser, history) continues exactly the
+sequence an uninterrupted run would have produced.
+
+Outputs in ``out``: ``best/`` and ``last/`` (``save_pretrained`` model directories), ``trainer_state.pt``
+(optimiser + history, loaded with ``weights_only=True``), ``metrics.csv``, TensorBoard events in ``tb/``, and
+``train_config.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import logging
+import queue
+import threading
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .pairs import (
+    AnalyticRewardSource,
+    DemoOrderSource,
+    PairBatch,
+    PairSampler,
+    PairSource,
+    PreferenceFileSource,
+    SparseSuccessSource,
+)
+from .render import GRIPPER_CAMERA
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class Preset:
+    """Defaults for one scale of the whole pipeline (collect -> train)."""
+
+    image_size: int
+    tasks: tuple[str, ...]
+    epochs: int
+    pairs_per_epoch: int
+    batch_size: int
+    random_episodes: int
+    expert_episodes: int
+    max_steps: int
+    eval_episodes: int
+    lr_schedule: str
+    note: str
+
+
+def _paper_tasks() -> tuple[str, ...]:
+    from .tasks import training_tasks
+
+    return tuple(training_tasks())
+
+
+PRESETS: dict[str, Preset] = {
+    "paper": Preset(512, (), 3000, 100_000, 512, 16, 16, 500, 10, "constant",
+                    "paper scale: 24 tasks at 512 px, 3000 epochs of 100k pairs; for a GPU machine"),
+    "cpu-small": Preset(224, ("drawer-open-v3", "door-open-v3", "button-press-topdown-v3"), 12, 8192, 512, 4, 4, 150,
+                        2, "cosine", "minutes on 2 CPU cores: 3 tasks at 224 px, 12 epochs of 8192 pairs"),
+}
+
+
+def preset(name: str) -> Preset:
+    if name not in PRESETS:
+        raise ValueError(f"unknown preset {name!r}; choose from {sorted(PRESETS)}")
+    p = PRESETS[name]
+    return Preset(**{**asdict(p), "tasks": p.tasks or _paper_tasks()})
+
+
+@dataclass
+class TrainConfig:
+    """What ``rdino train`` trains. Defaults are the paper's recipe except epochs (see presets)."""
+
+    features: Path
+    out: Path
+    epochs: int = 12
+    pairs_per_epoch: int = 100_000
+    batch_size: int = 512
+    lr: float = 3e-4
+    weight_decay: float = 0.03
+    tau: float = 2.0
+    min_delta: float = 0.01
+    lr_schedule: str = "constant"  # constant (paper) | cosine (decays to 5% over the run; for short runs)
+    seed: int = 0
+    val_fraction: float = 0.2
+    val_pairs: int = 4096
+    supervision: str = "analytic"  # analytic | sparse | demo | preferences
+    preference_file: Path | None = None
+    gripper_camera: str = GRIPPER_CAMERA
+    second_views: tuple[str, ...] | None = None  # default: every cached camera but the gripper camera
+    tasks: tuple[str, ...] | None = None  # default: every task of the dataset
+    film_hidden: int = 128
+    device: str = "auto"
+    in_ram: bool = False  # load the whole cache into RAM instead of reading the memmap
+    resume: bool = True
+    preset: str | None = None
+    metadata: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.features, self.out = Path(self.features), Path(self.out)
+        if self.supervision not in ("analytic", "sparse", "demo", "preferences"):
+            raise ValueError(f"unknown supervision {self.supervision!r}; use analytic, sparse, demo or preferences")
+        if self.supervision == "preferences" and not self.preference_file:
+            raise ValueError("supervision='preferences' needs preference_file (a CSV of labelled pairs)")
+        if self.epochs < 1 or self.pairs_per_epoch < self.batch_size or self.batch_size < 1:
+            raise ValueError(f"need epochs >= 1 and pairs_per_epoch >= batch_size >= 1, got {self.epochs}, "
+                             f"{self.pairs_per_epoch}, {self.batch_size}")
+        if self.lr_schedule not in ("constant", "cosine"):
+            raise ValueError(f"unknown lr_schedule {self.lr_schedule!r}; use constant or cosine")
+        if not 0 < self.val_fraction < 1:
+            raise ValueError(f"val_fraction must be in (0, 1), got {self.val_fraction}")
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        for k in ("features", "out", "preference_file"):
+            d[k] = str(d[k]) if d[k] is not None else None
+        return d
+
+
+def split_trajectories(traj: np.ndarray, task: np.ndarray, policy: np.ndarray, fraction: float,
+                       seed: int) -> np.ndarray:
+    """Boolean per-row mask of validation rows: ~fraction of each task's trajectories, per policy kind."""
+    rng = np.random.default_rng([seed, 7])
+    val_traj: set[int] = set()
+    for t in np.unique(task):
+        for p in np.unique(policy[task == t]):
+            trajs = np.unique(traj[(task == t) & (policy == p)])
+            k = int(round(fraction * len(trajs)))
+            if len(trajs) >= 2:
+                val_traj.update(rng.choice(trajs, max(k, 1), replace=False).tolist())
+    return np.isin(traj, list(val_traj))
+
+
+def make_source(config: TrainConfig, index: dict[str, np.ndarray]) -> PairSource:
+    kind = config.supervision
+    if kind == "analytic":
+        return AnalyticRewardSource(index["reward_norm"], config.min_delta)
+    if kind == "sparse":
+        return SparseSuccessSource(index["success"].astype(bool))
+    if kind == "demo":
+        return DemoOrderSource(index["traj"], index["step"], index["policy"], index["success"].astype(bool))
+    return PreferenceFileSource(config.preference_file, index["shard"], index["frame"])
+
+
+class TokenBatcher:
+    """Gathers ``(2B, 2, T, D)`` float32 token batches (better then worse) from the cache."""
+
+    def __init__(self, cache: Any, gripper: str, second_views: list[str], in_ram: bool) -> None:
+        self.cache, self.gripper, self.second_views = cache, gripper, second_views
+        cams = [gripper, *second_views]
+        self.tokens = {c: (np.asarray(cache.tokens[c]) if in_ram else cache.tokens[c]) for c in cams}
+
+    def _take(self, cam: str, rows: np.ndarray) -> np.ndarray:
+        order = np.argsort(rows, kind="stable")  # sorted reads are kinder to the page cache
+        out = np.empty((len(rows), *self.tokens[cam].shape[1:]), np.float16)
+        out[order] = self.tokens[cam][rows[order]]
+        return out
+
+    def gather(self, batch: PairBatch) -> Any:
+        import torch
+
+        rows = self.cache.cache_rows(np.concatenate([batch.better, batch.worse]))
+        second = np.concatenate([batch.second_view, batch.second_view])
+        grip = self._take(self.gripper, rows)
+        other = np.empty_like(grip)
+        for k, cam in enumerate(self.second_views):
+            sel = np.flatnonzero(second == k)
+            if len(sel):
+                other[sel] = self._take(cam, rows[sel])
+        return torch.from_numpy(np.stack([grip, other], axis=1)).float()
+
+
+def prefetch(make: Any, n: int, depth: int = 2) -> Any:
+    """Yield ``make(i)`` for i < n, computed one or two steps ahead on a thread (I/O overlaps compute)."""
+    q: queue.Queue = queue.Queue(maxsize=depth)
+
+    def work() -> None:
+        try:
+            for i in range(n):
+                q.put(make(i))
+        except BaseException as e:  # surface loader errors in the training loop
+            q.put(e)
+
+    threading.Thread(target=work, daemon=True).start()
+    for _ in range(n):
+        item = q.get()
+        if isinstance(item, BaseException):
+            raise item
+        yield item
+
+
+# ------------------------------------------------------------------------------------------------- setup
+@dataclass
+class Setup:
+    model: Any  # RewardModel
+    sampler: PairSampler
+    val_batch: PairBatch | None
+    batcher: TokenBatcher
+    goals: Any  # torch (P, G)
+    prompts: list[tuple[str, str]]  # (task, prompt) per goal row
+    device: Any
+
+
+def _task_prompts(tasks: list[str]) -> tuple[list[tuple[str, str]], dict[int, list[int]]]:
+    from .tasks import task_info
+
+    prompts: list[tuple[str, str]] = []
+    per_task: dict[int, list[int]] = {}
+    for ti, task in enumerate(tasks):
+        per_task[ti] = []
+        for p in task_info(task).prompts:  # training prompts only; held-out paraphrases stay unseen
+            per_task[ti].append(len(prompts))
+            prompts.append((task, p))
+    return prompts, per_task
+
+
+def _build_model(config: TrainConfig, cache: Any, second_views: list[str], device: Any) -> Any:
+    import warnings
+
+    from .encoders import ImageEncoder, SurrogateEncoderWarning
+    from .head import HeadConfig
+    from .model import RewardModel, RewardModelConfig
+    from .render import RenderSpec
+
+    enc_meta = cache.meta["encoder"]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", SurrogateEncoderWarning)  # the cache already says surrogate; logged below
+        enc = ImageEncoder(enc_meta["name"], enc_meta["weights"], enc_meta["image_size"], seed=enc_meta["seed"],
+                           device="cpu", model_kwargs=enc_meta["model_kwargs"])
+    if enc.fingerprint != cache.fingerprint:
+        raise ValueError(f"the encoder rebuilt from the cache's record has fingerprint {enc.fingerprint}, the cache "
+                         f"was made with {cache.fingerprint}: the weights changed; re-run rdino embed")
+    render = RenderSpec(**{**cache.meta["render"], "cameras": [config.gripper_camera, second_views[0]]})
+    mcfg = RewardModelConfig(encoder_name=enc.name, encoder_weights=enc.weights, image_size=enc.image_size,
+                             num_views=2, seed=config.seed, encoder_kwargs=enc.model_kwargs, render=render,
+                             head=HeadConfig(film_hidden=config.film_hidden))
+    model = RewardModel.from_config(mcfg, image_encoder=enc)
+    model.head.to(device)
+    return model
+
+
+def setup(config: TrainConfig) -> Setup:
+    """Everything training needs, with every bad config a clear error before the first step."""
+    import torch
+
+    from .dataset import Dataset
+    from .embed import FeatureCache
+    from .encoders import TextEncoder, resolve_device
+
+    cache = FeatureCache(config.features)
+    ds = Dataset(cache.meta["dataset"])
+    if ds.num_frames != cache.meta["dataset_frames"]:
+        raise ValueError(f"dataset {ds.root} changed since it was embedded ({ds.num_frames} vs "
+                         f"{cache.meta['dataset_frames']} frames); re-run rdino embed")
+    cache.check_camera(config.gripper_camera)
+    second = list(config.second_views or [c for c in cache.cameras if c != config.gripper_camera])
+    for c in second:
+        cache.check_camera(c)
+    tasks = list(config.tasks or ds.tasks)
+    missing = [t for t in tasks if t not in ds.tasks]
+    if missing:
+        raise ValueError(f"task(s) {missing} are not in the dataset; it has {ds.tasks}")
+    ix = ds.index
+    in_cache = np.zeros(ds.num_frames, bool)
+    in_cache[cache.rows] = True
+    val = split_trajectories(ix["traj"], ix["task"], ix["policy"], config.val_fraction, config.seed)
+    prompts, task_prompts = _task_prompts(tasks)
+    rows = {ti: np.flatnonzero(in_cache & ~val & (ix["task"] == ds.tasks.index(t))) for ti, t in enumerate(tasks)}
+    task_of_row = np.full(ds.num_frames, -1)
+    for ti, t in enumerate(tasks):
+        task_of_row[ix["task"] == ds.tasks.index(t)] = ti
+    sampler = PairSampler(make_source(config, ix), task_of_row, rows, task_prompts, second)
+    val_source = AnalyticRewardSource(ix["reward_norm"], config.min_delta)
+    val_rows = {ti: r for ti, t in enumerate(tasks)
+                if val_source.has_pairs(r := np.flatnonzero(in_cache & val & (ix["task"] == ds.tasks.index(t))))}
+    val_batch = (PairSampler(val_source, task_of_row, val_rows, task_prompts, second)
+                 .sample(config.val_pairs, np.random.default_rng([config.seed, 99])) if val_rows else None)
+    device = resolve_device(config.device)
+    model = _build_model(config, cache, second, device)
+    goals = torch.from_numpy(TextEncoder(model.config.text_encoder).embed([p for _, p in prompts])).to(device)
+    model.config.metadata.update(_provenance(config, ds, cache, tasks, second, int(val.sum())))
+    return Setup(model, sampler, val_batch, TokenBatcher(cache, config.gripper_camera, second, config.in_ram),
+                 goals, prompts, device)
+
+
+def _provenance(config: TrainConfig, ds: Any, cache: Any, tasks: list[str], second: list[str], n_val: int) -> dict:
+    from .tasks import task_info
+
+    return {"tasks": tasks, "prompts": {t: list(task_info(t).prompts) for t in tasks},
+            "held_out_prompts": {t: list(task_info(t).held_out_prompts) for t in tasks},
+            "second_view_choices": second, "dataset": str(ds.root.resolve()), "dataset_frames": ds.num_frames,
+            "training_rows": int(len(cache.rows)) - n_val, "supervision": config.supervision,
+            "recipe": {k: getattr(config, k) for k in ("epochs", "pairs_per_epoch", "batch_size", "lr", "lr_schedule",
+                                                       "weight_decay", "tau", "min_delta", "seed", "preset")},
+            "surrogate_encoder": bool(cache.meta["encoder"]["surrogate"])}
+
+
+# ------------------------------------------------------------------------------------------------- loop
+def _scores(s: Setup, batch: PairBatch, tokens: Any) -> Any:
+    import torch
+
+    goal = s.goals[torch.from_numpy(np.concatenate([batch.prompt, batch.prompt])).to(s.device)]
+    with torch.autocast(s.device.type, dtype=torch.bfloat16, enabled=s.device.type == "cuda"):
+        out = s.model.head(tokens.to(s.device, non_blocking=True), goal).float()
+    return out[: len(batch.better)], out[len(batch.better) :]
+
+
+def validate(s: Setup, batch_size: int = 512) -> float | None:
+    """Pairwise accuracy on the fixed validation pairs (held-out trajectories, analytic rewards)."""
+    import torch
+
+    if s.val_batch is None:
+        return None
+    s.model.head.eval()
+    vb, correct = s.val_batch, 0
+    with torch.inference_mode():
+        for i in range(0, len(vb.better), batch_size):
+            part = PairBatch(*(getattr(vb, f)[i : i + batch_size] for f in ("better", "worse", "task", "prompt",
+                                                                               "second_view")))
+            a, b = _scores(s, part, s.batcher.gather(part))
+            correct += int((a > b).sum())
+    return correct / len(vb.better)
+
+
+def learning_rate(config: TrainConfig, step: int, total: int) -> float:
+    """lr at a global step; a pure function of the step, so resuming needs no scheduler state."""
+    if config.lr_schedule == "constant":
+        return config.lr
+    return float(config.lr * (0.05 + 0.95 * 0.5 * (1 + np.cos(np.pi * min(step / max(total, 1), 1.0)))))
+
+
+def train_epoch(s: Setup, config: TrainConfig, optimizer: Any, epoch: int) -> list[float]:
+    from tqdm import tqdm
+
+    from .losses import pairwise_logistic_loss
+
+    rng = np.random.default_rng([config.seed, epoch])  # per-epoch RNG: exact resume at epoch boundaries
+    steps = config.pairs_per_epoch // config.batch_size
+    batches = [s.sampler.sample(config.batch_size, rng) for _ in range(steps)]
+    s.model.head.train()
+    losses = []
+    loader = prefetch(lambda i: (batches[i], s.batcher.gather(batches[i])), steps)
+    for k, (batch, tokens) in enumerate(tqdm(loader, total=steps, desc=f"epoch {epoch}", leave=False, unit="batch")):
+        for group in optimizer.param_groups:
+            group["lr"] = learning_rate(config, (epoch - 1) * steps + k, config.epochs * steps)
+        a, b = _scores(s, batch, tokens)
+        loss = pairwise_logistic_loss(a - b, a.new_ones(len(a)), config.tau)
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        optimizer.step()
+        losses.append(float(loss.detach()))
+    return losses
+
+
+# ------------------------------------------------------------------------------------------------- driver
+@dataclass
+class TrainResult:
+    out: Path
+    best_val_accuracy: float | None
+    history: list[dict[str, Any]]
+
+
+def _restore(config: TrainConfig, s: Setup, optimizer: Any) -> list[dict[str, Any]]:
+    import torch
+    from safetensors.torch import load_file
+
+    from .model import HEAD_NAME, RewardModel
+
+    state_path = config.out / "trainer_state.pt"
+    if not (config.resume and state_path.is_file()):
+        return []
+    saved = RewardModel.load_config(config.out / "last")
+    if saved.encoder_fingerprint != s.model.config.encoder_fingerprint:
+        raise ValueError(f"{config.out} holds a run on encoder {saved.encoder_fingerprint}, this cache is "
+                         f"{s.model.config.encoder_fingerprint}; use a new --out")
+    s.model.head.load_state_dict(load_file(str(config.out / "last" / HEAD_NAME)))
+    state = torch.load(state_path, weights_only=True)
+    optimizer.load_state_dict(state["optimizer"])
+    history = json.loads(state["history"])
+    log.info("resuming %s after epoch %d", config.out, history[-1]["epoch"] if history else 0)
+    return history
+
+
+def _checkpoint(config: TrainConfig, s: Setup, optimizer: Any, history: list[dict[str, Any]], best: bool) -> None:
+    import torch
+
+    s.model.config.metadata["history_tail"] = history[-1]
+    s.model.save_pretrained(config.out / "last")
+    if best:
+        s.model.save_pretrained(config.out / "best")
+    tmp = config.out / "trainer_state.tmp.pt"
+    torch.save({"optimizer": optimizer.state_dict(), "history": json.dumps(history)}, tmp)
+    tmp.replace(config.out / "trainer_state.pt")
+    with open(config.out / "metrics.csv", "w", newline="") as f:  # rewritten from history: never duplicated rows
+        w = csv.DictWriter(f, fieldnames=[k for k in history[0] if k != "losses"])
+        w.writeheader()
+        w.writerows({k: v for k, v in h.items() if k != "losses"} for h in history)
+
+
+def train(config: TrainConfig, progress: bool = True) -> TrainResult:
+    """Train (or resume) to ``config.epochs``; returns the best validation accuracy and the history."""
+    import torch
+    from torch.utils.tensorboard import SummaryWriter
+
+    torch.manual_seed(config.seed)
+    s = setup(config)
+    if s.model.surrogate:
+        log.warning("training on the SURROGATE encoder (random-init ViT, not pretrained DINOv3): numbers check "
+                    "the pipeline, not DINO features")
+    config.out.mkdir(parents=True, exist_ok=True)
+    (config.out / "train_config.json").write_text(json.dumps(config.to_dict(), indent=1) + "\n")
+    optimizer = torch.optim.AdamW(s.model.head.parameters(), lr=config.lr, weight_decay=config.weight_decay)
+    history = _restore(config, s, optimizer)
+    best = max((h["val_accuracy"] for h in history if h["val_accuracy"] is not None), default=-1.0)
+    writer = SummaryWriter(str(config.out / "tb"))
+    for epoch in range(len(history) + 1, config.epochs + 1):
+        t0 = time.perf_counter()
+        losses = train_epoch(s, config, optimizer, epoch)
+        seconds = time.perf_counter() - t0
+        acc = validate(s)
+        rec = {"epoch": epoch, "train_loss": float(np.mean(losses)), "val_accuracy": acc,
+               "pairs_per_s": config.pairs_per_epoch // config.batch_size * config.batch_size / seconds,
+               "seconds": seconds, "losses": losses}
+        history.append(rec)
+        is_best = acc is not None and acc > best
+        best = max(best, acc if acc is not None else best)
+        s.model.config.metadata["val_accuracy"] = best if best >= 0 else None
+        _checkpoint(config, s, optimizer, history, is_best or (acc is None and epoch == config.epochs))
+        writer.add_scalar("loss/train", rec["train_loss"], epoch)
+        if acc is not None:
+            writer.add_scalar("accuracy/val", acc, epoch)
+        writer.add_scalar("speed/pairs_per_s", rec["pairs_per_s"], epoch)
+        if progress:
+            print(f"epoch {epoch}/{config.epochs}: loss {rec['train_loss']:.4f} val_acc "
+                  f"{'-' if acc is None else f'{acc:.4f}'} ({rec['pairs_per_s']:.0f} pairs/s)", flush=True)
+    writer.close()
+    return TrainResult(config.out, best if best >= 0 else None, history)
+
+
+# ------------------------------------------------------------------------------------------------- CLI
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("features", type=Path, help="feature cache directory (rdino embed)")
+    p.add_argument("--out", type=Path, required=True, help="run directory (re-run to resume)")
+    p.add_argument("--preset", choices=sorted(PRESETS), default="cpu-small")
+    p.add_argument("--epochs", type=int, default=None)
+    p.add_argument("--pairs-per-epoch", type=int, default=None)
+    p.add_argument("--batch-size", type=int, default=None)
+    p.add_argument("--lr", type=float, default=3e-4)
+    p.add_argument("--weight-decay", type=float, default=0.03)
+    p.add_argument("--tau", type=float, default=2.0)
+    p.add_argument("--lr-schedule", choices=["constant", "cosine"], default=None,
+                   help="default: the preset's (paper: constant, cpu-small: cosine)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--supervision", choices=["analytic", "sparse", "demo", "preferences"], default="analytic")
+    p.add_argument("--preference-file", type=Path, default=None)
+    p.add_argument("--tasks", nargs="+", default=None, help="default: every task in the dataset")
+    p.add_argument("--second-views", nargs="+", default=None)
+    p.add_argument("--device", default="auto")
+    p.add_argument("--in-ram", action="store_true", help="load the cache into RAM")
+    p.add_argument("--no-resume", action="store_true")
+
+
+def config_from_args(args: argparse.Namespace) -> TrainConfig:
+    pre = PRESETS[args.preset]
+    return TrainConfig(features=args.features, out=args.out, epochs=args.epochs or pre.epochs,
+                       pairs_per_epoch=args.pairs_per_epoch or pre.pairs_per_epoch,
+                       batch_size=args.batch_size or pre.batch_size, lr=args.lr, weight_decay=args.weight_decay,
+                       tau=args.tau, lr_schedule=args.lr_schedule or pre.lr_schedule, seed=args.seed, supervision=args.supervision,
+                       preference_file=args.preference_file, tasks=tuple(args.tasks) if args.tasks else None,
+                       second_views=tuple(args.second_views) if args.second_views else None, device=args.device,
+                       in_ram=args.in_ram, resume=not args.no_resume, preset=args.preset)
+
+
+def run(args: argparse.Namespace) -> int:
+    result = train(config_from_args(args))
+    acc = "-" if result.best_val_accuracy is None else f"{result.best_val_accuracy:.4f}"
+    print(f"best validation pairwise accuracy {acc}; model in {result.out / 'best'}")
+    return 0

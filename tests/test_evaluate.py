@@ -1,0 +1,73 @@
+"""Evaluation end to end on a synthetic cache: report numbers, baselines, calibration, held-out tasks."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from rewarding_dino_gym.evaluate import EvalConfig, evaluate
+from rewarding_dino_gym.model import RewardModel
+from rewarding_dino_gym.train import TrainConfig, train
+
+from .synthetic import write_fake_dataset, write_synthetic_cache
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory, tiny_encoder):
+    root = tmp_path_factory.mktemp("eval")
+    train_ds = write_fake_dataset(root / "train", episodes=6, steps=20)
+    cache = write_synthetic_cache(train_ds, tiny_encoder, root / "train_features")
+    train(TrainConfig(features=cache, out=root / "run", epochs=6, pairs_per_epoch=2048, batch_size=256,
+                      val_pairs=1024, device="cpu", lr=1e-3, lr_schedule="cosine"), progress=False)
+    eval_ds = write_fake_dataset(root / "eval", tasks=("drawer-open-v3", "door-open-v3", "drawer-close-v3"),
+                                 episodes=4, steps=20, seed=1)
+    eval_cache = write_synthetic_cache(eval_ds, tiny_encoder, root / "eval_features")
+    return root, eval_ds, eval_cache
+
+
+def test_report(trained, tmp_path, tiny_encoder, text_encoder):
+    root, eval_ds, eval_cache = trained
+    model = RewardModel.from_pretrained(root / "run" / "best", image_encoder=tiny_encoder, text_encoder=text_encoder)
+    cfg = EvalConfig(model=root / "run" / "best", dataset=eval_ds, out=tmp_path / "rep", features=eval_cache,
+                     pairs_per_task=3000)
+    report = evaluate(cfg, model=model, progress=False)
+    assert report["encoder"]["surrogate"] is True
+    assert report["held_out_tasks"] == ["drawer-close-v3"] and report["held_out"] is not None
+    o = report["overall"]
+    assert o["accuracy"] > 0.9  # the synthetic tokens encode the reward
+    assert 0.4 < o["baselines"]["policy_kind"] < 1.0 and 0 < o["baselines"]["step_index"] < 1
+    assert o["tau_mean"]["expert"] > 0.8
+    cal = report["calibration"]
+    assert cal["isotonic"]["ece"] <= cal["raw_sigmoid_ds_over_2"]["ece"] + 0.02
+    assert cal["temperature"] > 0
+    text = (tmp_path / "rep" / "report.md").read_text()
+    assert "SURROGATE ENCODER" in text and "informative figures" in text
+    for png in ("stratified_accuracy", "tau_distributions", "reliability", "reward_curves"):
+        assert (tmp_path / "rep" / f"{png}.png").stat().st_size > 5000
+    assert json.loads((tmp_path / "rep" / "report.json").read_text())["tasks"][0]["pairs"] > 0
+    # calibration travels with the model directory and drives preference_probability
+    reloaded = RewardModel.from_pretrained(root / "run" / "best", image_encoder=tiny_encoder,
+                                           text_encoder=text_encoder)
+    assert reloaded.calibrator is not None
+    rng = np.random.default_rng(0)
+    va = [rng.integers(0, 256, (3, 32, 32, 3), dtype=np.uint8) for _ in range(2)]
+    p = reloaded.preference_probability(va, va, "open the drawer")
+    assert p.shape == (3,) and np.all((p >= 0) & (p <= 1))
+
+
+def test_best_config_is_reported(trained, tmp_path, tiny_encoder, text_encoder):
+    root, eval_ds, eval_cache = trained
+    model = RewardModel.from_pretrained(root / "run" / "best", image_encoder=tiny_encoder, text_encoder=text_encoder)
+    cfg = EvalConfig(model=root / "run" / "best", dataset=eval_ds, out=tmp_path / "rep", features=eval_cache,
+                     pairs_per_task=1000, best_config=True)
+    report = evaluate(cfg, model=model, progress=False)
+    assert report["selection"].startswith("best camera configuration")
+    assert "best camera configuration" in (tmp_path / "rep" / "report.md").read_text()
+
+
+def test_uncalibrated_model_refuses_preference_probability(tiny_model):
+    v = [np.zeros((1, 32, 32, 3), np.uint8)] * 2
+    with pytest.raises(ValueError, match="no calibration; run `rdino evaluate"):
+        tiny_model.preference_probability(v, v, "open the drawer")
