@@ -25,9 +25,21 @@ _LAZY = {
     "ranknet_loss": ("rewarding_dino_gym.losses", "ranknet_loss"),
     "RenderSpec": ("rewarding_dino_gym.render", "RenderSpec"),
     "MultiViewRenderer": ("rewarding_dino_gym.render", "MultiViewRenderer"),
+    "PBRSRewardWrapper": ("rewarding_dino_gym.shaping", "PBRSRewardWrapper"),
+    "PBRSVecEnvWrapper": ("rewarding_dino_gym.vec_shaping", "PBRSVecEnvWrapper"),
+    "make_shaped_vec_env": ("rewarding_dino_gym.vec_shaping", "make_shaped_vec_env"),
 }
 
 __all__ = sorted(_LAZY)
+
+
+def _register() -> None:
+    from .registration import register_envs
+
+    register_envs()
+
+
+_register()
 
 
 def __getattr__(name: str) -> Any:

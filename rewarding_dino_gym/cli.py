@@ -17,6 +17,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 # subcommand -> (module, help). Each module defines add_arguments(parser) and run(args) -> int.
 SUBCOMMANDS: dict[str, tuple[str, str]] = {
+    "quickstart": ("rewarding_dino_gym.quickstart", "the whole pipeline at small scale (collect..evaluate)"),
     "smoke": ("rewarding_dino_gym.smoke", "render one Meta-World frame (2 views) and score it"),
     "collect": ("rewarding_dino_gym.collect", "collect multi-camera Meta-World trajectories (random + expert)"),
     "data": ("rewarding_dino_gym.dataset", "summarise a dataset and write coverage plots"),

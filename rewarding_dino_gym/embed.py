@@ -163,7 +163,6 @@ def _prepare(config: EmbedConfig, ds: Dataset, encoder: Any) -> tuple[dict[str, 
 
 def embed(config: EmbedConfig, encoder: Any | None = None, progress: bool = True) -> FeatureCache:
     """Embed every selected image of the dataset; resumes a killed run; returns the cache."""
-    from tqdm import tqdm
 
     from .encoders import ImageEncoder
 
@@ -171,6 +170,18 @@ def embed(config: EmbedConfig, encoder: Any | None = None, progress: bool = True
     enc = encoder or ImageEncoder(config.encoder_name, config.encoder_weights, ds.render.width, seed=config.seed,
                                   device=config.device, bf16=config.bf16, model_kwargs=config.encoder_kwargs)
     meta, rows, done = _prepare(config, ds, enc)
+    was_bf16, enc.bf16 = enc.bf16, config.bf16  # the cache records config.bf16: a given encoder must match it
+    try:
+        _embed_shards(config, ds, enc, meta, rows, done, progress)
+    finally:
+        enc.bf16 = was_bf16
+    return FeatureCache(config.out)
+
+
+def _embed_shards(config: EmbedConfig, ds: Dataset, enc: Any, meta: dict[str, Any], rows: np.ndarray,
+                  done: np.ndarray, progress: bool) -> None:
+    from tqdm import tqdm
+
     shape = (len(rows), meta["tokens"], meta["dim"])
     tokens = {c: _open_tokens(config.out / f"tokens_{c}.npy", shape) for c in meta["cameras"]}
     shard_of = ds.index["shard"][rows]
@@ -195,7 +206,6 @@ def embed(config: EmbedConfig, encoder: Any | None = None, progress: bool = True
     bar.close()
     if not (config.out / "done.npy").is_file():  # a dataset with no shards
         _save_atomic(config.out / "done.npy", done)
-    return FeatureCache(config.out)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

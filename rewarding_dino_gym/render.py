@@ -16,6 +16,7 @@ MuJoCo pitfalls handled here (see FACTS.md):
 
 from __future__ import annotations
 
+import atexit
 import gc
 import os
 from dataclasses import asdict, dataclass
@@ -116,6 +117,10 @@ def release_renderers() -> None:
         entry.renderer.close()
     _POOL.clear()
     gc.collect()
+
+
+# Free GL contexts before interpreter teardown, when EGL's own cleanup would find its library half unloaded.
+atexit.register(release_renderers)
 
 
 def mujoco_handles(env: Any) -> tuple[Any, Any]:

@@ -26,7 +26,8 @@ def encoder_banner(enc: dict[str, Any]) -> str:
         return (f"**SURROGATE ENCODER**: seeded random-init `{enc['encoder_name']}` (fingerprint "
                 f"`{enc['encoder_fingerprint']}`), *not* pretrained DINOv3. These numbers check the pipeline, "
                 "not the value of DINO features.")
-    return f"Encoder `{enc['encoder_name']}` weights `{enc['encoder_weights']}` (fingerprint `{enc['encoder_fingerprint']}`)."
+    return (f"Encoder `{enc['encoder_name']}` weights `{enc['encoder_weights']}` "
+            f"(fingerprint `{enc['encoder_fingerprint']}`).")
 
 
 def write_report(report: dict[str, Any], out: Path) -> Path:
@@ -89,7 +90,8 @@ def write_plots(report: dict[str, Any], results: list[dict[str, Any]], ds: Any, 
 
 def _stratified_plot(plt: Any, report: dict[str, Any], out: Path) -> None:
     fig, ax = plt.subplots(figsize=(8, 4.5))
-    for name, block, style in (("trained tasks", report["overall"], "o-"), ("held-out tasks", report["held_out"], "s-")):
+    blocks = (("trained tasks", report["overall"], "o-"), ("held-out tasks", report["held_out"], "s-"))
+    for name, block, style in blocks:
         if not block:
             continue
         x = [f"{r['lo']:.2f}-{r['hi']:.2f}" for r in block["stratified"]]

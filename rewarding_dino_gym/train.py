@@ -316,19 +316,25 @@ def _scores(s: Setup, batch: PairBatch, tokens: Any) -> Any:
 
 
 def validate(s: Setup, batch_size: int = 512) -> float | None:
-    """Pairwise accuracy on the fixed validation pairs (held-out trajectories, analytic rewards)."""
+    """Pairwise accuracy on the fixed validation pairs (held-out trajectories, analytic rewards).
+
+    Also stores the 5th/95th percentiles of the validation scores in the model's metadata: the shaping
+    wrapper maps raw scores (arbitrary scale) to ~[0, 1] with them.
+    """
     import torch
 
     if s.val_batch is None:
         return None
     s.model.head.eval()
-    vb, correct = s.val_batch, 0
+    vb, correct, scores = s.val_batch, 0, []
     with torch.inference_mode():
         for i in range(0, len(vb.better), batch_size):
             part = PairBatch(*(getattr(vb, f)[i : i + batch_size] for f in ("better", "worse", "task", "prompt",
                                                                                "second_view")))
             a, b = _scores(s, part, s.batcher.gather(part))
             correct += int((a > b).sum())
+            scores += [a.cpu().numpy(), b.cpu().numpy()]
+    s.model.config.metadata["score_percentiles"] = np.percentile(np.concatenate(scores), [5, 95]).tolist()
     return correct / len(vb.better)
 
 
@@ -475,7 +481,8 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
     return TrainConfig(features=args.features, out=args.out, epochs=args.epochs or pre.epochs,
                        pairs_per_epoch=args.pairs_per_epoch or pre.pairs_per_epoch,
                        batch_size=args.batch_size or pre.batch_size, lr=args.lr, weight_decay=args.weight_decay,
-                       tau=args.tau, lr_schedule=args.lr_schedule or pre.lr_schedule, seed=args.seed, supervision=args.supervision,
+                       tau=args.tau, lr_schedule=args.lr_schedule or pre.lr_schedule, seed=args.seed,
+                       supervision=args.supervision,
                        preference_file=args.preference_file, tasks=tuple(args.tasks) if args.tasks else None,
                        second_views=tuple(args.second_views) if args.second_views else None, device=args.device,
                        in_ram=args.in_ram, resume=not args.no_resume, preset=args.preset)

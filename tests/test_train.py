@@ -34,7 +34,8 @@ def test_learns_known_ranking_quickly(cache, tmp_path, text_encoder):
     losses = [h["train_loss"] for h in result.history]
     assert losses[-1] < losses[0]
     for d in ("best", "last"):
-        assert (tmp_path / "run" / d / "config.json").is_file() and (tmp_path / "run" / d / "head.safetensors").is_file()
+        for f in ("config.json", "head.safetensors"):
+            assert (tmp_path / "run" / d / f).is_file()
     rows = list(csv.DictReader(open(tmp_path / "run" / "metrics.csv")))
     assert [int(r["epoch"]) for r in rows] == [1, 2, 3, 4, 5, 6]
     assert list((tmp_path / "run" / "tb").glob("events.out.tfevents.*"))

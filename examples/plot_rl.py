@@ -1,0 +1,98 @@
+"""Fraction of runs solved vs training steps per reward mode, with 95% bootstrapped confidence intervals.
+
+Reads the CSVs written by train_ppo.py. A run counts as solved from the first evaluation at which all its
+rollouts succeeded (training stops there). Confidence intervals: scipy.stats.bootstrap over runs.
+
+  python examples/plot_rl.py runs/rl --out rl.png
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+
+
+def load_runs(folder: Path) -> dict[str, list[list[dict]]]:
+    runs: dict[str, list[list[dict]]] = defaultdict(list)
+    for path in sorted(folder.glob("*.csv")):
+        rows = list(csv.DictReader(open(path)))
+        if rows:
+            mode = rows[0]["mode"] + (f" x{float(rows[0]['scale']):g}" if rows[0]["mode"].startswith("shaped") else "")
+            runs[mode].append(rows)
+    if not runs:
+        raise ValueError(f"no train_ppo.py CSVs in {folder}")
+    return runs
+
+
+def solved_curve(run: list[dict], grid: np.ndarray) -> np.ndarray:
+    first = next((int(r["steps"]) for r in run if float(r["solved_fraction"]) >= 1.0), None)
+    last = max(int(r["steps"]) for r in run)
+    curve = np.where(grid >= (first if first is not None else np.inf), 1.0, 0.0)
+    return np.where(grid > last, np.nan if first is None else 1.0, curve)  # unknown past an unsolved run's end
+
+
+def ci95(values: np.ndarray) -> tuple[float, float]:
+    from scipy.stats import bootstrap
+
+    values = values[np.isfinite(values)]
+    if len(values) < 2 or np.all(values == values[0]):
+        v = float(values.mean()) if len(values) else np.nan
+        return v, v  # a constant sample has a degenerate bootstrap distribution
+    res = bootstrap((values,), np.mean, confidence_level=0.95, n_resamples=2000, method="percentile",
+                    random_state=np.random.default_rng(0))
+    return float(res.confidence_interval.low), float(res.confidence_interval.high)
+
+
+def summary(runs: dict[str, list[list[dict]]]) -> list[str]:
+    lines = ["| mode | runs | solved | steps to first solve (per run) |", "|---|---|---|---|"]
+    for mode, rs in sorted(runs.items()):
+        firsts = [next((int(r["steps"]) for r in run if float(r["solved_fraction"]) >= 1.0), None) for run in rs]
+        lines.append(f"| {mode} | {len(rs)} | {sum(f is not None for f in firsts)}/{len(rs)} | "
+                     + ", ".join(f"{f:,}" if f else f"not within {max(int(r['steps']) for r in run):,}"
+                                 for f, run in zip(firsts, rs)) + " |")
+    return lines
+
+
+def plot(runs: dict[str, list[list[dict]]], out: Path, title: str) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    steps = sorted({int(r["steps"]) for rs in runs.values() for run in rs for r in run})
+    grid = np.array(steps)
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for mode, rs in sorted(runs.items()):
+        curves = np.array([solved_curve(run, grid) for run in rs])
+        mean = np.nanmean(curves, axis=0)
+        lo, hi = zip(*(ci95(curves[:, k]) for k in range(len(grid))))
+        ax.plot(grid, mean, "o-", label=f"{mode} ({len(rs)} runs)")
+        ax.fill_between(grid, lo, hi, alpha=0.2)
+    ax.set_xlabel("training steps")
+    ax.set_ylabel("fraction of runs solved")
+    ax.set_ylim(-0.05, 1.05)
+    ax.set_title(title)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("folder", type=Path)
+    ap.add_argument("--out", type=Path, default=Path("rl.png"))
+    ap.add_argument("--title", default="PPO (SB3 defaults): fraction of runs solved (95% bootstrap CI)")
+    args = ap.parse_args()
+    runs = load_runs(args.folder)
+    print("\n".join(summary(runs)))
+    print(f"wrote {plot(runs, args.out, args.title)}")
+
+
+if __name__ == "__main__":
+    main()

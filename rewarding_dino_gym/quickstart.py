@@ -1,0 +1,133 @@
+"""``rdino quickstart``: the whole pipeline at small scale, collect -> embed -> train -> evaluate.
+
+Every stage resumes or skips when already complete, so re-running continues where a previous run stopped.
+Pretrained DINOv3 weights are used when they can be had (``--weights FILE|hub``, ``$RDINO_DINOV3_WEIGHTS``, or
+the hub when reachable); otherwise the seeded surrogate encoder, which the run announces at start and which
+the model config and report record.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+from pathlib import Path
+
+from .encoders import DEFAULT_ENCODER, WEIGHTS_ENV_VAR
+from .render import GRIPPER_CAMERA, RenderSpec
+
+CAMERAS = (GRIPPER_CAMERA, "corner", "corner2")
+HELD_OUT_EVAL_TASKS = ("drawer-close-v3",)
+
+
+def resolve_encoder_weights(flag: str | None) -> str:
+    """Flag, else $RDINO_DINOV3_WEIGHTS, else "hub" when the hub answers (or holds a cached copy), else "random"."""
+    if flag:
+        return flag
+    if os.environ.get(WEIGHTS_ENV_VAR):
+        return os.environ[WEIGHTS_ENV_VAR]
+    try:
+        from huggingface_hub import try_to_load_from_cache
+
+        repo = "timm/" + DEFAULT_ENCODER
+        if isinstance(try_to_load_from_cache(repo, "model.safetensors"), str):
+            return "hub"
+        if os.environ.get("HF_HUB_OFFLINE") == "1":
+            return "random"
+        from huggingface_hub import HfApi
+
+        HfApi().model_info(repo, timeout=5)
+        return "hub"
+    except Exception:
+        return "random"
+
+
+def _stage(name: str, t0: float) -> None:
+    print(f"\n=== [{time.perf_counter() - t0:6.0f} s] {name}", flush=True)
+
+
+def run_quickstart(out: Path, preset_name: str = "cpu-small", weights: str | None = None, workers: int = 2,
+                   epochs: int | None = None) -> Path:
+    from .collect import CollectConfig, collect
+    from .dataset import summary_text
+    from .embed import EmbedConfig, embed
+    from .evaluate import EvalConfig, evaluate
+    from .train import TrainConfig, preset, train
+
+    p = preset(preset_name)
+    t0 = time.perf_counter()
+    enc_weights = resolve_encoder_weights(weights)
+    if enc_weights == "random":
+        print("NOTE: pretrained DINOv3 weights are not available here (no --weights, no $RDINO_DINOV3_WEIGHTS, hub "
+              "unreachable): using the SEEDED SURROGATE encoder (random-init ViT-S/16). The pipeline runs the same; "
+              "its numbers check the pipeline, not DINO features.", flush=True)
+    else:
+        print(f"encoder weights: {enc_weights}", flush=True)
+    spec = RenderSpec(cameras=CAMERAS, width=p.image_size, height=p.image_size, jitter_pos=0.01, jitter_rot_deg=3.0)
+    _stage(f"collect training set: {', '.join(p.tasks)}", t0)
+    train_ds = out / "data" / "train"
+    collect(CollectConfig(out=train_ds, tasks=list(p.tasks), random_episodes=p.random_episodes,
+                          expert_episodes=p.expert_episodes, max_steps=p.max_steps, render=spec, seed=0,
+                          workers=workers))
+    print(summary_text(train_ds))
+    _stage("collect evaluation set (seed 1, plus held-out drawer-close)", t0)
+    eval_ds = out / "data" / "eval"
+    collect(CollectConfig(out=eval_ds, tasks=[*p.tasks, *HELD_OUT_EVAL_TASKS], random_episodes=p.eval_episodes,
+                          expert_episodes=p.eval_episodes, max_steps=p.max_steps, render=spec, seed=1,
+                          workers=workers))
+    _stage("embed training set (frames kept by dedup)", t0)
+    cache = embed(EmbedConfig(dataset=train_ds, encoder_weights=enc_weights, kept_only=True))
+    _stage(f"train ({preset_name})", t0)
+    run_dir = out / "run"
+    result = train(TrainConfig(features=cache.root, out=run_dir, epochs=epochs or p.epochs,
+                               pairs_per_epoch=p.pairs_per_epoch, batch_size=p.batch_size,
+                               lr_schedule=p.lr_schedule, preset=preset_name))
+    _stage("evaluate on the evaluation set", t0)
+    model_dir = run_dir / "best"
+    report = evaluate(EvalConfig(model=model_dir, dataset=eval_ds, out=out / "report"))
+    _stage("done", t0)
+    summary = {"seconds": round(time.perf_counter() - t0, 1), "encoder_weights": enc_weights,
+               "surrogate": enc_weights == "random", "model": str(model_dir), "report": str(out / "report"),
+               "best_val_accuracy": result.best_val_accuracy, "eval_accuracy": report["overall"]["accuracy"],
+               "eval_baselines": report["overall"]["baselines"],
+               "eval_tau_random": report["overall"]["tau_mean"]["random"],
+               "eval_tau_expert": report["overall"]["tau_mean"]["expert"]}
+    (out / "quickstart.json").write_text(json.dumps(summary, indent=1) + "\n")
+    print(usage_text(model_dir, p.tasks[0], summary))
+    return model_dir
+
+
+def usage_text(model_dir: Path, task: str, summary: dict) -> str:
+    tag = " (SURROGATE encoder)" if summary["surrogate"] else ""
+    return f"""
+Model: {model_dir}{tag}
+  validation pairwise accuracy {summary['best_val_accuracy']:.3f}; evaluation set {summary['eval_accuracy']:.3f}
+  (baselines: policy kind {summary['eval_baselines']['policy_kind']:.3f}, step index \
+{summary['eval_baselines']['step_index']:.3f}); report: {summary['report']}/report.md
+
+Use it:
+  # wrap any Meta-World env
+  from rewarding_dino_gym import RewardModel, PBRSRewardWrapper
+  env = PBRSRewardWrapper(base_env, RewardModel.from_pretrained("{model_dir}"), prompt="open the drawer")
+  # or make a registered shaped env
+  import gymnasium as gym, rewarding_dino_gym
+  env = gym.make("RewardingDINO/{task}", weights="{model_dir}")
+  # train SB3 PPO on it
+  python examples/train_ppo.py --task {task} --mode shaped --weights {model_dir}
+  # score recorded frames offline
+  rdino score {model_dir} frames_gripper/ frames_corner/ --prompt "open the drawer"
+"""
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--out", type=Path, default=Path("quickstart"))
+    p.add_argument("--preset", default="cpu-small", choices=["cpu-small", "paper"])
+    p.add_argument("--weights", default=None, help=f"DINOv3 weights: FILE or hub (default ${WEIGHTS_ENV_VAR})")
+    p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--epochs", type=int, default=None, help="override the preset's epochs")
+
+
+def run(args: argparse.Namespace) -> int:
+    run_quickstart(args.out, args.preset, args.weights, args.workers, args.epochs)
+    return 0

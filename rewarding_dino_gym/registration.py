@@ -1,0 +1,112 @@
+"""Gymnasium ids: ``RewardingDINO/<task>-v3`` (success + learned-potential shaping) and
+``RewardingDINO/<task>-sparse-v3`` (success only, the sparse baseline) for every Meta-World v3 task.
+
+``import rewarding_dino_gym`` registers them (cheaply: no Meta-World or torch import until ``gym.make``);
+``gym.make("rewarding_dino_gym:RewardingDINO/drawer-open-v3")`` works without the import.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from functools import lru_cache
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+
+NAMESPACE = "RewardingDINO"
+WEIGHTS_ENV_VAR = "RDINO_WEIGHTS"
+REPO_WEIGHTS = Path(__file__).resolve().parent.parent / "weights"
+
+
+def metaworld_v3_tasks() -> list[str]:
+    doc = json.loads(resources.files("rewarding_dino_gym").joinpath("data/tasks.json").read_text())
+    return list(doc["metaworld_v3_tasks"])
+
+
+def default_weights() -> Path:
+    """``$RDINO_WEIGHTS``, else the registry's default checkpoint in the repository's ``weights/``."""
+    if os.environ.get(WEIGHTS_ENV_VAR):
+        return Path(os.environ[WEIGHTS_ENV_VAR])
+    registry = REPO_WEIGHTS / "registry.json"
+    if registry.is_file():
+        reg = json.loads(registry.read_text())
+        return REPO_WEIGHTS / reg["models"][reg["default"]]["path"]
+    raise FileNotFoundError(f"no reward model given and none shipped ({registry} is missing): pass weights=DIR "
+                            f"(a directory from rdino train), or set ${WEIGHTS_ENV_VAR}")
+
+
+@lru_cache(maxsize=4)
+def load_model(weights: str, device: str = "cpu") -> Any:
+    """One RewardModel per (weights, device) per process, shared by all envs made here (inference only)."""
+    import warnings
+
+    from .encoders import SurrogateEncoderWarning
+    from .model import RewardModel
+
+    path = Path(weights)
+    if not (path / "config.json").is_file():
+        raise FileNotFoundError(f"weights={weights!r} is not a model directory (no config.json); pass a directory "
+                                "written by rdino train / save_pretrained")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", SurrogateEncoderWarning)  # the model's config records surrogate=True
+        return RewardModel.from_pretrained(path, device=device)
+
+
+def default_prompt(task: str) -> str:
+    from .tasks import catalogue
+
+    info = catalogue().get(task)
+    if info is None:
+        raise ValueError(f"task {task!r} has no catalogue prompt; pass prompt='...' to gym.make")
+    return info.prompts[0]
+
+
+class SparseSuccessReward(gym.Wrapper):
+    """Reward = Meta-World's binary success; the env's own reward stays in ``info["original_env_rew"]``.
+
+    Example:
+        >>> import gymnasium as gym, rewarding_dino_gym  # doctest: +SKIP
+        >>> env = gym.make("RewardingDINO/window-close-sparse-v3")  # doctest: +SKIP
+    """
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict]:
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        info["original_env_rew"] = float(reward)
+        return obs, float(info["success"]), terminated, truncated, info
+
+
+def make_shaped(task: str, weights: str | os.PathLike | None = None, prompt: str | None = None,
+                potential: str = "model", gamma: float = 0.99, scale: float = 1.0, base_reward: str = "success",
+                seed: int = 0, device: str = "cpu", **env_kwargs: Any) -> gym.Env:
+    """Meta-World ``task`` with success reward + PBRS; ``potential="analytic"`` uses the oracle potential."""
+    from .envs import make_metaworld_env
+    from .shaping import PBRSRewardWrapper
+
+    env = make_metaworld_env(task, seed=seed, **env_kwargs)
+    if potential == "analytic":
+        return PBRSRewardWrapper(env, "analytic", gamma=gamma, scale=scale, base_reward=base_reward)
+    if potential != "model":
+        raise ValueError(f"potential must be 'model' or 'analytic', got {potential!r}")
+    model = load_model(str(weights or default_weights()), device)
+    return PBRSRewardWrapper(env, model, prompt=prompt or default_prompt(task), gamma=gamma, scale=scale,
+                             base_reward=base_reward)
+
+
+def make_sparse(task: str, seed: int = 0, **env_kwargs: Any) -> gym.Env:
+    from .envs import make_metaworld_env
+
+    return SparseSuccessReward(make_metaworld_env(task, seed=seed, **env_kwargs))
+
+
+def register_envs() -> None:
+    for task in metaworld_v3_tasks():
+        name = task.removesuffix("-v3")
+        if f"{NAMESPACE}/{name}-v3" in gym.registry:
+            continue
+        gym.register(f"{NAMESPACE}/{name}-v3", entry_point="rewarding_dino_gym.registration:make_shaped",
+                     kwargs={"task": task}, disable_env_checker=True)
+        gym.register(f"{NAMESPACE}/{name}-sparse-v3", entry_point="rewarding_dino_gym.registration:make_sparse",
+                     kwargs={"task": task}, disable_env_checker=True)

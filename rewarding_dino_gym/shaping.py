@@ -1,0 +1,214 @@
+"""Potential-based reward shaping (Ng et al. 1999) with a learned image reward as the potential.
+
+``PBRSRewardWrapper`` returns ``base + scale * (gamma * phi(s') - phi(s))``. The base reward is Meta-World's
+binary success by default (as in the paper). With phi a function of state this keeps the optimal policy; a
+learned phi sees only images, a partial observation, so the guarantee holds only as far as the cameras show
+the task-relevant state (see README, Limitations).
+
+Potentials:
+
+* :class:`ModelPotential`: a ``RewardModel`` and a prompt. Renders the model's cameras exactly as its training
+  data was rendered (its ``RenderSpec``, jitter off), one encoder pass per step; the tokens of the current
+  frame are kept, so a prompt change costs one head pass and no encoder pass. Raw scores have an arbitrary
+  scale: they are mapped to ~[0, 1] with the 5th/95th score percentiles stored at training time.
+* :class:`AnalyticPotential`: Meta-World's dense reward / 10 (an oracle, for baselines and CPU tests).
+* any callable ``phi(env, obs, info) -> float``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from .render import MultiViewRenderer, RenderSpec, mujoco_handles
+
+NS = "rdino"  # info keys live under this namespace: rdino/potential, rdino/shaping, ...
+
+
+class ModelPotential:
+    """phi(s) from a RewardModel: normalised score of the rendered views under the current prompt."""
+
+    def __init__(self, model: Any, prompt: str, normalise: bool = True) -> None:
+        self.model = model
+        spec = model.config.render
+        # Score exactly what the model was trained on; camera jitter was augmentation, so the nominal pose here.
+        self.spec = RenderSpec(**{**spec.to_dict(), "jitter_pos": 0.0, "jitter_rot_deg": 0.0})
+        self.renderer = MultiViewRenderer(self.spec)
+        norm = model.config.metadata.get("score_percentiles") if normalise else None
+        self.offset, self.span = (float(norm[0]), float(norm[1] - norm[0]) or 1.0) if norm else (0.0, 1.0)
+        self._goal = None
+        self.prompt = ""
+        self.set_prompt(prompt)
+        self._tokens = None
+
+    def set_prompt(self, prompt: str) -> None:
+        if not isinstance(prompt, str) or not prompt.strip():
+            raise ValueError(f"prompt must be a non-empty string, got {prompt!r}")
+        self.prompt = prompt
+        self._goal = self.model.goal_embedding(prompt)
+
+    def check_env(self, env: gym.Env) -> None:
+        mujoco_handles(env)
+        self.renderer.check_cameras(env)
+
+    def frames(self, env: gym.Env) -> list[np.ndarray]:
+        return self.renderer.render(env)
+
+    def from_frames(self, frames: list[list[np.ndarray]]) -> np.ndarray:
+        """phi for several states' frames in one encoder pass; caches the tokens of every state given."""
+        views = [np.stack([f[v] for f in frames]) for v in range(len(self.spec.cameras))]
+        self._tokens = self.model.encode_views(views)
+        return self._head(self._tokens)
+
+    def _head(self, tokens: Any) -> np.ndarray:
+        import torch
+
+        with torch.inference_mode():
+            s = self.model.head(tokens, self._goal).float().cpu().numpy()
+        return (s - self.offset) / self.span
+
+    def rescore_cached(self) -> np.ndarray:
+        """phi of the last scored state(s) under the current prompt: a head pass, no encoder pass."""
+        if self._tokens is None:
+            raise RuntimeError("no cached frame to rescore; call reset() first")
+        return self._head(self._tokens)
+
+    def __call__(self, env: gym.Env, obs: Any, info: dict) -> float:
+        return float(self.from_frames([self.frames(env)])[0])
+
+
+class AnalyticPotential:
+    """Meta-World's analytic dense reward of the current state, divided by ``reward_max`` (10).
+
+    Evaluated with a zero action: Meta-World's step reward also depends on the action taken, and a potential
+    must be a function of the state alone.
+    """
+
+    def __init__(self, reward_max: float = 10.0) -> None:
+        self.reward_max = reward_max
+
+    def __call__(self, env: gym.Env, obs: Any, info: dict) -> float:
+        base = env.unwrapped
+        if not hasattr(base, "evaluate_state"):
+            raise TypeError(f"{type(base).__name__} has no evaluate_state(obs, action): the analytic potential "
+                            "needs a Meta-World env; pass a callable potential for other envs")
+        reward, _ = base.evaluate_state(obs, np.zeros(env.action_space.shape, np.float32))
+        return float(reward) / self.reward_max
+
+
+BaseReward = str | Callable[[Any, float, dict], float]
+
+
+def base_reward_value(kind: BaseReward, obs: Any, env_reward: float, info: dict) -> float:
+    if callable(kind):
+        return float(kind(obs, env_reward, info))
+    if kind == "success":
+        if "success" not in info:
+            raise KeyError("base_reward='success' needs info['success'] (Meta-World sets it); pass "
+                           "base_reward='env' or a callable for other envs")
+        return float(info["success"])
+    if kind == "env":
+        return float(env_reward)
+    raise ValueError(f"unknown base_reward {kind!r}; use 'success', 'env' or a callable (obs, reward, info)")
+
+
+class PBRSRewardWrapper(gym.Wrapper):
+    """Shape an env's reward with a potential: ``base + scale * (gamma * phi(s') - phi(s))``.
+
+    Args:
+        env: a MuJoCo gymnasium env (for ``ModelPotential``) or any env (callable potential).
+        potential: a ``RewardModel`` (with ``prompt``), ``"analytic"``, a potential object or a callable
+            ``phi(env, obs, info) -> float``.
+        prompt: goal text for a model potential; change it with ``set_prompt`` or ``prompt_schedule``.
+        gamma: the learner's discount (SB3 PPO: 0.99). Shaping is only potential-based with the same gamma.
+        scale: multiplies the shaping term. The default 1.0 suits the normalised learned potential and the
+            analytic one (both ~[0, 1]); the base success reward is 1.
+        base_reward: ``"success"`` (default, Meta-World's binary success), ``"env"`` or ``f(obs, r, info)``.
+        prompt_schedule: ``f(step, info) -> prompt`` called after every step; chains reward functions.
+
+    ``info`` keeps the env's reward under ``original_env_rew`` and ``success``, and adds ``rdino/potential``,
+    ``rdino/shaping``, ``rdino/base_reward`` and ``rdino/prompt``.
+
+    Example:
+        >>> import gymnasium as gym, numpy as np
+        >>> env = gym.make("CartPole-v1")
+        >>> env = PBRSRewardWrapper(env, potential=lambda e, obs, info: -abs(float(obs[2])), base_reward="env")
+        >>> obs, info = env.reset(seed=0)
+        >>> obs, reward, terminated, truncated, info = env.step(0)
+        >>> sorted(k for k in info if k.startswith("rdino/"))
+        ['rdino/base_reward', 'rdino/potential', 'rdino/prompt', 'rdino/shaping']
+    """
+
+    def __init__(self, env: gym.Env, potential: Any = None, prompt: str | None = None, gamma: float = 0.99,
+                 scale: float = 1.0, base_reward: BaseReward = "success",
+                 prompt_schedule: Callable[[int, dict], str] | None = None) -> None:
+        super().__init__(env)
+        if not 0.0 < gamma <= 1.0:
+            raise ValueError(f"gamma must be in (0, 1], got {gamma}")
+        self.potential = make_potential(potential, prompt)
+        if isinstance(self.potential, ModelPotential):
+            self.potential.check_env(env)
+        self.gamma, self.scale, self.base_reward = float(gamma), float(scale), base_reward
+        self.prompt_schedule = prompt_schedule
+        self._phi: float | None = None
+        self._t = 0
+
+    @property
+    def prompt(self) -> str | None:
+        return getattr(self.potential, "prompt", None)
+
+    def set_prompt(self, prompt: str) -> None:
+        """Switch goals mid-episode; phi(s) is recomputed under the new prompt from the cached frame."""
+        if not isinstance(self.potential, ModelPotential):
+            raise TypeError("only a RewardModel potential takes prompts")
+        if prompt != self.potential.prompt:
+            self.potential.set_prompt(prompt)
+            if self._phi is not None:
+                self._phi = float(self.potential.rescore_cached()[0])
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[Any, dict]:
+        obs, info = self.env.reset(seed=seed, options=options)
+        self._t = 0
+        self._phi = self.potential(self.env, obs, info)
+        info[f"{NS}/potential"] = self._phi
+        info[f"{NS}/prompt"] = self.prompt
+        return obs, info
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict]:
+        if self._phi is None:
+            raise RuntimeError("call reset() before step()")
+        obs, env_reward, terminated, truncated, info = self.env.step(action)
+        # A truly terminal state has no future: phi = 0 there, or the agent could be paid for ending episodes.
+        # On truncation the episode is cut, not finished: the learner bootstraps from s', so phi(s') stays real.
+        phi_next = 0.0 if terminated else self.potential(self.env, obs, info)
+        shaping = self.scale * (self.gamma * phi_next - self._phi)
+        base = base_reward_value(self.base_reward, obs, float(env_reward), info)
+        info["original_env_rew"] = float(env_reward)
+        info[f"{NS}/potential"] = phi_next
+        info[f"{NS}/shaping"] = shaping
+        info[f"{NS}/base_reward"] = base
+        info[f"{NS}/prompt"] = self.prompt
+        self._phi = phi_next
+        self._t += 1
+        if self.prompt_schedule is not None and not (terminated or truncated):
+            self.set_prompt(self.prompt_schedule(self._t, info))
+        return obs, base + shaping, terminated, truncated, info
+
+
+def make_potential(potential: Any, prompt: str | None) -> Any:
+    if potential is None:
+        raise ValueError("potential is required: a RewardModel (with prompt=...), 'analytic', or a callable")
+    if isinstance(potential, str):
+        if potential == "analytic":
+            return AnalyticPotential()
+        raise ValueError(f"unknown potential {potential!r}; use a RewardModel, 'analytic' or a callable")
+    if hasattr(potential, "score") and hasattr(potential, "encode_views"):
+        if prompt is None:
+            raise ValueError("a RewardModel potential needs prompt=..., e.g. 'open the drawer'")
+        return ModelPotential(potential, prompt)
+    if callable(potential):
+        return potential
+    raise TypeError(f"potential must be a RewardModel, 'analytic' or a callable, got {type(potential).__name__}")

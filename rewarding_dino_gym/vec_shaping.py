@@ -1,0 +1,128 @@
+"""Batched potential-based shaping for SB3 vector envs: one encoder pass per VecEnv step for all sub-envs.
+
+SB3 VecEnvs reset a finished sub-env inside ``step``, before a VecEnvWrapper sees it. So each sub-env renders
+its own views in :class:`RenderViews` (a gymnasium wrapper *inside* the sub-env) right after every step and
+reset: the terminal frame travels in the step's ``info`` and the new episode's first frame in
+``venv.reset_infos``. :class:`PBRSVecEnvWrapper` then scores all those frames in one encoder pass.
+
+Gymnasium's own vector envs (``gymnasium.vector.SyncVectorEnv``/``AsyncVectorEnv``) work with the single-env
+:class:`~rewarding_dino_gym.shaping.PBRSRewardWrapper` applied to each sub-env (correct, one encoder pass per
+sub-env). Batched encoding is SB3-only: gymnasium's default NEXT_STEP autoreset returns the reset observation
+one call later, with its own reward conventions, which would need a second design.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecEnvWrapper
+
+from .render import MultiViewRenderer, RenderSpec
+from .shaping import NS, ModelPotential, base_reward_value
+
+FRAMES_KEY = f"{NS}/frames"
+
+
+class RenderViews(gym.Wrapper):
+    """Puts the views of the state after every ``reset``/``step`` into ``info["rdino/frames"]``.
+
+    Example:
+        >>> env = RenderViews(env, RenderSpec(cameras=("gripperPOV", "corner")))  # doctest: +SKIP
+        >>> obs, info = env.reset()  # doctest: +SKIP
+        >>> [f.shape for f in info["rdino/frames"]]  # doctest: +SKIP
+        [(224, 224, 3), (224, 224, 3)]
+    """
+
+    def __init__(self, env: gym.Env, spec: RenderSpec) -> None:
+        super().__init__(env)
+        self.renderer = MultiViewRenderer(spec)
+        self.renderer.check_cameras(env)
+
+    def reset(self, **kwargs: Any) -> tuple[Any, dict]:
+        obs, info = self.env.reset(**kwargs)
+        info[FRAMES_KEY] = self.renderer.render(self.env)
+        return obs, info
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict]:
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        info[FRAMES_KEY] = self.renderer.render(self.env)
+        return obs, reward, terminated, truncated, info
+
+
+class PBRSVecEnvWrapper(VecEnvWrapper):
+    """SB3 VecEnvWrapper: ``base + scale * (gamma * phi(s') - phi(s))`` for every sub-env, batched.
+
+    The sub-envs must be wrapped in :class:`RenderViews` with the model's render spec (use
+    :func:`make_shaped_vec_env`). Same semantics as ``PBRSRewardWrapper``: phi of a truly terminal state is 0,
+    on truncation (``info["TimeLimit.truncated"]``) the real terminal frame's potential is used.
+
+    Example:
+        >>> venv = make_shaped_vec_env(lambda: gym.make(...), 8, model, "open the drawer")  # doctest: +SKIP
+        >>> obs = venv.reset()  # doctest: +SKIP
+    """
+
+    def __init__(self, venv: VecEnv, model: Any, prompt: str, gamma: float = 0.99, scale: float = 1.0,
+                 base_reward: Any = "success") -> None:
+        super().__init__(venv)
+        self.potential = ModelPotential(model, prompt)
+        self.gamma, self.scale, self.base_reward = float(gamma), float(scale), base_reward
+        self._phi = np.zeros(self.num_envs, np.float64)
+        self._current = np.arange(self.num_envs)  # rows of the cached tokens holding each env's current state
+
+    def set_prompt(self, prompt: str) -> None:
+        """New goal for all sub-envs; their current potentials are recomputed from cached tokens (head pass)."""
+        if prompt != self.potential.prompt:
+            self.potential.set_prompt(prompt)
+            self._phi = self.potential.rescore_cached()[self._current].astype(np.float64)
+
+    def _frames(self, infos: list[dict] | tuple, where: str) -> list[list[np.ndarray]]:
+        try:
+            return [info.pop(FRAMES_KEY) for info in infos]
+        except KeyError as e:
+            raise RuntimeError(f"no rendered frames in the sub-envs' {where} infos: wrap each sub-env in "
+                               "RenderViews(env, model.config.render) (make_shaped_vec_env does)") from e
+
+    def reset(self) -> Any:
+        obs = self.venv.reset()
+        self._phi = self.potential.from_frames(self._frames(self.venv.reset_infos, "reset")).astype(np.float64)
+        self._current = np.arange(self.num_envs)
+        return obs
+
+    def step_wait(self) -> tuple[Any, np.ndarray, np.ndarray, list[dict]]:
+        obs, env_rewards, dones, infos = self.venv.step_wait()
+        n = self.num_envs
+        done_idx = np.flatnonzero(dones)
+        frames = self._frames(infos, "step") + self._frames([self.venv.reset_infos[i] for i in done_idx], "reset")
+        phis = self.potential.from_frames(frames).astype(np.float64)  # one encoder pass for all of them
+        truncated = np.array([bool(info.get("TimeLimit.truncated", False)) for info in infos])
+        phi_next = np.where(dones & ~truncated, 0.0, phis[:n])  # true terminal: phi = 0 (see shaping.py)
+        shaping = self.scale * (self.gamma * phi_next - self._phi)
+        rewards = np.empty(n, np.float32)
+        for i, info in enumerate(infos):
+            base = base_reward_value(self.base_reward, obs[i] if not isinstance(obs, dict) else None,
+                                     float(env_rewards[i]), info)
+            rewards[i] = base + shaping[i]
+            info.update({"original_env_rew": float(env_rewards[i]), f"{NS}/potential": float(phi_next[i]),
+                         f"{NS}/shaping": float(shaping[i]), f"{NS}/base_reward": base,
+                         f"{NS}/prompt": self.potential.prompt})
+        self._phi = phi_next.copy()
+        self._current = np.arange(n)
+        self._phi[done_idx] = phis[n:]
+        self._current[done_idx] = n + np.arange(len(done_idx))
+        return obs, rewards, dones, infos
+
+
+def make_shaped_vec_env(env_fn: Callable[[], gym.Env] | list[Callable[[], gym.Env]], n_envs: int, model: Any,
+                        prompt: str, gamma: float = 0.99, scale: float = 1.0, base_reward: Any = "success",
+                        vec_env_cls: type[VecEnv] = DummyVecEnv, seed: int | None = None) -> PBRSVecEnvWrapper:
+    """``n_envs`` copies of ``env_fn`` (or the given list), each rendering the model's views, shaped in batch."""
+    fns = env_fn if isinstance(env_fn, list) else [env_fn] * n_envs
+    spec = model.config.render
+    nominal = RenderSpec(**{**spec.to_dict(), "jitter_pos": 0.0, "jitter_rot_deg": 0.0})
+    venv = vec_env_cls([(lambda f=f: RenderViews(f(), nominal)) for f in fns])
+    if seed is not None:
+        venv.seed(seed)
+    return PBRSVecEnvWrapper(venv, model, prompt, gamma, scale, base_reward)

@@ -1,0 +1,77 @@
+"""Every example script and every README Python snippet runs (tiny settings)."""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+import re
+import subprocess
+import sys
+import warnings
+from pathlib import Path
+
+import pytest
+
+from rewarding_dino_gym.model import RewardModel
+
+from .conftest import tiny_config
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def load_example(name: str):
+    spec = importlib.util.spec_from_file_location(name, ROOT / "examples" / f"{name}.py")
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[name] = mod  # dataclasses look their module up there
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.fixture(scope="module")
+def tiny_weights(tmp_path_factory):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        model = RewardModel.from_config(tiny_config())
+    path = tmp_path_factory.mktemp("w") / "model"
+    model.save_pretrained(path)
+    return path
+
+
+@pytest.mark.parametrize("mode", ["sparse", "dense", "shaped", "shaped-analytic"])
+def test_train_ppo_every_mode(mode, tmp_path, tiny_weights):
+    ppo = load_example("train_ppo")
+    args = ppo.Args(task="window-close-v3", mode=mode, steps=128, eval_freq=64, eval_episodes=1, n_steps=64,
+                    batch_size=32, out=tmp_path, weights=str(tiny_weights) if mode == "shaped" else None)
+    rows = ppo.train(args)
+    assert [r["steps"] for r in rows] == [64, 128]
+    assert all(0.0 <= r["solved_fraction"] <= 1.0 for r in rows)
+    assert list(tmp_path.glob("*.csv")) and list((tmp_path / "tb").iterdir())
+
+
+def test_plot_rl(tmp_path):
+    plot = load_example("plot_rl")
+    for mode, seed, solved in (("dense", 0, [0.2, 1.0]), ("dense", 1, [0.0, 0.5]), ("sparse", 0, [0.0, 0.0])):
+        lines = ["task,mode,seed,scale,steps,solved_fraction,seconds"]
+        lines += [f"t,{mode},{seed},1.0,{50_000 * (k + 1)},{s},1" for k, s in enumerate(solved)]
+        (tmp_path / f"{mode}{seed}.csv").write_text("\n".join(lines) + "\n")
+    runs = plot.load_runs(tmp_path)
+    table = "\n".join(plot.summary(runs))
+    assert "| dense | 2 | 1/2 | 100,000, not within 100,000 |" in table
+    out = plot.plot(runs, tmp_path / "rl.png", "test")
+    assert out.stat().st_size > 10_000
+
+
+def readme_snippets() -> list[str]:
+    text = (ROOT / "README.md").read_text()
+    return re.findall(r"```python\n(.*?)```", text, flags=re.S)
+
+
+@pytest.mark.parametrize("index", range(len(readme_snippets())))
+def test_readme_snippet_runs(index, tmp_path):
+    """Each snippet runs as written in a fresh process; lines marked `# tiny:` swap in small numbers."""
+    code = readme_snippets()[index]
+    code = re.sub(r"^(.*?)=.*# tiny: (.*)$", r"\1= \2", code, flags=re.M)
+    env = {**os.environ, "MUJOCO_GL": "egl", "HF_HUB_OFFLINE": "1"}
+    out = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True,
+                         timeout=600)
+    assert out.returncode == 0, f"snippet {index} failed:\n{code}\n{out.stderr[-3000:]}"

@@ -1,0 +1,142 @@
+"""PBRSRewardWrapper: closed-form telescoping, terminal/truncation, one encoder pass per step, env checkers."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from rewarding_dino_gym.model import RewardModel
+from rewarding_dino_gym.shaping import PBRSRewardWrapper
+
+from .conftest import tiny_config
+from .fake_envs import PointMassEnv
+
+
+def phi(env, obs, info):
+    return env.unwrapped.dense_reward()
+
+
+class TerminateAt(gym.Wrapper):
+    def __init__(self, env, k):
+        super().__init__(env)
+        self.k, self.t = k, 0
+
+    def reset(self, **kw):
+        self.t = 0
+        return self.env.reset(**kw)
+
+    def step(self, a):
+        obs, r, term, trunc, info = self.env.step(a)
+        self.t += 1
+        return obs, r, term or self.t >= self.k, trunc, info
+
+
+def rollout(env, steps, seed=0):
+    obs, info = env.reset(seed=seed)
+    phis, shaping, rewards = [info["rdino/potential"]], [], []
+    for _ in range(steps):
+        obs, r, term, trunc, info = env.step(np.array([0.7, 0.4]))
+        phis.append(info["rdino/potential"])
+        shaping.append(info["rdino/shaping"])
+        rewards.append(r)
+        if term or trunc:
+            return phis, shaping, rewards, term, trunc, info
+    raise AssertionError("episode did not end")
+
+
+@pytest.mark.parametrize("gamma", [1.0, 0.9])
+def test_truncated_episode_telescopes_to_closed_form(gamma):
+    env = PBRSRewardWrapper(PointMassEnv(max_steps=12), phi, gamma=gamma, scale=2.0)
+    phis, shaping, rewards, term, trunc, info = rollout(env, 50)
+    assert trunc and not term and len(shaping) == 12
+    for t, f in enumerate(shaping):  # per step: scale * (gamma phi(s') - phi(s))
+        assert f == pytest.approx(2.0 * (gamma * phis[t + 1] - phis[t]))
+    discounted = sum(gamma**t * f for t, f in enumerate(shaping))
+    assert discounted == pytest.approx(2.0 * (gamma**12 * phis[-1] - phis[0]))
+    assert phis[-1] != 0.0  # truncation keeps the real potential (the learner bootstraps from it)
+    assert info["original_env_rew"] == pytest.approx(env.unwrapped.dense_reward())
+    assert rewards[-1] == pytest.approx(info["rdino/base_reward"] + shaping[-1])
+
+
+def test_terminal_state_has_zero_potential():
+    env = PBRSRewardWrapper(TerminateAt(PointMassEnv(max_steps=50), 7), phi, gamma=0.95)
+    phis, shaping, _, term, _, _ = rollout(env, 50)
+    assert term and phis[-1] == 0.0
+    assert sum(0.95**t * f for t, f in enumerate(shaping)) == pytest.approx(-phis[0])
+
+
+def test_base_reward_modes():
+    env = PBRSRewardWrapper(PointMassEnv(), phi, base_reward="env")
+    env.reset(seed=0)
+    _, r, *_, info = env.step(np.zeros(2))
+    assert info["rdino/base_reward"] == pytest.approx(info["original_env_rew"])
+    env = PBRSRewardWrapper(PointMassEnv(), phi, base_reward=lambda obs, r, info: 5.0)
+    env.reset(seed=0)
+    assert env.step(np.zeros(2))[4]["rdino/base_reward"] == 5.0
+
+
+@pytest.fixture()
+def model_env(tiny_encoder, text_encoder):
+    model = RewardModel.from_config(tiny_config(cameras=("gripperPOV", "corner")), image_encoder=tiny_encoder,
+                                    text_encoder=text_encoder)
+    return PBRSRewardWrapper(PointMassEnv(max_steps=6), model, prompt="reach the green ball"), model
+
+
+def test_encoder_runs_once_per_step(model_env):
+    env, model = model_env
+    calls = model.image_encoder.calls
+    env.reset(seed=0)
+    assert model.image_encoder.calls == calls + 1
+    for k in range(6):
+        env.step(env.action_space.sample())
+        assert model.image_encoder.calls == calls + 2 + k
+
+
+def test_prompt_change_rescores_cached_frame_without_encoder(model_env):
+    import torch
+
+    env, model = model_env
+    with torch.no_grad():  # FiLM off its identity init, so prompts give different scores
+        for p in model.head.film.parameters():
+            p.add_(torch.randn_like(p) * 0.2)
+    _, info = env.reset(seed=0)
+    calls, before = model.image_encoder.calls, env._phi
+    env.set_prompt("push the box to the left")
+    assert model.image_encoder.calls == calls and env._phi != before
+    views = [f[None] for f in env.potential.frames(env)]
+    assert env._phi == pytest.approx(env.potential.from_frames([[v[0] for v in views]])[0], abs=1e-5)
+    sched = PBRSRewardWrapper(PointMassEnv(max_steps=6), model, prompt="reach the green ball",
+                              prompt_schedule=lambda t, info: "reach the green ball" if t < 3 else "go home")
+    sched.reset(seed=0)
+    prompts = [sched.step(np.zeros(2))[4]["rdino/prompt"] for _ in range(5)]
+    assert prompts == ["reach the green ball"] * 3 + ["go home"] * 2
+
+
+def test_env_checkers_pass_over_wrapped_mujoco_env(model_env):
+    from gymnasium.utils.env_checker import check_env
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    env, _ = model_env
+    check_env(env, skip_render_check=True)
+    sb3_check_env(env, warn=False)
+    check_env(PBRSRewardWrapper(PointMassEnv(), phi), skip_render_check=True)
+
+
+def test_bad_inputs(tiny_encoder, text_encoder):
+    model = RewardModel.from_config(tiny_config(cameras=("gripperPOV", "behindGripper")),
+                                    image_encoder=tiny_encoder, text_encoder=text_encoder)
+    with pytest.raises(ValueError, match=r"unknown camera.*behindGripper"):
+        PBRSRewardWrapper(PointMassEnv(), model, prompt="reach")
+    with pytest.raises(TypeError, match="not a MuJoCo env"):
+        PBRSRewardWrapper(gym.make("CartPole-v1"), model, prompt="balance")
+    with pytest.raises(ValueError, match="non-empty"):
+        PBRSRewardWrapper(PointMassEnv(), model, prompt="")
+    with pytest.raises(ValueError, match="needs prompt"):
+        PBRSRewardWrapper(PointMassEnv(), model)
+    with pytest.raises(ValueError, match="potential is required"):
+        PBRSRewardWrapper(PointMassEnv())
+    with pytest.raises(ValueError, match="gamma"):
+        PBRSRewardWrapper(PointMassEnv(), phi, gamma=1.5)
+    with pytest.raises(TypeError, match="evaluate_state"):
+        PBRSRewardWrapper(PointMassEnv(), "analytic").reset(seed=0)

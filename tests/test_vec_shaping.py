@@ -1,0 +1,74 @@
+"""Batched vector shaping equals N single-env wrappers, with one encoder pass per VecEnv step."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from rewarding_dino_gym.model import RewardModel
+from rewarding_dino_gym.shaping import PBRSRewardWrapper
+from rewarding_dino_gym.vec_shaping import make_shaped_vec_env
+
+from .conftest import tiny_config
+from .fake_envs import PointMassEnv
+
+N, STEPS, MAX = 3, 11, 4
+
+
+@pytest.fixture()
+def model(tiny_encoder, text_encoder):
+    import torch
+
+    m = RewardModel.from_config(tiny_config(), image_encoder=tiny_encoder, text_encoder=text_encoder)
+    with torch.no_grad():
+        for p in m.head.parameters():
+            p.add_(torch.randn_like(p) * 0.05)
+    return m
+
+
+def test_batched_equals_single_env_wrappers(model):
+    rng = np.random.default_rng(0)
+    actions = rng.uniform(-1, 1, (STEPS, N, 2)).astype(np.float32)
+    venv = make_shaped_vec_env(lambda: PointMassEnv(max_steps=MAX), N, model, "reach the green ball",
+                               gamma=0.9, seed=10)
+    calls = model.image_encoder.calls
+    venv.reset()
+    assert model.image_encoder.calls == calls + 1
+    vec_rewards, vec_phi, vec_dones = [], [], []
+    for t in range(STEPS):
+        venv.step_async(actions[t])
+        _, r, d, infos = venv.step_wait()
+        vec_rewards.append(r)
+        vec_phi.append([i["rdino/potential"] for i in infos])
+        vec_dones.append(d)
+        assert "rdino/frames" not in infos[0]
+    assert model.image_encoder.calls == calls + 1 + STEPS  # one pass per VecEnv step for all sub-envs
+
+    singles = [PBRSRewardWrapper(PointMassEnv(max_steps=MAX), model, prompt="reach the green ball", gamma=0.9)
+               for _ in range(N)]
+    for i, env in enumerate(singles):
+        env.reset(seed=10 + i)
+    for t in range(STEPS):
+        for i, env in enumerate(singles):
+            _, r, term, trunc, info = env.step(actions[t, i])
+            assert r == pytest.approx(vec_rewards[t][i], abs=1e-5)
+            assert info["rdino/potential"] == pytest.approx(vec_phi[t][i], abs=1e-5)
+            assert (term or trunc) == vec_dones[t][i]
+            if term or trunc:
+                env.reset()  # as the VecEnv auto-resets (no new seed)
+    assert any(d.any() for d in vec_dones)  # episodes ended and auto-reset within the run
+
+
+def test_vec_prompt_change_and_missing_frames(model):
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from rewarding_dino_gym.vec_shaping import PBRSVecEnvWrapper
+
+    venv = make_shaped_vec_env(lambda: PointMassEnv(max_steps=MAX), 2, model, "reach the green ball")
+    venv.reset()
+    calls = model.image_encoder.calls
+    venv.set_prompt("go home")
+    assert model.image_encoder.calls == calls
+    bare = PBRSVecEnvWrapper(DummyVecEnv([lambda: PointMassEnv()]), model, "reach")
+    with pytest.raises(RuntimeError, match="wrap each sub-env in RenderViews"):
+        bare.reset()
