@@ -21,6 +21,9 @@ def make_metaworld_env(task: str, seed: int = 0, max_episode_steps: int | None =
     names = metaworld_task_names()
     if task not in names:
         raise ValueError(f"unknown Meta-World task {task!r}; v3 tasks are e.g. {names[:5]} ... ({len(names)} in all)")
+    # Meta-World's goal dims violate its own observation space (see README); the passive checker would repeat
+    # that warning from every env and worker without telling anything new.
+    kwargs.setdefault("disable_env_checker", True)
     return gym.make("Meta-World/MT1", env_name=task, seed=int(seed), max_episode_steps=max_episode_steps,
                     terminate_on_success=False, **kwargs)
 

@@ -40,6 +40,10 @@ class HeadConfig:
         film_layers: how many of the first MLP layers FiLM modulates (paper: 3).
         film_hidden: width of the FiLM generator's hidden layer.
         negative_slope: LeakyReLU slope.
+
+    Example:
+        >>> HeadConfig(num_tokens=196).hidden
+        (4096, 512, 64, 8)
     """
 
     num_views: int = 2

@@ -51,6 +51,12 @@ class RewardModelConfig:
         encoder_fingerprint: set when the head is bound to an encoder; checked on load.
         surrogate: True when the encoder is the random-init surrogate, not pretrained DINOv3.
         metadata: free-form provenance (tasks, prompts, dataset, training recipe, calibration).
+
+    Example:
+        >>> from rewarding_dino_gym.render import RenderSpec
+        >>> cfg = RewardModelConfig(image_size=512, render=RenderSpec(width=512, height=512))
+        >>> RewardModelConfig.from_dict(cfg.to_dict()).render.cameras
+        ('gripperPOV', 'corner')
     """
 
     encoder_name: str = DEFAULT_ENCODER

@@ -12,7 +12,9 @@ import argparse
 import json
 import os
 import time
+from dataclasses import asdict
 from pathlib import Path
+from typing import Any
 
 from .encoders import DEFAULT_ENCODER, WEIGHTS_ENV_VAR
 from .render import GRIPPER_CAMERA, RenderSpec
@@ -47,16 +49,27 @@ def _stage(name: str, t0: float) -> None:
     print(f"\n=== [{time.perf_counter() - t0:6.0f} s] {name}", flush=True)
 
 
+def dry_run_preset(p: Any) -> Any:
+    """The preset's resolution, cameras and recipe, with tiny counts: checks the whole path in about a minute."""
+    from .train import Preset
+
+    return Preset(**{**asdict(p), "tasks": p.tasks[:2], "epochs": 1, "pairs_per_epoch": 512, "batch_size": 256,
+                     "random_episodes": 1, "expert_episodes": 1, "max_steps": 6, "eval_episodes": 1,
+                     "note": "dry run of " + p.note})
+
+
 def run_quickstart(out: Path, preset_name: str = "cpu-small", weights: str | None = None, workers: int = 2,
-                   epochs: int | None = None) -> Path:
+                   epochs: int | None = None, dry_run: bool = False) -> Path:
     from .collect import CollectConfig, collect
     from .dataset import summary_text
     from .embed import EmbedConfig, embed
     from .evaluate import EvalConfig, evaluate
     from .train import TrainConfig, preset, train
 
-    p = preset(preset_name)
+    p = dry_run_preset(preset(preset_name)) if dry_run else preset(preset_name)
     t0 = time.perf_counter()
+    if dry_run:
+        print(f"DRY RUN of preset {preset_name!r}: {p.image_size} px, tasks {list(p.tasks)}, tiny counts", flush=True)
     enc_weights = resolve_encoder_weights(weights)
     if enc_weights == "random":
         print("NOTE: pretrained DINOv3 weights are not available here (no --weights, no $RDINO_DINOV3_WEIGHTS, hub "
@@ -82,10 +95,11 @@ def run_quickstart(out: Path, preset_name: str = "cpu-small", weights: str | Non
     run_dir = out / "run"
     result = train(TrainConfig(features=cache.root, out=run_dir, epochs=epochs or p.epochs,
                                pairs_per_epoch=p.pairs_per_epoch, batch_size=p.batch_size,
-                               lr_schedule=p.lr_schedule, preset=preset_name))
+                               val_pairs=512 if dry_run else 4096, lr_schedule=p.lr_schedule, preset=preset_name))
     _stage("evaluate on the evaluation set", t0)
     model_dir = run_dir / "best"
-    report = evaluate(EvalConfig(model=model_dir, dataset=eval_ds, out=out / "report"))
+    report = evaluate(EvalConfig(model=model_dir, dataset=eval_ds, out=out / "report", best_config=preset_name == "paper",
+                                 pairs_per_task=2000 if dry_run else 20_000))
     _stage("done", t0)
     summary = {"seconds": round(time.perf_counter() - t0, 1), "encoder_weights": enc_weights,
                "surrogate": enc_weights == "random", "model": str(model_dir), "report": str(out / "report"),
@@ -126,8 +140,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--weights", default=None, help=f"DINOv3 weights: FILE or hub (default ${WEIGHTS_ENV_VAR})")
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--epochs", type=int, default=None, help="override the preset's epochs")
+    p.add_argument("--dry-run", action="store_true", help="the preset's settings with tiny counts (about a minute)")
 
 
 def run(args: argparse.Namespace) -> int:
-    run_quickstart(args.out, args.preset, args.weights, args.workers, args.epochs)
+    run_quickstart(args.out, args.preset, args.weights, args.workers, args.epochs, args.dry_run)
     return 0

@@ -47,6 +47,11 @@ class RenderSpec:
         gripper_camera: the camera whose pose is jittered per episode during collection.
         jitter_pos: per-axis uniform position offset bound in metres (0 = off).
         jitter_rot_deg: per-axis uniform rotation offset bound in degrees (0 = off).
+
+    Example:
+        >>> spec = RenderSpec(cameras=("gripperPOV", "corner2"), width=512, height=512)
+        >>> spec.pixels_match(RenderSpec(width=224, height=224))
+        ['width', 'height']
     """
 
     cameras: tuple[str, ...] = (GRIPPER_CAMERA, "corner")

@@ -140,3 +140,24 @@ def test_bad_inputs(tiny_encoder, text_encoder):
         PBRSRewardWrapper(PointMassEnv(), phi, gamma=1.5)
     with pytest.raises(TypeError, match="evaluate_state"):
         PBRSRewardWrapper(PointMassEnv(), "analytic").reset(seed=0)
+
+
+def test_over_metaworld_the_checkers_fail_only_as_metaworld_does():
+    from gymnasium.utils.env_checker import check_env
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    from rewarding_dino_gym.envs import make_metaworld_env
+
+    messages = []
+    for wrap in (False, True):
+        env = make_metaworld_env("drawer-open-v3", seed=0)
+        env = PBRSRewardWrapper(env, "analytic") if wrap else env
+        found = []
+        for checker in (lambda e: check_env(e, skip_render_check=True), lambda e: sb3_check_env(e, warn=False)):
+            with pytest.raises((AssertionError, ValueError)) as err:
+                checker(env)
+            found.append(str(err.value).split("\n")[0])
+        messages.append(found)
+        env.close()
+    assert messages[0] == messages[1]
+    assert "observation space" in messages[0][0]

@@ -1,0 +1,103 @@
+"""Shipping trained heads: copy a model into ``weights/<name>`` (float16 head), record checksums in
+``weights/registry.json``, and verify them."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import shutil
+from pathlib import Path
+from typing import Any
+
+REGISTRY = "registry.json"
+DINOV3_HUB_ID = "timm/vit_small_patch16_dinov3.lvd1689m"
+
+
+def sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def publish(model_dir: Path, report_dir: Path | None, root: Path, name: str, make_default: bool = True) -> Path:
+    """Write ``root/name`` (config, float16 head, calibration, report) and register it with checksums."""
+    import torch
+
+    from .model import RewardModel
+
+    model = RewardModel.from_pretrained(model_dir)
+    dest = root / name
+    model.save_pretrained(dest, dtype=torch.float16)
+    for f in ("report.md", "report.json", "reward_curves.png", "stratified_accuracy.png", "reliability.png"):
+        if report_dir is not None and (report_dir / f).is_file():
+            shutil.copy(report_dir / f, dest / f)
+    reg_path = root / REGISTRY
+    reg: dict[str, Any] = json.loads(reg_path.read_text()) if reg_path.is_file() else {"models": {}}
+    cfg = model.config
+    reg["models"][name] = {
+        "path": name, "encoder": cfg.encoder_name, "encoder_weights": cfg.encoder_weights,
+        "encoder_fingerprint": cfg.encoder_fingerprint, "surrogate": bool(cfg.surrogate),
+        "image_size": cfg.image_size, "cameras": list(cfg.render.cameras),
+        "tasks": cfg.metadata.get("tasks", []),
+        "sha256": {p.name: sha256(p) for p in sorted(dest.iterdir()) if p.suffix in (".json", ".safetensors")},
+    }
+    reg["dinov3_hub_id"] = DINOV3_HUB_ID
+    if make_default or "default" not in reg:
+        reg["default"] = name
+    reg_path.write_text(json.dumps(reg, indent=1) + "\n")
+    return dest
+
+
+def verify(root: Path) -> list[str]:
+    """Names of registered files whose checksum does not match (empty when all match)."""
+    reg = json.loads((root / REGISTRY).read_text())
+    bad = []
+    for name, entry in reg["models"].items():
+        for fname, digest in entry["sha256"].items():
+            path = root / entry["path"] / fname
+            if not path.is_file() or sha256(path) != digest:
+                bad.append(f"{name}/{fname}")
+    return bad
+
+
+def model_card(root: Path, name: str) -> str:
+    """A markdown model card for a registered checkpoint, from its config, metadata and report."""
+    entry = json.loads((root / REGISTRY).read_text())["models"][name]
+    cfg = json.loads((root / entry["path"] / "config.json").read_text())
+    meta, rep_path = cfg["metadata"], root / entry["path"] / "report.json"
+    rep = json.loads(rep_path.read_text()) if rep_path.is_file() else None
+    rec = meta.get("recipe", {})
+    enc = ("**SURROGATE**: seeded random-init (seed " + str(cfg["seed"]) + "), not pretrained DINOv3"
+           if cfg["surrogate"] else f"pretrained ({cfg['encoder_weights']})")
+    lines = [f"## `{name}`", "",
+             f"- encoder: `{cfg['encoder_name']}`, {enc}; fingerprint `{cfg['encoder_fingerprint']}`",
+             f"- text encoder: `{cfg['text_encoder']}`",
+             f"- resolution {cfg['image_size']} px; views {cfg['render']['cameras']} (second view trained on "
+             f"{meta.get('second_view_choices')}); fast render {cfg['render']['fast']}; corner cameras rotated 180°; "
+             f"gripper-camera jitter during collection ±{cfg['render']['jitter_pos']} m / "
+             f"±{cfg['render']['jitter_rot_deg']}°",
+             f"- tasks: {', '.join(meta.get('tasks', []))}",
+             "- training prompts: " + "; ".join(f"{t}: {', '.join(repr(p) for p in ps)}"
+                                               for t, ps in meta.get("prompts", {}).items()),
+             f"- data: {meta.get('dataset_frames')} frames collected, {meta.get('training_rows')} training frames after "
+             f"dedup and the validation split",
+             f"- recipe: {meta.get('supervision')} supervision, RankNet tau {rec.get('tau')}, AdamW lr {rec.get('lr')} "
+             f"({rec.get('lr_schedule')}), weight decay {rec.get('weight_decay')}, batch {rec.get('batch_size')}, "
+             f"{rec.get('epochs')} epochs x {rec.get('pairs_per_epoch')} pairs (preset {rec.get('preset')})",
+             f"- validation pairwise accuracy (held-out trajectories): {meta.get('val_accuracy'):.3f}",
+             f"- head: float16 safetensors, sha256 `{entry['sha256'].get('head.safetensors', '')[:16]}...`"]
+    if rep and rep.get("overall"):
+        o = rep["overall"]
+        lines.append(f"- evaluation set (other seed): pairwise accuracy {o['accuracy']:.3f} vs baselines policy kind "
+                     f"{o['baselines']['policy_kind']:.3f}, step index {o['baselines']['step_index']:.3f}, both "
+                     f"{o['baselines']['policy_then_step']:.3f}; Kendall tau random {o['tau_mean']['random']:.3f}, "
+                     f"expert {o['tau_mean']['expert']:.3f}; ECE isotonic {rep['calibration']['isotonic']['ece']:.4f}")
+        if rep.get("held_out"):
+            lines.append(f"- held-out tasks {rep['held_out_tasks']}: accuracy {rep['held_out']['accuracy']:.3f}")
+        lines.append("- full report: `report.md` beside the weights")
+    lines += ["- limitations: " + ("trained on the random-init surrogate encoder, so it says nothing about DINOv3 "
+                                   "features; " if cfg["surrogate"] else "")
+              + "small CPU-scale dataset; image-based, so partially observable; not a success detector.", ""]
+    return "\n".join(lines)

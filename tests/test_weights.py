@@ -1,0 +1,43 @@
+"""Shipped weights: registry checksums match, the default head loads onto its (rebuilt) encoder, publish works."""
+
+from __future__ import annotations
+
+import json
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from rewarding_dino_gym.model import RewardModel
+from rewarding_dino_gym.registration import REPO_WEIGHTS, default_weights
+from rewarding_dino_gym.weights import publish, verify
+
+from .conftest import tiny_config
+
+
+def test_shipped_registry_checksums_and_default_loads(text_encoder):
+    assert verify(REPO_WEIGHTS) == []
+    reg = json.loads((REPO_WEIGHTS / "registry.json").read_text())
+    entry = reg["models"][reg["default"]]
+    assert entry["surrogate"] is True and entry["image_size"] == 224 and len(entry["tasks"]) >= 3
+    assert (REPO_WEIGHTS / entry["path"] / "head.safetensors").stat().st_size < 21e6
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        # rebuilding the seeded surrogate must give the fingerprint the head was trained on
+        model = RewardModel.from_pretrained(default_weights(), text_encoder=text_encoder)
+    assert model.config.encoder_fingerprint == entry["encoder_fingerprint"] and model.calibrator is not None
+    assert model.config.metadata["score_percentiles"][0] < model.config.metadata["score_percentiles"][1]
+    assert (REPO_WEIGHTS / "README.md").read_text().count(reg["default"]) >= 1
+
+
+def test_publish_round_trip(tmp_path, tiny_encoder, text_encoder):
+    model = RewardModel.from_config(tiny_config(), image_encoder=tiny_encoder, text_encoder=text_encoder)
+    model.save_pretrained(tmp_path / "m")
+    dest = publish(tmp_path / "m", None, tmp_path / "weights", "tiny")
+    assert verify(tmp_path / "weights") == []
+    loaded = RewardModel.from_pretrained(dest, image_encoder=tiny_encoder, text_encoder=text_encoder)
+    v = [np.random.default_rng(0).integers(0, 256, (2, 32, 32, 3), dtype=np.uint8)] * 2
+    np.testing.assert_allclose(loaded.score(v, "open"), model.score(v, "open"), atol=2e-2)
+    (dest / "config.json").write_text((dest / "config.json").read_text() + " ")
+    assert verify(tmp_path / "weights") == ["tiny/config.json"]
+    assert Path(json.loads((tmp_path / "weights" / "registry.json").read_text())["default"]) == Path("tiny")
