@@ -81,8 +81,8 @@ def model_card(root: Path, name: str) -> str:
              f"- tasks: {', '.join(meta.get('tasks', []))}",
              "- training prompts: " + "; ".join(f"{t}: {', '.join(repr(p) for p in ps)}"
                                                for t, ps in meta.get("prompts", {}).items()),
-             f"- data: {meta.get('dataset_frames')} frames collected, {meta.get('training_rows')} training frames after "
-             f"dedup and the validation split",
+             f"- data: {meta.get('dataset_frames')} frames collected, {meta.get('training_rows')} training frames "
+             "after dedup and the validation split",
              f"- recipe: {meta.get('supervision')} supervision, RankNet tau {rec.get('tau')}, AdamW lr {rec.get('lr')} "
              f"({rec.get('lr_schedule')}), weight decay {rec.get('weight_decay')}, batch {rec.get('batch_size')}, "
              f"{rec.get('epochs')} epochs x {rec.get('pairs_per_epoch')} pairs (preset {rec.get('preset')})",
