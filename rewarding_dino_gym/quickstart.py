@@ -54,7 +54,7 @@ def dry_run_preset(p: Any) -> Any:
     from .train import Preset
 
     return Preset(**{**asdict(p), "tasks": p.tasks[:2], "epochs": 1, "pairs_per_epoch": 512, "batch_size": 256,
-                     "random_episodes": 1, "expert_episodes": 1, "max_steps": 6, "eval_episodes": 1,
+                     "random_episodes": 2, "expert_episodes": 2, "max_steps": 6, "eval_episodes": 1,
                      "note": "dry run of " + p.note})
 
 
@@ -114,9 +114,11 @@ def run_quickstart(out: Path, preset_name: str = "cpu-small", weights: str | Non
 
 def usage_text(model_dir: Path, task: str, summary: dict) -> str:
     tag = " (SURROGATE encoder)" if summary["surrogate"] else ""
+    val = summary["best_val_accuracy"]
+    val_text = "-" if val is None else f"{val:.3f}"
     return f"""
 Model: {model_dir}{tag}
-  validation pairwise accuracy {summary['best_val_accuracy']:.3f}; evaluation set {summary['eval_accuracy']:.3f}
+  validation pairwise accuracy {val_text}; evaluation set {summary['eval_accuracy']:.3f}
   (baselines: policy kind {summary['eval_baselines']['policy_kind']:.3f}, step index \
 {summary['eval_baselines']['step_index']:.3f}); report: {summary['report']}/report.md
 
