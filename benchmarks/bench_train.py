@@ -56,15 +56,16 @@ def embed_vs_bare(features: Path, batch: int, n_images: int) -> tuple[float, flo
         for _ in range(reps):
             enc.model.forward_features(x)
         bare = reps * batch / (time.perf_counter() - t)
-    # one shard's worth of real embedding, through the library
+    # two shards' worth of real embedding, through the library (decompression, float16 conversion, memmap writes)
     out = Path(tempfile.mkdtemp())
     sub = Path(tempfile.mkdtemp())
     shutil.copy(ds.root / "dataset.json", sub)
-    first = ds.shards[0]
-    (sub / "shards" / first.task).mkdir(parents=True)
-    shutil.copy(first.path, sub / "shards" / first.task / first.path.name)
+    for shard in ds.shards[:2]:
+        (sub / "shards" / shard.task).mkdir(parents=True, exist_ok=True)
+        shutil.copy(shard.path, sub / "shards" / shard.task / shard.path.name)
     cfg = EmbedConfig(dataset=sub, out=out, encoder_weights="random", cameras=(ds.cameras[0],), batch_size=batch)
     n = Dataset(sub).num_frames
+    _ = enc.fingerprint  # a one-off hash of the weights per encoder, not a per-image cost
     t = time.perf_counter()
     embed(cfg, encoder=enc, progress=False)
     lib = n / (time.perf_counter() - t)

@@ -111,6 +111,12 @@ def _get_renderer(model: Any, width: int, height: int, fast: bool) -> Any:
     if fast:
         model.vis.quality.offsamples = 0
     renderer = mujoco.Renderer(model, height=height, width=width)
+    global _ATEXIT_REGISTERED
+    if not _ATEXIT_REGISTERED:
+        # Registered after mujoco's EGL backend registered its own teardown, so (LIFO) ours runs first and
+        # frees the contexts while the display is still alive.
+        atexit.register(release_renderers)
+        _ATEXIT_REGISTERED = True
     # The pool keeps a reference to the model so its id cannot be reused by another model while we live.
     _POOL[key] = _PoolEntry(renderer, model)
     return renderer
@@ -119,14 +125,15 @@ def _get_renderer(model: Any, width: int, height: int, fast: bool) -> Any:
 def release_renderers() -> None:
     """Close every pooled renderer at once (safe: no survivor is left to break), e.g. between tasks."""
     for entry in _POOL.values():
-        entry.renderer.close()
+        try:
+            entry.renderer.close()
+        except Exception:  # a display already torn down at exit: nothing left to free
+            pass
     _POOL.clear()
     gc.collect()
 
 
-# Free GL contexts before interpreter teardown, when EGL's own cleanup would find its library half unloaded.
-atexit.register(release_renderers)
-
+_ATEXIT_REGISTERED = False
 
 def mujoco_handles(env: Any) -> tuple[Any, Any]:
     """``(model, data)`` of a gymnasium MuJoCo env (through wrappers), or a clear error."""
