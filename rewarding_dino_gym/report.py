@@ -39,7 +39,7 @@ def write_report(report: dict[str, Any], out: Path) -> Path:
              f"{', '.join(report['held_out_tasks']) or 'none'}", "",
              "## The informative figures", "",
              "Accuracy on the smallest reward differences, and Kendall tau on random trajectories (model vs the "
-             "best trivial baseline on the same pairs):", "",
+             "trivial baselines on the same pairs):", "",
              "| |dr| bin | pairs | model | policy kind | step index | policy+step |", "|---|---|---|---|---|---|---|"]
     for k, row in enumerate(o["stratified"][:4]):
         b = [o["baselines_stratified"][n][k]["accuracy"] for n in ("policy_kind", "step_index", "policy_then_step")]

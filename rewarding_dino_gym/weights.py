@@ -30,7 +30,8 @@ def publish(model_dir: Path, report_dir: Path | None, root: Path, name: str, mak
     model = RewardModel.from_pretrained(model_dir)
     dest = root / name
     model.save_pretrained(dest, dtype=torch.float16)
-    for f in ("report.md", "report.json", "reward_curves.png", "stratified_accuracy.png", "reliability.png"):
+    for f in ("report.md", "report.json", "reward_curves.png", "stratified_accuracy.png", "reliability.png",
+              "tau_distributions.png"):
         if report_dir is not None and (report_dir / f).is_file():
             shutil.copy(report_dir / f, dest / f)
     reg_path = root / REGISTRY
