@@ -65,6 +65,12 @@ def ensure_features(config: EvalConfig, model: Any, ds: Any) -> Any:
     """The evaluation set's feature cache for this model's encoder (embedded here if missing)."""
     from .embed import EmbedConfig, FeatureCache, embed
 
+    differ = model.config.render.pixels_match(ds.render)
+    if differ:
+        raise ValueError(f"{ds.root} was rendered differently from the model's training data (differs in {differ}: "
+                         f"{ {k: getattr(ds.render, k) for k in differ} } vs "
+                         f"{ {k: getattr(model.config.render, k) for k in differ} }); collect the evaluation set "
+                         "with the model's render settings")
     path = config.features or ds.root / f"features_{model.config.encoder_fingerprint}"
     cams = [c for c in [model.config.render.gripper_camera, *model.config.metadata.get("second_view_choices",
                         model.config.render.cameras[1:])] if c in ds.cameras]

@@ -88,6 +88,10 @@ class RenderSpec:
     def with_cameras(self, cameras: tuple[str, ...] | list[str]) -> RenderSpec:
         return RenderSpec(**{**self.to_dict(), "cameras": tuple(cameras)})
 
+    def nominal(self) -> RenderSpec:
+        """The same pixels without camera-pose jitter (jitter is training-data augmentation, not scoring)."""
+        return RenderSpec(**{**self.to_dict(), "jitter_pos": 0.0, "jitter_rot_deg": 0.0})
+
 
 @dataclass
 class _PoolEntry:

@@ -23,7 +23,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from .render import MultiViewRenderer, RenderSpec, mujoco_handles
+from .render import MultiViewRenderer, mujoco_handles
 
 NS = "rdino"  # info keys live under this namespace: rdino/potential, rdino/shaping, ...
 
@@ -33,9 +33,8 @@ class ModelPotential:
 
     def __init__(self, model: Any, prompt: str, normalise: bool = True) -> None:
         self.model = model
-        spec = model.config.render
         # Score exactly what the model was trained on; camera jitter was augmentation, so the nominal pose here.
-        self.spec = RenderSpec(**{**spec.to_dict(), "jitter_pos": 0.0, "jitter_rot_deg": 0.0})
+        self.spec = model.config.render.nominal()
         self.renderer = MultiViewRenderer(self.spec)
         norm = model.config.metadata.get("score_percentiles") if normalise else None
         self.offset, self.span = (float(norm[0]), float(norm[1] - norm[0]) or 1.0) if norm else (0.0, 1.0)

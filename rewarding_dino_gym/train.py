@@ -240,7 +240,7 @@ def _build_model(config: TrainConfig, cache: Any, second_views: list[str], devic
     if enc.fingerprint != cache.fingerprint:
         raise ValueError(f"the encoder rebuilt from the cache's record has fingerprint {enc.fingerprint}, the cache "
                          f"was made with {cache.fingerprint}: the weights changed; re-run rdino embed")
-    render = RenderSpec(**{**cache.meta["render"], "cameras": [config.gripper_camera, second_views[0]]})
+    render = RenderSpec(**cache.meta["render"]).with_cameras([config.gripper_camera, second_views[0]])
     mcfg = RewardModelConfig(encoder_name=enc.name, encoder_weights=enc.weights, image_size=enc.image_size,
                              num_views=2, seed=config.seed, encoder_kwargs=enc.model_kwargs, render=render,
                              head=HeadConfig(film_hidden=config.film_hidden))

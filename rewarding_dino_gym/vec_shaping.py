@@ -120,8 +120,7 @@ def make_shaped_vec_env(env_fn: Callable[[], gym.Env] | list[Callable[[], gym.En
                         vec_env_cls: type[VecEnv] = DummyVecEnv, seed: int | None = None) -> PBRSVecEnvWrapper:
     """``n_envs`` copies of ``env_fn`` (or the given list), each rendering the model's views, shaped in batch."""
     fns = env_fn if isinstance(env_fn, list) else [env_fn] * n_envs
-    spec = model.config.render
-    nominal = RenderSpec(**{**spec.to_dict(), "jitter_pos": 0.0, "jitter_rot_deg": 0.0})
+    nominal = model.config.render.nominal()
     venv = vec_env_cls([(lambda f=f: RenderViews(f(), nominal)) for f in fns])
     if seed is not None:
         venv.seed(seed)

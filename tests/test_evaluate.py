@@ -71,3 +71,12 @@ def test_uncalibrated_model_refuses_preference_probability(tiny_model):
     v = [np.zeros((1, 32, 32, 3), np.uint8)] * 2
     with pytest.raises(ValueError, match="no calibration; run `rdino evaluate"):
         tiny_model.preference_probability(v, v, "open the drawer")
+
+
+def test_refuses_dataset_rendered_differently(trained, tmp_path, tiny_encoder, text_encoder):
+    root, _, _ = trained
+    other = write_fake_dataset(tmp_path / "ds48", episodes=2, steps=5, size=48)
+    model = RewardModel.from_pretrained(root / "run" / "best", image_encoder=tiny_encoder, text_encoder=text_encoder)
+    with pytest.raises(ValueError, match=r"rendered differently.*width"):
+        evaluate(EvalConfig(model=root / "run" / "best", dataset=other, out=tmp_path / "r"), model=model,
+                 progress=False)
