@@ -101,6 +101,16 @@ class AnalyticPotential:
 BaseReward = str | Callable[[Any, float, dict], float]
 
 
+def record_shaping(info: dict, env_reward: float, potential: float, shaping: float, base: float,
+                   prompt: str | None) -> None:
+    """The info keys every shaping wrapper adds (single-env and vectorised alike)."""
+    info["original_env_rew"] = float(env_reward)
+    info[f"{NS}/potential"] = float(potential)
+    info[f"{NS}/shaping"] = float(shaping)
+    info[f"{NS}/base_reward"] = float(base)
+    info[f"{NS}/prompt"] = prompt
+
+
 def base_reward_value(kind: BaseReward, obs: Any, env_reward: float, info: dict) -> float:
     if callable(kind):
         return float(kind(obs, env_reward, info))
@@ -185,11 +195,7 @@ class PBRSRewardWrapper(gym.Wrapper):
         phi_next = 0.0 if terminated else self.potential(self.env, obs, info)
         shaping = self.scale * (self.gamma * phi_next - self._phi)
         base = base_reward_value(self.base_reward, obs, float(env_reward), info)
-        info["original_env_rew"] = float(env_reward)
-        info[f"{NS}/potential"] = phi_next
-        info[f"{NS}/shaping"] = shaping
-        info[f"{NS}/base_reward"] = base
-        info[f"{NS}/prompt"] = self.prompt
+        record_shaping(info, env_reward, phi_next, shaping, base, self.prompt)
         self._phi = phi_next
         self._t += 1
         if self.prompt_schedule is not None and not (terminated or truncated):

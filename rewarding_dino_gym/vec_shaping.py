@@ -21,7 +21,7 @@ import numpy as np
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecEnvWrapper
 
 from .render import MultiViewRenderer, RenderSpec
-from .shaping import NS, ModelPotential, base_reward_value
+from .shaping import NS, ModelPotential, base_reward_value, record_shaping
 
 FRAMES_KEY = f"{NS}/frames"
 
@@ -105,9 +105,7 @@ class PBRSVecEnvWrapper(VecEnvWrapper):
             base = base_reward_value(self.base_reward, obs[i] if not isinstance(obs, dict) else None,
                                      float(env_rewards[i]), info)
             rewards[i] = base + shaping[i]
-            info.update({"original_env_rew": float(env_rewards[i]), f"{NS}/potential": float(phi_next[i]),
-                         f"{NS}/shaping": float(shaping[i]), f"{NS}/base_reward": base,
-                         f"{NS}/prompt": self.potential.prompt})
+            record_shaping(info, env_rewards[i], phi_next[i], shaping[i], base, self.potential.prompt)
         self._phi = phi_next.copy()
         self._current = np.arange(n)
         self._phi[done_idx] = phis[n:]
