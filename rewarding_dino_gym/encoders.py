@@ -7,7 +7,10 @@ Weight sources for the image encoder (``weights=``):
   ``timm.create_model(..., pretrained=True, pretrained_cfg_overlay=dict(file=path))`` so that timm's
   checkpoint filter converts Meta's names (``storage_tokens``, ``ls1.gamma``, ...);
 * ``"random"``: a seeded random initialisation of the same architecture, the *surrogate* used where pretrained
-  weights cannot be had. It warns, and everything derived from it carries ``surrogate=True``.
+  weights cannot be had. It warns, and everything derived from it carries ``surrogate=True`` and the recipe
+  version (:data:`~rewarding_dino_gym.surrogate.SURROGATE_RECIPE`). Its weights come from a portable integer RNG,
+  not from torch's CPU-dependent init, so they are the same bytes on every machine (recipe:
+  :mod:`rewarding_dino_gym.surrogate`).
 
 Every encoder has a :attr:`ImageEncoder.fingerprint`: a hash of the exact weights, the model name, its build
 arguments and the image size, stored with every feature cache and head derived from it.
@@ -26,6 +29,8 @@ from typing import Any
 
 import numpy as np
 import torch
+
+from .surrogate import SURROGATE_RECIPE, build_surrogate
 
 log = logging.getLogger(__name__)
 
@@ -91,6 +96,7 @@ class ImageEncoder:
         self.device = resolve_device(device)
         self.bf16 = bool(bf16)
         self.surrogate = self.weights == "random"
+        self.surrogate_recipe = SURROGATE_RECIPE if self.surrogate else None
         self.model = self._build(timm)
         self.model.eval().requires_grad_(False).to(self.device)
         self.patch_size = int(self.model.patch_embed.patch_size[0])
@@ -110,14 +116,13 @@ class ImageEncoder:
                                       **self.model_kwargs)
         if self.surrogate:
             warnings.warn(
-                f"Using a seeded random-init surrogate of {self.name} (seed={self.seed}): NOT pretrained DINOv3. "
+                f"Using a seeded random-init surrogate of {self.name} (seed={self.seed}, recipe "
+                f"v{SURROGATE_RECIPE}): NOT pretrained DINOv3. "
                 "Numbers made with it check the pipeline, not the value of DINO features.",
                 SurrogateEncoderWarning,
                 stacklevel=3,
             )
-            with torch.random.fork_rng(devices=[]):
-                torch.manual_seed(self.seed)
-                return timm.create_model(self.name, pretrained=False, **kwargs)
+            return build_surrogate(timm, self.name, self.seed, **kwargs)
         if self.weights == "hub":
             return timm.create_model(self.name, pretrained=True, **kwargs)
         path = Path(self.weights).expanduser()
@@ -166,6 +171,7 @@ class ImageEncoder:
         """What a derived artifact records about its encoder."""
         return {"name": self.name, "weights": self.weights, "image_size": self.image_size, "seed": self.seed,
                 "model_kwargs": self.model_kwargs, "fingerprint": self.fingerprint, "surrogate": self.surrogate,
+                "surrogate_recipe": self.surrogate_recipe,
                 "embed_dim": self.embed_dim, "patch_size": self.patch_size}
 
 

@@ -21,6 +21,7 @@ import torch
 from .encoders import DEFAULT_ENCODER, DEFAULT_TEXT_ENCODER, ImageEncoder, TextEncoder, check_images
 from .head import HeadConfig, RewardHead
 from .render import RenderSpec
+from .surrogate import SURROGATE_RECIPE
 
 log = logging.getLogger(__name__)
 
@@ -32,6 +33,33 @@ FORMAT_VERSION = 1
 
 class EncoderMismatchError(ValueError):
     """A head was asked to run on an encoder other than the one it was trained on."""
+
+
+def recorded_recipe(config: RewardModelConfig) -> int | None:
+    """The surrogate recipe a config's head was trained on (1 for configs older than recipe versions)."""
+    if not config.surrogate:
+        return None
+    return config.surrogate_recipe or 1
+
+
+def check_surrogate_recipe(config: RewardModelConfig) -> None:
+    """Refuse, before building anything, a surrogate head made with another surrogate recipe than this library's."""
+    recipe = recorded_recipe(config)
+    if recipe is not None and recipe != SURROGATE_RECIPE:
+        raise EncoderMismatchError(_surrogate_mismatch(config, None))
+
+
+def _surrogate_mismatch(config: RewardModelConfig, rebuilt: str | None) -> str:
+    recipe = recorded_recipe(config)
+    what = (f"surrogate recipe v{recipe}, this library builds recipe v{SURROGATE_RECIPE}"
+            if recipe != SURROGATE_RECIPE else f"surrogate recipe v{recipe} (the same as this library's)")
+    got = f" rebuilt to fingerprint {rebuilt}" if rebuilt else ""
+    hint = ("recipe v1 (torch-seeded init) gave other weights on other CPUs and is withdrawn"
+            if recipe == 1 else "the surrogate was rebuilt differently (another timm architecture or build arguments)")
+    return (f"this head was trained on the seeded SURROGATE encoder ({config.encoder_name}, seed {config.seed}, "
+            f"fingerprint {config.encoder_fingerprint}) made with {what}; the surrogate{got} is not the encoder the "
+            f"head knows: {hint}. Use a head trained on recipe v{SURROGATE_RECIPE} (the shipped default is), or "
+            "retrain this one on the current surrogate (rdino embed + rdino train)")
 
 
 @dataclass
@@ -50,6 +78,8 @@ class RewardModelConfig:
         head: the head's shape; ``num_tokens``/``token_dim`` are filled from the encoder when built.
         encoder_fingerprint: set when the head is bound to an encoder; checked on load.
         surrogate: True when the encoder is the random-init surrogate, not pretrained DINOv3.
+        surrogate_recipe: version of the surrogate weight recipe the head was trained on (see
+            :mod:`rewarding_dino_gym.surrogate`); ``None`` in configs written before versions existed, i.e. recipe 1.
         metadata: free-form provenance (tasks, prompts, dataset, training recipe, calibration).
 
     Example:
@@ -70,6 +100,7 @@ class RewardModelConfig:
     head: HeadConfig | None = None
     encoder_fingerprint: str | None = None
     surrogate: bool | None = None
+    surrogate_recipe: int | None = None
     metadata: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -147,6 +178,7 @@ class RewardModel:
         config.head = head_cfg
         config.encoder_fingerprint = enc.fingerprint
         config.surrogate = enc.surrogate
+        config.surrogate_recipe = enc.surrogate_recipe
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(config.seed)
             head = RewardHead(head_cfg)
@@ -161,6 +193,8 @@ class RewardModel:
         if cfg.head.num_views != cfg.num_views:
             raise EncoderMismatchError(f"head was built for {cfg.head.num_views} views, config says {cfg.num_views}")
         if cfg.encoder_fingerprint and enc.fingerprint != cfg.encoder_fingerprint:
+            if cfg.surrogate and enc.surrogate:
+                raise EncoderMismatchError(_surrogate_mismatch(cfg, enc.fingerprint))
             raise EncoderMismatchError(
                 f"head was trained on encoder {cfg.encoder_fingerprint} ({cfg.encoder_name}, weights="
                 f"{cfg.encoder_weights}) but the given encoder is {enc.fingerprint} (weights={enc.weights}); "
@@ -277,6 +311,8 @@ class RewardModel:
         from safetensors.torch import load_file
 
         config = cls.load_config(directory)
+        if image_encoder is None and (encoder_weights or config.encoder_weights) == "random":
+            check_surrogate_recipe(config)
         enc = image_encoder or cls.build_image_encoder(config, device, bf16, weights=encoder_weights)
         head = RewardHead(config.head)
         state = load_file(str(Path(directory) / HEAD_NAME))
