@@ -23,6 +23,7 @@ Dedup (paper: eps_c = eps_r = 0.01) keeps one frame per bin of (TCP position / e
 from __future__ import annotations
 
 import json
+import os
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -36,6 +37,13 @@ FORMAT_VERSION = 1
 POLICY_KINDS = ("random", "expert")
 META_NAME, INDEX_NAME, STATS_NAME = "dataset.json", "index.npz", "stats.json"
 SCALAR_KEYS = ("reward", "success", "tcp", "episode", "step", "policy", "acting")
+
+
+def run_relative(path: str | os.PathLike, start: str | os.PathLike) -> str:
+    """``path`` relative to ``start`` (POSIX separators): what artifacts record instead of absolute paths, so a
+    shipped file names nothing of the machine that made it."""
+    rel = os.path.relpath(Path(path).resolve(), Path(start).resolve())
+    return Path(rel).as_posix()
 
 
 def shard_path(root: Path, task: str, chunk: int, tmp: bool = False) -> Path:

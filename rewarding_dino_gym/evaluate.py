@@ -5,8 +5,9 @@ model number stands beside trivial baselines on the same pairs (policy kind, ste
 single task those alone reach ~0.8 pairwise accuracy: the smallest |dr| bins and random-trajectory Kendall tau
 are the informative figures and the report leads with them.
 
-Outputs in ``out``: ``report.json``, ``report.md`` and PNG plots; the fitted calibrators go to the model
-directory as ``calibration.json`` (used by ``RewardModel.preference_probability``).
+Outputs in ``out``: ``report.json``, ``report.md``, PNG plots and the fitted calibrators as ``calibration.json``
+(used by ``RewardModel.preference_probability``; ``save_calibration`` also writes it into the model directory,
+and ``weights.publish`` ships it). Paths in these files are relative to ``out``, never absolute.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from .dataset import run_relative
 from .metrics import (
     Calibrator,
     expected_calibration_error,
@@ -28,6 +30,7 @@ from .metrics import (
     stratified_accuracy,
 )
 
+CALIBRATION_NAME = "calibration.json"
 BASELINES = ("policy_kind", "step_index", "policy_then_step")
 
 
@@ -44,6 +47,8 @@ class EvalConfig:
         best_config: pick the best camera configuration and prompt per task (as the paper does); the report says so.
         calibration_fraction: share of calibration pairs used to fit (the rest is the test split).
         curves: trajectories per task drawn in the reward-curve plot.
+        save_calibration: also write ``calibration.json`` into the model directory (always written to ``out``).
+            Off by default: a shipped model directory has checksums that a write would break.
     """
 
     model: Path
@@ -55,6 +60,7 @@ class EvalConfig:
     calibration_fraction: float = 0.5
     seed: int = 0
     curves: int = 2
+    save_calibration: bool = False
 
     def __post_init__(self) -> None:
         self.model, self.dataset, self.out = Path(self.model), Path(self.dataset), Path(self.out)
@@ -224,9 +230,13 @@ def evaluate(config: EvalConfig, model: Any | None = None, progress: bool = True
     held = [r for r in results if r["task"] not in trained]
     cal, calib = calibrate(known or results, config, rng)
     model.calibrator = cal
-    (config.model / "calibration.json").write_text(json.dumps({**cal.to_dict(), "fitted_on": str(ds.root)}) + "\n")
+    config.out.mkdir(parents=True, exist_ok=True)
+    cal_text = json.dumps({**cal.to_dict(), "fitted_on": run_relative(ds.root, config.out)}) + "\n"
+    (config.out / CALIBRATION_NAME).write_text(cal_text)
+    if config.save_calibration:
+        (config.model / CALIBRATION_NAME).write_text(cal_text)
     report = {
-        "model": str(config.model.resolve()), "dataset": str(ds.root.resolve()),
+        "model": run_relative(config.model, config.out), "dataset": run_relative(ds.root, config.out),
         "encoder": {k: model.config.__dict__[k] for k in ("encoder_name", "encoder_weights", "encoder_fingerprint",
                                                           "surrogate", "image_size")},
         "selection": ("best camera configuration and prompt per task (selected on these pairs, as in the paper)"
@@ -238,7 +248,6 @@ def evaluate(config: EvalConfig, model: Any | None = None, progress: bool = True
         "prompt_generalisation": _prompt_deltas(known),
         "tasks": [{k: v for k, v in r.items() if not k.startswith("_")} for r in results],
     }
-    config.out.mkdir(parents=True, exist_ok=True)
     (config.out / "report.json").write_text(json.dumps(report, indent=1) + "\n")
     write_plots(report, results, ds, config.out, config.curves)
     write_report(report, config.out)
@@ -267,10 +276,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--pairs-per-task", type=int, default=20_000)
     p.add_argument("--best-config", action="store_true", help="best camera config + prompt per task (paper)")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--save-calibration", action="store_true",
+                   help=f"also write {CALIBRATION_NAME} into the model directory (it always goes to --out)")
 
 
 def run(args: argparse.Namespace) -> int:
     report = evaluate(EvalConfig(model=args.model, dataset=args.dataset, out=args.out, features=args.features,
-                                 pairs_per_task=args.pairs_per_task, best_config=args.best_config, seed=args.seed))
+                                 pairs_per_task=args.pairs_per_task, best_config=args.best_config, seed=args.seed,
+                                 save_calibration=args.save_calibration))
     print((args.out / "report.md").read_text())
     return 0 if report else 1

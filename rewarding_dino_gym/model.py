@@ -54,8 +54,8 @@ def _surrogate_mismatch(config: RewardModelConfig, rebuilt: str | None) -> str:
     what = (f"surrogate recipe v{recipe}, this library builds recipe v{SURROGATE_RECIPE}"
             if recipe != SURROGATE_RECIPE else f"surrogate recipe v{recipe} (the same as this library's)")
     got = f" rebuilt to fingerprint {rebuilt}" if rebuilt else ""
-    hint = ("recipe v1 (torch-seeded init) gave other weights on other CPUs and is withdrawn"
-            if recipe == 1 else "the surrogate was rebuilt differently (another timm architecture or build arguments)")
+    hint = ("recipe v1 (torch-seeded init) gave other weights on other CPUs and is withdrawn" if recipe == 1
+            else "the surrogate was rebuilt differently (another seed, timm architecture or build arguments)")
     return (f"this head was trained on the seeded SURROGATE encoder ({config.encoder_name}, seed {config.seed}, "
             f"fingerprint {config.encoder_fingerprint}) made with {what}; the surrogate{got} is not the encoder the "
             f"head knows: {hint}. Use a head trained on recipe v{SURROGATE_RECIPE} (the shipped default is), or "

@@ -99,7 +99,8 @@ def run_quickstart(out: Path, preset_name: str = "cpu-small", weights: str | Non
     _stage("evaluate on the evaluation set", t0)
     model_dir = run_dir / "best"
     report = evaluate(EvalConfig(model=model_dir, dataset=eval_ds, out=out / "report",
-                                 best_config=preset_name == "paper", pairs_per_task=2000 if dry_run else 20_000))
+                                 best_config=preset_name == "paper", pairs_per_task=2000 if dry_run else 20_000,
+                                 save_calibration=True))
     _stage("done", t0)
     summary = {"seconds": round(time.perf_counter() - t0, 1), "encoder_weights": enc_weights,
                "surrogate": enc_weights == "random", "model": str(model_dir), "report": str(out / "report"),

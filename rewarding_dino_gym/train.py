@@ -294,11 +294,13 @@ def setup(config: TrainConfig) -> Setup:
 
 
 def _provenance(config: TrainConfig, ds: Any, cache: Any, tasks: list[str], second: list[str], n_val: int) -> dict:
+    from .dataset import run_relative
     from .tasks import task_info
 
     return {"tasks": tasks, "prompts": {t: list(task_info(t).prompts) for t in tasks},
             "held_out_prompts": {t: list(task_info(t).held_out_prompts) for t in tasks},
-            "second_view_choices": second, "dataset": str(ds.root.resolve()), "dataset_frames": ds.num_frames,
+            "second_view_choices": second, "dataset": run_relative(ds.root, config.out),
+            "dataset_frames": ds.num_frames,
             "training_rows": int(len(cache.rows)) - n_val, "supervision": config.supervision,
             "recipe": {k: getattr(config, k) for k in ("epochs", "pairs_per_epoch", "batch_size", "lr", "lr_schedule",
                                                        "weight_decay", "tau", "min_delta", "seed", "preset")},

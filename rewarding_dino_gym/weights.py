@@ -21,25 +21,79 @@ def sha256(path: Path) -> str:
     return h.hexdigest()
 
 
+PLOTS = ("reward_curves.png", "stratified_accuracy.png", "reliability.png", "tau_distributions.png")
+
+
+def _portable(value: Any, start: Path) -> Any:
+    """An absolute path string made relative to ``start``; anything else unchanged."""
+    from .dataset import run_relative
+
+    if isinstance(value, str) and Path(value).is_absolute():
+        return run_relative(value, start)
+    return value
+
+
+def absolute_paths(obj: Any, where: str = "") -> list[str]:
+    """Every string in a JSON-like object that is an absolute path (``where`` names its key path)."""
+    if isinstance(obj, dict):
+        return [x for k, v in obj.items() for x in absolute_paths(v, f"{where}.{k}")]
+    if isinstance(obj, list):
+        return [x for i, v in enumerate(obj) for x in absolute_paths(v, f"{where}[{i}]")]
+    if isinstance(obj, str) and len(obj) > 1 and (obj.startswith("/") or obj[1:3] == ":\\"):
+        return [f"{where}: {obj}"]
+    return []
+
+
+def _copy_report(report_dir: Path, dest: Path) -> None:
+    """The report with its paths made relative to the published folder, and report.md rendered from it."""
+    from .report import write_report
+
+    rep_path = report_dir / "report.json"
+    if not rep_path.is_file():
+        return
+    report = json.loads(rep_path.read_text())
+    report["dataset"] = _portable(report["dataset"], report_dir)  # relative to the run that made the report
+    report["model"] = "."  # the published folder is the model
+    (dest / "report.json").write_text(json.dumps(report, indent=1) + "\n")
+    write_report(report, dest)
+    for f in PLOTS:
+        if (report_dir / f).is_file():
+            shutil.copy(report_dir / f, dest / f)
+
+
 def publish(model_dir: Path, report_dir: Path | None, root: Path, name: str, make_default: bool = True) -> Path:
-    """Write ``root/name`` (config, float16 head, calibration, report) and register it with checksums."""
+    """Write ``root/name`` (config, float16 head, calibration, report) and register it with checksums.
+
+    Calibration comes from ``report_dir`` (where ``rdino evaluate`` writes it), else from the model directory.
+    Paths recorded by training and evaluation are made relative, and the result is checked to name no absolute
+    path of this machine.
+    """
     import torch
 
-    from .model import RewardModel
+    from .metrics import Calibrator
+    from .model import CALIBRATION_NAME, RewardModel, recorded_recipe
 
     model = RewardModel.from_pretrained(model_dir)
+    if report_dir is not None and (report_dir / CALIBRATION_NAME).is_file():
+        model.calibrator = Calibrator.from_dict(json.loads((report_dir / CALIBRATION_NAME).read_text()))
+    cfg = model.config
+    if "dataset" in cfg.metadata:
+        cfg.metadata["dataset"] = _portable(cfg.metadata["dataset"], model_dir.parent)
     dest = root / name
     model.save_pretrained(dest, dtype=torch.float16)
-    for f in ("report.md", "report.json", "reward_curves.png", "stratified_accuracy.png", "reliability.png",
-              "tau_distributions.png"):
-        if report_dir is not None and (report_dir / f).is_file():
-            shutil.copy(report_dir / f, dest / f)
+    if report_dir is not None:
+        _copy_report(report_dir, dest)
+    for f in sorted(dest.glob("*.json")):
+        bad = absolute_paths(json.loads(f.read_text()))
+        if bad:
+            raise ValueError(f"{f} would ship absolute paths of this machine: {bad}; record paths relative to the run")
     reg_path = root / REGISTRY
     reg: dict[str, Any] = json.loads(reg_path.read_text()) if reg_path.is_file() else {"models": {}}
     cfg = model.config
     reg["models"][name] = {
         "path": name, "encoder": cfg.encoder_name, "encoder_weights": cfg.encoder_weights,
         "encoder_fingerprint": cfg.encoder_fingerprint, "surrogate": bool(cfg.surrogate),
+        "surrogate_recipe": recorded_recipe(cfg),
         "image_size": cfg.image_size, "cameras": list(cfg.render.cameras),
         "tasks": cfg.metadata.get("tasks", []),
         "sha256": {p.name: sha256(p) for p in sorted(dest.iterdir()) if p.suffix in (".json", ".safetensors")},
@@ -70,7 +124,8 @@ def model_card(root: Path, name: str) -> str:
     meta, rep_path = cfg["metadata"], root / entry["path"] / "report.json"
     rep = json.loads(rep_path.read_text()) if rep_path.is_file() else None
     rec = meta.get("recipe", {})
-    enc = ("**SURROGATE**: seeded random-init (seed " + str(cfg["seed"]) + "), not pretrained DINOv3"
+    enc = ("**SURROGATE**: seeded random-init (seed " + str(cfg["seed"]) + ", portable recipe v"
+           + str(cfg.get("surrogate_recipe") or 1) + "), not pretrained DINOv3"
            if cfg["surrogate"] else f"pretrained ({cfg['encoder_weights']})")
     lines = [f"## `{name}`", "",
              f"- encoder: `{cfg['encoder_name']}`, {enc}; fingerprint `{cfg['encoder_fingerprint']}`",

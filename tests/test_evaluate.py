@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 
 import numpy as np
 import pytest
@@ -47,9 +48,16 @@ def test_report(trained, tmp_path, tiny_encoder, text_encoder):
     for png in ("stratified_accuracy", "tau_distributions", "reliability", "reward_curves"):
         assert (tmp_path / "rep" / f"{png}.png").stat().st_size > 5000
     assert json.loads((tmp_path / "rep" / "report.json").read_text())["tasks"][0]["pairs"] > 0
-    # calibration travels with the model directory and drives preference_probability
-    reloaded = RewardModel.from_pretrained(root / "run" / "best", image_encoder=tiny_encoder,
-                                           text_encoder=text_encoder)
+    assert not report["model"].startswith("/")
+    assert not report["dataset"].startswith("/")
+    # calibration goes to the report; the model directory is written only on request (shipped heads have checksums)
+    assert (tmp_path / "rep" / "calibration.json").is_file()
+    assert not (root / "run" / "best" / "calibration.json").exists()
+    best = tmp_path / "best_copy"
+    shutil.copytree(root / "run" / "best", best)
+    evaluate(EvalConfig(model=best, dataset=eval_ds, out=tmp_path / "rep2", features=eval_cache, pairs_per_task=1000,
+                        save_calibration=True), model=model, progress=False)
+    reloaded = RewardModel.from_pretrained(best, image_encoder=tiny_encoder, text_encoder=text_encoder)
     assert reloaded.calibrator is not None
     rng = np.random.default_rng(0)
     va = [rng.integers(0, 256, (3, 32, 32, 3), dtype=np.uint8) for _ in range(2)]

@@ -11,6 +11,7 @@ import torch
 
 from rewarding_dino_gym.encoders import ImageEncoder
 from rewarding_dino_gym.model import EncoderMismatchError, RewardModel, RewardModelConfig
+from rewarding_dino_gym.surrogate import SURROGATE_RECIPE
 
 from .conftest import TINY
 
@@ -73,7 +74,7 @@ def test_refuses_other_encoder(tiny_model, text_encoder, tmp_path):
         warnings.simplefilter("ignore")
         other_seed = ImageEncoder(weights="random", image_size=32, seed=99, model_kwargs=TINY)
         other_size = ImageEncoder(weights="random", image_size=64, model_kwargs=TINY)
-    with pytest.raises(EncoderMismatchError, match="trained on encoder"):
+    with pytest.raises(EncoderMismatchError, match="SURROGATE.*another seed"):
         RewardModel.from_pretrained(tmp_path / "m", image_encoder=other_seed, text_encoder=text_encoder)
     with pytest.raises(EncoderMismatchError, match="image_size=32"):
         RewardModel.from_pretrained(tmp_path / "m", image_encoder=other_size, text_encoder=text_encoder)
@@ -105,3 +106,30 @@ def test_bad_inputs(tiny_model, tmp_path):
         RewardModelConfig(num_views=3)
     with pytest.raises(ValueError, match="render at the size"):
         RewardModelConfig(image_size=32)
+
+
+def test_config_records_surrogate_recipe(tiny_model, tmp_path):
+    tiny_model.save_pretrained(tmp_path / "m")
+    cfg = json.loads((tmp_path / "m" / "config.json").read_text())
+    assert cfg["surrogate_recipe"] == SURROGATE_RECIPE
+
+
+def test_old_recipe_head_refuses_naming_the_recipe_versions(tiny_model, text_encoder, tmp_path):
+    tiny_model.save_pretrained(tmp_path / "m")
+    path = tmp_path / "m" / "config.json"
+    cfg = json.loads(path.read_text())
+    del cfg["surrogate_recipe"]  # configs written before recipe versions existed: recipe 1 (torch-seeded)
+    cfg["encoder_fingerprint"] = "1b632eba5e8d5a1b"
+    path.write_text(json.dumps(cfg))
+    with pytest.raises(EncoderMismatchError, match=r"recipe v1, this library builds recipe v2.*withdrawn"):
+        RewardModel.from_pretrained(tmp_path / "m", text_encoder=text_encoder)
+
+
+def test_same_recipe_other_fingerprint_says_surrogate_rebuilt_differently(tiny_model, text_encoder, tmp_path):
+    tiny_model.save_pretrained(tmp_path / "m")
+    path = tmp_path / "m" / "config.json"
+    cfg = json.loads(path.read_text())
+    cfg["encoder_fingerprint"] = "0123456789abcdef"
+    path.write_text(json.dumps(cfg))
+    with pytest.raises(EncoderMismatchError, match=r"SURROGATE.*recipe v2 \(the same.*rebuilt differently"):
+        RewardModel.from_pretrained(tmp_path / "m", image_encoder=tiny_model.image_encoder, text_encoder=text_encoder)

@@ -10,9 +10,11 @@ import numpy as np
 
 from rewarding_dino_gym.model import RewardModel
 from rewarding_dino_gym.registration import REPO_WEIGHTS, default_weights
-from rewarding_dino_gym.weights import publish, verify
+from rewarding_dino_gym.surrogate import SURROGATE_RECIPE
+from rewarding_dino_gym.weights import absolute_paths, publish, verify
 
 from .conftest import tiny_config
+from .test_surrogate import GOLDEN_S16_224
 
 
 def test_shipped_registry_checksums_and_default_loads(text_encoder):
@@ -25,15 +27,29 @@ def test_shipped_registry_checksums_and_default_loads(text_encoder):
         warnings.simplefilter("ignore")
         # rebuilding the seeded surrogate must give the fingerprint the head was trained on
         model = RewardModel.from_pretrained(default_weights(), text_encoder=text_encoder)
-    assert model.config.encoder_fingerprint == entry["encoder_fingerprint"] and model.calibrator is not None
+    assert model.config.encoder_fingerprint == entry["encoder_fingerprint"] == GOLDEN_S16_224
+    assert entry["surrogate_recipe"] == model.config.surrogate_recipe == SURROGATE_RECIPE
+    assert model.calibrator is not None
     assert model.config.metadata["score_percentiles"][0] < model.config.metadata["score_percentiles"][1]
     assert (REPO_WEIGHTS / "README.md").read_text().count(reg["default"]) >= 1
 
 
+def test_shipped_files_name_no_absolute_path():
+    for f in sorted(REPO_WEIGHTS.rglob("*.json")):
+        assert absolute_paths(json.loads(f.read_text())) == [], f
+    for f in sorted(REPO_WEIGHTS.rglob("*.md")):
+        text = f.read_text()
+        assert "`/" not in text and "/work/" not in text and "/home/" not in text, f
+
+
 def test_publish_round_trip(tmp_path, tiny_encoder, text_encoder):
     model = RewardModel.from_config(tiny_config(), image_encoder=tiny_encoder, text_encoder=text_encoder)
+    model.config.metadata["dataset"] = str(tmp_path / "data" / "train")  # as older training runs recorded it
     model.save_pretrained(tmp_path / "m")
     dest = publish(tmp_path / "m", None, tmp_path / "weights", "tiny")
+    shipped = json.loads((dest / "config.json").read_text())
+    assert shipped["metadata"]["dataset"] == "data/train" and absolute_paths(shipped) == []
+    assert json.loads((tmp_path / "weights" / "registry.json").read_text())["models"]["tiny"]["surrogate_recipe"] == 2
     assert verify(tmp_path / "weights") == []
     loaded = RewardModel.from_pretrained(dest, image_encoder=tiny_encoder, text_encoder=text_encoder)
     v = [np.random.default_rng(0).integers(0, 256, (2, 32, 32, 3), dtype=np.uint8)] * 2
