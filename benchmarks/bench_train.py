@@ -1,11 +1,16 @@
-"""Training and embedding throughput.
+"""Training and embedding throughput, every row measured in this one run.
 
-1. Training pairs/s reading tokens from the memory-mapped feature cache vs the same loop on in-RAM arrays
-   (goal: ratio >= 0.8).
-2. Embedding images/s (rdino embed, incl. shard decompression and cache writes) vs a bare timm forward at the
-   same batch size and precision (goal: ratio >= 0.85).
+1. Head training pairs/s of ``rdino train``'s loop (``train_epoch``: pair sampling, prefetching, gathering, the
+   head under autocast, RankNet loss, AdamW) with the cache resident and memory-mapped, against
+   * the *floor*: the same math in its fastest form (tokens already resident in 16 bits, one ``index_select``
+     per batch, the head, the loss and AdamW; no sampler, no thread), goal >= 0.85 of it;
+   * the *previous loop* (before 0.2): numpy gather, a float32 copy of every batch, one ``Conv1d`` per view over
+     transposed tokens, no CPU autocast; goal >= 3x.
+2. Embedding images/s (rdino embed, incl. shard decompression and cache writes) vs a bare timm forward at the same
+   batch size and precision (goal: ratio >= 0.85).
 
-Usage: python benchmarks/bench_train.py --features DATASET/features [--steps 8]
+Usage: python benchmarks/bench_train.py --features DATASET/features [--steps 6] [--batch 512] [--device cuda]
+(the token count per view, hence 224 or 512 px, is the cache's).
 """
 
 from __future__ import annotations
@@ -18,6 +23,8 @@ import time
 import warnings
 from pathlib import Path
 
+import numpy as np
+
 sys.path.insert(0, str(Path(__file__).parent))
 from common import machine, table  # noqa: E402
 
@@ -26,20 +33,111 @@ from rewarding_dino_gym.embed import EmbedConfig, FeatureCache, embed  # noqa: E
 from rewarding_dino_gym.train import TrainConfig, setup, train_epoch  # noqa: E402
 
 
-def pairs_per_s(features: Path, in_ram: bool, steps: int, batch: int) -> float:
+def loop_pairs_per_s(features: Path, storage: str, steps: int, batch: int, device: str) -> tuple[float, object]:
     import torch
 
     cfg = TrainConfig(features=features, out=Path(tempfile.mkdtemp()), epochs=1, pairs_per_epoch=steps * batch,
-                      batch_size=batch, device="cpu", in_ram=in_ram)
+                      batch_size=batch, device=device, token_storage=storage)
     s = setup(cfg)
     opt = torch.optim.AdamW(s.model.head.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     train_epoch(s, TrainConfig(**{**cfg.__dict__, "pairs_per_epoch": batch}), opt, 99)  # warm-up
+    _sync(s.device)
     t = time.perf_counter()
     train_epoch(s, cfg, opt, 1)
+    _sync(s.device)
+    return steps * batch / (time.perf_counter() - t), s
+
+
+def _sync(device: object) -> None:
+    import torch
+
+    if getattr(device, "type", "cpu") == "cuda":
+        torch.cuda.synchronize()
+
+
+def floor_pairs_per_s(s: object, steps: int, batch: int) -> float:
+    """The head's math alone on resident 16-bit tokens: the fastest form of one training step found."""
+    import torch
+
+    from rewarding_dino_gym.losses import pairwise_logistic_loss
+
+    head, res = s.model.head, s.batcher.resident
+    opt = torch.optim.AdamW(head.parameters(), lr=3e-4, weight_decay=0.03)
+    n_rows = s.batcher.rows
+    rng = np.random.default_rng(0)
+    goal = s.goals[torch.zeros(2 * batch, dtype=torch.long, device=s.device)]
+    idx = [torch.from_numpy(rng.integers(0, n_rows, 4 * batch)).to(s.device) for _ in range(steps + 1)]
+
+    def step(i: int) -> None:
+        tokens = res.index_select(0, idx[i]).view(2 * batch, 2, *res.shape[1:])
+        with torch.autocast(s.device.type, dtype=torch.bfloat16, enabled=s.dtype == torch.bfloat16):
+            out = head(tokens, goal).float()
+        loss = pairwise_logistic_loss(out[:batch] - out[batch:], out.new_ones(batch), 2.0)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+
+    head.train()
+    step(steps)
+    _sync(s.device)
+    t = time.perf_counter()
+    for i in range(steps):
+        step(i)
+    _sync(s.device)
+    return steps * batch / (time.perf_counter() - t)
+
+
+def previous_loop_pairs_per_s(s: object, steps: int, batch: int) -> float:
+    """The loop as it was before 0.2, rebuilt here: numpy fp16 gather -> float32 batch -> Conv1d per view (fp32)."""
+    import torch
+
+    from rewarding_dino_gym.head import RewardHead
+    from rewarding_dino_gym.losses import pairwise_logistic_loss
+
+    head = RewardHead(s.model.head.config).to(s.device)
+    opt = torch.optim.AdamW(head.parameters(), lr=3e-4, weight_decay=0.03)
+    cams = s.batcher.cameras
+    mm = {c: s.batcher.cache.tokens[c] for c in cams}
+    rng = np.random.default_rng(0)
+    goal = s.goals[torch.zeros(2 * batch, dtype=torch.long, device=s.device)]
+
+    def forward(tokens: torch.Tensor) -> torch.Tensor:
+        x = torch.cat([p(tokens[:, v].transpose(1, 2)).flatten(1) for v, p in enumerate(head.proj)], dim=1)
+        film = head.film(goal)
+        for i, (lin, norm) in enumerate(zip(head.linears, head.norms)):
+            x = norm(lin(x))
+            if i < len(film):
+                x = film[i][0] * x + film[i][1]
+            x = head.act(x)
+        return head.out(x).squeeze(-1)
+
+    def take(cam: str, rows: np.ndarray) -> np.ndarray:
+        order = np.argsort(rows, kind="stable")
+        out = np.empty((len(rows), *mm[cam].shape[1:]), np.float16)
+        out[order] = mm[cam][rows[order]]
+        return out
+
+    def step() -> None:
+        rows = rng.integers(0, s.batcher.rows, 2 * batch)
+        tokens = torch.from_numpy(np.stack([take(cams[0], rows), take(cams[1], rows)], axis=1)).float()
+        out = forward(tokens.to(s.device))
+        loss = pairwise_logistic_loss(out[:batch] - out[batch:], out.new_ones(batch), 2.0)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+
+    step()
+    _sync(s.device)
+    t = time.perf_counter()
+    for _ in range(steps):
+        step()
+    _sync(s.device)
     return steps * batch / (time.perf_counter() - t)
 
 
 def embed_vs_bare(features: Path, batch: int, n_images: int) -> tuple[float, float]:
+    import torch
+
     from rewarding_dino_gym.encoders import ImageEncoder
 
     meta = FeatureCache(features).meta
@@ -47,8 +145,6 @@ def embed_vs_bare(features: Path, batch: int, n_images: int) -> tuple[float, flo
     enc = ImageEncoder(weights="random", image_size=ds.render.width, bf16=True)
     imgs = ds.load_images(0, ds.cameras[0])[:batch]
     x = enc.preprocess(imgs)
-    import torch
-
     with torch.inference_mode(), torch.autocast("cpu", dtype=torch.bfloat16):
         enc.model.forward_features(x)
         t = time.perf_counter()
@@ -57,8 +153,7 @@ def embed_vs_bare(features: Path, batch: int, n_images: int) -> tuple[float, flo
             enc.model.forward_features(x)
         bare = reps * batch / (time.perf_counter() - t)
     # two shards' worth of real embedding, through the library (decompression, float16 conversion, memmap writes)
-    out = Path(tempfile.mkdtemp())
-    sub = Path(tempfile.mkdtemp())
+    out, sub = Path(tempfile.mkdtemp()), Path(tempfile.mkdtemp())
     shutil.copy(ds.root / "dataset.json", sub)
     for shard in ds.shards[:2]:
         (sub / "shards" / shard.task).mkdir(parents=True, exist_ok=True)
@@ -74,24 +169,39 @@ def embed_vs_bare(features: Path, batch: int, n_images: int) -> tuple[float, flo
     return lib, bare
 
 
+def training_rows(features: Path, steps: int, batch: int, device: str) -> list[list[object]]:
+    res, s = loop_pairs_per_s(features, "resident", steps, batch, device)
+    mm, _ = loop_pairs_per_s(features, "memmap", steps, batch, device)
+    floor = floor_pairs_per_s(s, steps, batch)
+    prev = previous_loop_pairs_per_s(s, steps, batch)
+    dtype = str(s.dtype).replace("torch.", "")
+    tokens = s.batcher.token_shape[0]
+    tag = f"batch {batch}, {tokens} tokens/view, {dtype}"
+    return [
+        [f"rdino train loop, resident ({tag})", f"{res:.0f}", f"{floor:.0f} (floor)", f"{res / floor:.2f}", ">= 0.85"],
+        [f"rdino train loop, memmap ({tag})", f"{mm:.0f}", f"{floor:.0f} (floor)", f"{mm / floor:.2f}", "-"],
+        ["rdino train loop vs the previous loop", f"{res:.0f}", f"{prev:.0f} (previous, fp32 Conv1d)",
+         f"{res / prev:.2f}x", ">= 3x"],
+    ]
+
+
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__)
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--features", type=Path, required=True)
     ap.add_argument("--steps", type=int, default=6)
     ap.add_argument("--batch", type=int, default=512)
     ap.add_argument("--embed-batch", type=int, default=16)
+    ap.add_argument("--device", default="auto")
+    ap.add_argument("--no-embed", action="store_true", help="training rows only")
     args = ap.parse_args()
     warnings.simplefilter("ignore")
-    mm = pairs_per_s(args.features, False, args.steps, args.batch)
-    ram = pairs_per_s(args.features, True, args.steps, args.batch)
-    lib, bare = embed_vs_bare(args.features, args.embed_batch, 96)
+    rows = training_rows(args.features, args.steps, args.batch, args.device)
+    if not args.no_embed:
+        lib, bare = embed_vs_bare(args.features, args.embed_batch, 96)
+        rows.append([f"embed img/s, rdino embed (batch {args.embed_batch}, bf16)", f"{lib:.1f}",
+                     f"{bare:.1f} (bare timm)", f"{lib / bare:.2f}", ">= 0.85"])
     print(f"# Training / embedding throughput — {machine()}\n")
-    print(table(["measure", "value", "reference", "ratio", "goal"], [
-        [f"train pairs/s, memmap cache (batch {args.batch})", f"{mm:.0f}", f"{ram:.0f} (in RAM)", f"{mm / ram:.2f}",
-         ">= 0.8"],
-        [f"embed img/s, rdino embed (batch {args.embed_batch}, bf16)", f"{lib:.1f}", f"{bare:.1f} (bare timm)",
-         f"{lib / bare:.2f}", ">= 0.85"],
-    ]))
+    print(table(["measure", "pairs/s or img/s", "reference", "ratio", "goal"], rows))
 
 
 if __name__ == "__main__":

@@ -106,9 +106,10 @@ def score_rows(model: Any, cache: Any, rows: np.ndarray, second: str, prompts: l
     with torch.inference_mode():
         for i in range(0, len(rows), batch):
             r = crow[i : i + batch]
-            tok = torch.from_numpy(np.stack([cache.tokens[grip][r], cache.tokens[second][r]], 1)).float()
+            # float16 to the device as it is: the head promotes it there (no host float32 copy)
+            tok = torch.from_numpy(np.stack([cache.tokens[grip][r], cache.tokens[second][r]], 1)).to(model.device)
             for p in prompts:
-                out[p][i : i + batch] = model.head(tok, goals[p]).numpy()
+                out[p][i : i + batch] = model.head(tok, goals[p]).float().cpu().numpy()
     return out
 
 
@@ -177,8 +178,18 @@ def evaluate_task(model: Any, cache: Any, ds: Any, task: str, config: EvalConfig
     }
 
 
-def calibrate(results: list[dict[str, Any]], config: EvalConfig, rng: np.random.Generator) -> tuple[Calibrator, dict]:
-    """Fit temperature + isotonic on a calibration split of (randomly oriented) pairs; ECE on the test split."""
+def training_tau(model: Any) -> tuple[float, bool]:
+    """The RankNet temperature the model was trained with (its recorded recipe), and whether it was recorded;
+    models without a recipe (not made by rdino train) get the paper's 2.0."""
+    tau = model.config.metadata.get("recipe", {}).get("tau")
+    return (float(tau), True) if tau is not None else (2.0, False)
+
+
+def calibrate(results: list[dict[str, Any]], config: EvalConfig, rng: np.random.Generator,
+              tau_train: float = 2.0) -> tuple[Calibrator, dict]:
+    """Fit temperature + isotonic on a calibration split of (randomly oriented) pairs; ECE on the test split.
+
+    The uncalibrated reference is the model's own training probability, ``sigmoid(ds / tau_train)``."""
     sa, sb, ra, rb = (np.concatenate([res["_pairs"][k] for res in results]) for k in range(4))
     flip = rng.random(len(sa)) < 0.5  # pairs were sampled oriented; calibration needs both labels
     ds_ = np.where(flip, sb - sa, sa - sb)
@@ -189,8 +200,8 @@ def calibrate(results: list[dict[str, Any]], config: EvalConfig, rng: np.random.
     cal = Calibrator.fit(ds_[fit_i], y[fit_i])
     out = {"fit_pairs": int(len(fit_i)), "test_pairs": int(len(test_i)), "temperature": cal.temperature,
            "ece_binning": "15 equal-width bins of predicted probability on the test split"}
-    tau_train = 2.0
-    for name, p in (("raw_sigmoid_ds_over_2", 1 / (1 + np.exp(-np.clip(ds_[test_i] / tau_train, -50, 50)))),
+    out["training_tau"] = float(tau_train)
+    for name, p in (("raw_sigmoid_training_tau", 1 / (1 + np.exp(-np.clip(ds_[test_i] / tau_train, -50, 50)))),
                     ("temperature_fit", cal.probability(ds_[test_i], "temperature")),
                     ("isotonic", cal.probability(ds_[test_i], "isotonic"))):
         ece, table = expected_calibration_error(p, y[test_i])
@@ -228,7 +239,9 @@ def evaluate(config: EvalConfig, model: Any | None = None, progress: bool = True
                                                                             disable=not progress)]
     known = [r for r in results if r["task"] in trained]
     held = [r for r in results if r["task"] not in trained]
-    cal, calib = calibrate(known or results, config, rng)
+    tau, recorded = training_tau(model)
+    cal, calib = calibrate(known or results, config, rng, tau)
+    calib["training_tau_recorded"] = recorded
     model.calibrator = cal
     config.out.mkdir(parents=True, exist_ok=True)
     cal_text = json.dumps({**cal.to_dict(), "fitted_on": run_relative(ds.root, config.out)}) + "\n"

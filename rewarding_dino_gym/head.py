@@ -136,9 +136,7 @@ class RewardHead(nn.Module):
             goal = goal.unsqueeze(0).expand(n, -1)
         if goal.shape != (n, c.goal_dim):
             raise ValueError(f"goal embedding must be ({n}, {c.goal_dim}) or ({c.goal_dim},), got {tuple(goal.shape)}")
-        tokens = tokens.to(self.out.weight.dtype)
-        # Conv1d wants (N, D, T); the projected (N, 4, T) is flattened per view, views concatenated.
-        x = torch.cat([p(tokens[:, v].transpose(1, 2)).flatten(1) for v, p in enumerate(self.proj)], dim=1)
+        x = self.project(tokens)
         film = self.film(goal)
         for i, (lin, norm) in enumerate(zip(self.linears, self.norms)):
             x = norm(lin(x))
@@ -147,3 +145,18 @@ class RewardHead(nn.Module):
                 x = gamma * x + beta
             x = self.act(x)
         return self.out(x).squeeze(-1)
+
+    def project(self, tokens: torch.Tensor) -> torch.Tensor:
+        """The per-view 1x1 convolutions of every token, flattened per view and concatenated: ``(N, V*K*T)``.
+
+        One batched matmul over all views instead of a ``Conv1d`` per view over transposed (non-contiguous)
+        tokens: the same function and parameters (``proj.<v>.weight`` ``(K, D, 1)``, ``proj.<v>.bias``), so saved
+        heads load unchanged, at a fraction of the cost. Under autocast the 16-bit tokens are used as they are;
+        outside it they are promoted to the head's dtype.
+        """
+        w = torch.stack([p.weight[..., 0] for p in self.proj])  # (V, K, D)
+        b = torch.stack([p.bias for p in self.proj])  # (V, K)
+        if not torch.is_autocast_enabled(tokens.device.type):
+            tokens = tokens.to(w.dtype)
+        y = torch.matmul(tokens, w.transpose(1, 2).unsqueeze(0))  # (N, V, T, K): contiguous (N*V) batched matmul
+        return (y.transpose(2, 3) + b[None, :, :, None].to(y.dtype)).flatten(1)  # Conv1d's (K, T) order per view

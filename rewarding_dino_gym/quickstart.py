@@ -95,7 +95,8 @@ def run_quickstart(out: Path, preset_name: str = "cpu-small", weights: str | Non
     run_dir = out / "run"
     result = train(TrainConfig(features=cache.root, out=run_dir, epochs=epochs or p.epochs,
                                pairs_per_epoch=p.pairs_per_epoch, batch_size=p.batch_size,
-                               val_pairs=512 if dry_run else 4096, lr_schedule=p.lr_schedule, preset=preset_name))
+                               val_pairs=512 if dry_run else 4096, lr_schedule=p.lr_schedule, preset=preset_name,
+                               tasks=tuple(p.tasks)))
     _stage("evaluate on the evaluation set", t0)
     model_dir = run_dir / "best"
     report = evaluate(EvalConfig(model=model_dir, dataset=eval_ds, out=out / "report",

@@ -21,6 +21,11 @@ def _plt() -> Any:
     return plt
 
 
+def _raw_key(cal: dict[str, Any]) -> str:
+    """The uncalibrated-probability entry (named after the fixed 2.0 in reports written before 0.2)."""
+    return "raw_sigmoid_training_tau" if "raw_sigmoid_training_tau" in cal else "raw_sigmoid_ds_over_2"
+
+
 def encoder_banner(enc: dict[str, Any]) -> str:
     if enc["surrogate"]:
         return (f"**SURROGATE ENCODER**: seeded random-init `{enc['encoder_name']}` (fingerprint "
@@ -65,7 +70,9 @@ def write_report(report: dict[str, Any], out: Path) -> Path:
     lines += ["", "## Calibration of P(s0 > s1)", "",
               f"{cal['fit_pairs']} pairs to fit, {cal['test_pairs']} to test; ECE over {cal['ece_binning']}.", "",
               "| method | ECE |", "|---|---|",
-              f"| sigmoid(ds / 2) (training temperature) | {_f(cal['raw_sigmoid_ds_over_2']['ece'], 4)} |",
+              f"| sigmoid(ds / {cal.get('training_tau', 2.0):g}) (training temperature"
+              f"{'' if cal.get('training_tau_recorded', True) else ', not recorded: paper value'}) | "
+              f"{_f(cal[_raw_key(cal)]['ece'], 4)} |",
               f"| temperature scaling (T = {_f(cal['temperature'])}) | {_f(cal['temperature_fit']['ece'], 4)} |",
               f"| isotonic regression | {_f(cal['isotonic']['ece'], 4)} |", ""]
     g = report.get("prompt_generalisation") or {}
@@ -135,8 +142,8 @@ def _tau_plot(plt: Any, results: list[dict[str, Any]], out: Path) -> None:
 
 def _reliability_plot(plt: Any, cal: dict[str, Any], out: Path) -> None:
     fig, axes = plt.subplots(1, 3, figsize=(13, 4.2))
-    for ax, key, title in zip(axes, ("raw_sigmoid_ds_over_2", "temperature_fit", "isotonic"),
-                              ("sigmoid(ds/2)", f"temperature T={cal['temperature']:.2f}", "isotonic")):
+    titles = (f"sigmoid(ds/{cal.get('training_tau', 2.0):g})", f"temperature T={cal['temperature']:.2f}", "isotonic")
+    for ax, key, title in zip(axes, (_raw_key(cal), "temperature_fit", "isotonic"), titles):
         rows = [r for r in cal[key]["reliability"] if r["count"]]
         ax.plot([0, 1], [0, 1], "k--", lw=1)
         ax.bar([r["confidence"] for r in rows], [r["frequency"] for r in rows], width=1 / 15, alpha=0.6,

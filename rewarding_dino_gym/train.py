@@ -101,7 +101,8 @@ class TrainConfig:
     tasks: tuple[str, ...] | None = None  # default: every task of the dataset
     film_hidden: int = 128
     device: str = "auto"
-    in_ram: bool = False  # load the whole cache into RAM instead of reading the memmap
+    token_storage: str = "auto"  # resident (one tensor on the device) | memmap | auto (resident when it fits)
+    precision: str = "auto"  # head autocast: bf16 on CUDA and CPUs with native bf16 | bf16 | fp32
     resume: bool = True
     preset: str | None = None
     metadata: dict[str, Any] = field(default_factory=dict)
@@ -152,34 +153,6 @@ def make_source(config: TrainConfig, index: dict[str, np.ndarray]) -> PairSource
     return PreferenceFileSource(config.preference_file, index["shard"], index["frame"])
 
 
-class TokenBatcher:
-    """Gathers ``(2B, 2, T, D)`` float32 token batches (better then worse) from the cache."""
-
-    def __init__(self, cache: Any, gripper: str, second_views: list[str], in_ram: bool) -> None:
-        self.cache, self.gripper, self.second_views = cache, gripper, second_views
-        cams = [gripper, *second_views]
-        self.tokens = {c: (np.asarray(cache.tokens[c]) if in_ram else cache.tokens[c]) for c in cams}
-
-    def _take(self, cam: str, rows: np.ndarray) -> np.ndarray:
-        order = np.argsort(rows, kind="stable")  # sorted reads are kinder to the page cache
-        out = np.empty((len(rows), *self.tokens[cam].shape[1:]), np.float16)
-        out[order] = self.tokens[cam][rows[order]]
-        return out
-
-    def gather(self, batch: PairBatch) -> Any:
-        import torch
-
-        rows = self.cache.cache_rows(np.concatenate([batch.better, batch.worse]))
-        second = np.concatenate([batch.second_view, batch.second_view])
-        grip = self._take(self.gripper, rows)
-        other = np.empty_like(grip)
-        for k, cam in enumerate(self.second_views):
-            sel = np.flatnonzero(second == k)
-            if len(sel):
-                other[sel] = self._take(cam, rows[sel])
-        return torch.from_numpy(np.stack([grip, other], axis=1)).float()
-
-
 def prefetch(make: Any, n: int, depth: int = 2) -> Any:
     """Yield ``make(i)`` for i < n, computed one or two steps ahead on a thread (I/O overlaps compute)."""
     q: queue.Queue = queue.Queue(maxsize=depth)
@@ -205,10 +178,11 @@ class Setup:
     model: Any  # RewardModel
     sampler: PairSampler
     val_batch: PairBatch | None
-    batcher: TokenBatcher
+    batcher: Any  # batches.TokenBatcher
     goals: Any  # torch (P, G)
     prompts: list[tuple[str, str]]  # (task, prompt) per goal row
     device: Any
+    dtype: Any  # the head's autocast dtype (torch.bfloat16 or torch.float32)
 
 
 def _task_prompts(tasks: list[str]) -> tuple[list[tuple[str, str]], dict[int, list[int]]]:
@@ -249,6 +223,26 @@ def _build_model(config: TrainConfig, cache: Any, second_views: list[str], devic
     return model
 
 
+def training_task_list(asked: tuple[str, ...] | None, dataset_tasks: list[str]) -> list[str]:
+    """The tasks to train on: those asked for by name, else the dataset's tasks less the catalogue's held-out ones.
+
+    A held-out task (drawer-close-v3) is trained on only when named: a dataset collected with ``--tasks paper``
+    holds it for evaluation, and training on it by default would leave the report without a held-out section.
+    """
+    from .tasks import held_out_tasks
+
+    if asked:
+        named = [t for t in asked if t in held_out_tasks()]
+        if named:
+            log.warning("training on held-out task(s) %s because they were named in tasks", named)
+        return list(asked)
+    tasks = [t for t in dataset_tasks if t not in held_out_tasks()]
+    if not tasks:
+        raise ValueError(f"the dataset holds only held-out tasks {dataset_tasks}; name them in --tasks to train on "
+                         "them anyway")
+    return tasks
+
+
 def setup(config: TrainConfig) -> Setup:
     """Everything training needs, with every bad config a clear error before the first step."""
     import torch
@@ -266,7 +260,7 @@ def setup(config: TrainConfig) -> Setup:
     second = list(config.second_views or [c for c in cache.cameras if c != config.gripper_camera])
     for c in second:
         cache.check_camera(c)
-    tasks = list(config.tasks or ds.tasks)
+    tasks = training_task_list(config.tasks, ds.tasks)
     missing = [t for t in tasks if t not in ds.tasks]
     if missing:
         raise ValueError(f"task(s) {missing} are not in the dataset; it has {ds.tasks}")
@@ -289,8 +283,11 @@ def setup(config: TrainConfig) -> Setup:
     model = _build_model(config, cache, second, device)
     goals = torch.from_numpy(TextEncoder(model.config.text_encoder).embed([p for _, p in prompts])).to(device)
     model.config.metadata.update(_provenance(config, ds, cache, tasks, second, int(val.sum())))
-    return Setup(model, sampler, val_batch, TokenBatcher(cache, config.gripper_camera, second, config.in_ram),
-                 goals, prompts, device)
+    from .batches import TokenBatcher, compute_dtype
+
+    dtype = compute_dtype(config.precision, device)
+    batcher = TokenBatcher(cache, config.gripper_camera, second, device, dtype, config.token_storage)
+    return Setup(model, sampler, val_batch, batcher, goals, prompts, device, dtype)
 
 
 def _provenance(config: TrainConfig, ds: Any, cache: Any, tasks: list[str], second: list[str], n_val: int) -> dict:
@@ -312,8 +309,8 @@ def _scores(s: Setup, batch: PairBatch, tokens: Any) -> Any:
     import torch
 
     goal = s.goals[torch.from_numpy(np.concatenate([batch.prompt, batch.prompt])).to(s.device)]
-    with torch.autocast(s.device.type, dtype=torch.bfloat16, enabled=s.device.type == "cuda"):
-        out = s.model.head(tokens.to(s.device, non_blocking=True), goal).float()
+    with torch.autocast(s.device.type, dtype=torch.bfloat16, enabled=s.dtype == torch.bfloat16):
+        out = s.model.head(tokens, goal).float()
     return out[: len(batch.better)], out[len(batch.better) :]
 
 
@@ -378,6 +375,31 @@ class TrainResult:
     history: list[dict[str, Any]]
 
 
+RESUME_KEYS = ("epochs", "pairs_per_epoch", "batch_size", "lr", "lr_schedule", "weight_decay", "tau", "min_delta",
+               "seed", "supervision", "tasks", "second_views", "gripper_camera", "val_fraction", "film_hidden")
+
+
+def resolved_recipe(config: TrainConfig, s: Setup) -> dict[str, Any]:
+    """What a resumed run must share with the run it continues (tasks and second views as resolved)."""
+    d = {**config.to_dict(), "tasks": s.model.config.metadata["tasks"],
+         "second_views": s.model.config.metadata["second_view_choices"]}
+    return {k: list(d[k]) if isinstance(d[k], (list, tuple)) else d[k] for k in RESUME_KEYS}
+
+
+def _check_same_recipe(config: TrainConfig, s: Setup) -> None:
+    """Refuse to resume a run with another recipe: its epochs would silently mix two trainings."""
+    path = config.out / "train_config.json"
+    saved = json.loads(path.read_text()).get("resolved_recipe") if path.is_file() else None
+    if saved is None:
+        return
+    now = resolved_recipe(config, s)
+    differ = {k: (saved.get(k), now[k]) for k in RESUME_KEYS if saved.get(k) != now[k]}
+    if differ:
+        text = ", ".join(f"{k}: {a!r} -> {b!r}" for k, (a, b) in differ.items())
+        raise ValueError(f"{config.out} holds a run with another recipe ({text}); resuming would mix the two. Use "
+                         "a new --out, --no-resume to start over there, or the run's own settings")
+
+
 def _restore(config: TrainConfig, s: Setup, optimizer: Any) -> list[dict[str, Any]]:
     import torch
     from safetensors.torch import load_file
@@ -387,6 +409,7 @@ def _restore(config: TrainConfig, s: Setup, optimizer: Any) -> list[dict[str, An
     state_path = config.out / "trainer_state.pt"
     if not (config.resume and state_path.is_file()):
         return []
+    _check_same_recipe(config, s)
     saved = RewardModel.load_config(config.out / "last")
     if saved.encoder_fingerprint != s.model.config.encoder_fingerprint:
         raise ValueError(f"{config.out} holds a run on encoder {saved.encoder_fingerprint}, this cache is "
@@ -426,9 +449,10 @@ def train(config: TrainConfig, progress: bool = True) -> TrainResult:
         log.warning("training on the SURROGATE encoder (random-init ViT, not pretrained DINOv3): numbers check "
                     "the pipeline, not DINO features")
     config.out.mkdir(parents=True, exist_ok=True)
-    (config.out / "train_config.json").write_text(json.dumps(config.to_dict(), indent=1) + "\n")
     optimizer = torch.optim.AdamW(s.model.head.parameters(), lr=config.lr, weight_decay=config.weight_decay)
     history = _restore(config, s, optimizer)
+    saved = {**config.to_dict(), "resolved_recipe": resolved_recipe(config, s)}
+    (config.out / "train_config.json").write_text(json.dumps(saved, indent=1) + "\n")
     best = max((h["val_accuracy"] for h in history if h["val_accuracy"] is not None), default=-1.0)
     writer = SummaryWriter(str(config.out / "tb"))
     for epoch in range(len(history) + 1, config.epochs + 1):
@@ -459,7 +483,8 @@ def train(config: TrainConfig, progress: bool = True) -> TrainResult:
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("features", type=Path, help="feature cache directory (rdino embed)")
     p.add_argument("--out", type=Path, required=True, help="run directory (re-run to resume)")
-    p.add_argument("--preset", choices=sorted(PRESETS), default="cpu-small")
+    p.add_argument("--preset", choices=sorted(PRESETS), default=None,
+                   help="the preset's recipe and tasks (default: cpu-small's recipe on the dataset's training tasks)")
     p.add_argument("--epochs", type=int, default=None)
     p.add_argument("--pairs-per-epoch", type=int, default=None)
     p.add_argument("--batch-size", type=int, default=None)
@@ -471,23 +496,32 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--supervision", choices=["analytic", "sparse", "demo", "preferences"], default="analytic")
     p.add_argument("--preference-file", type=Path, default=None)
-    p.add_argument("--tasks", nargs="+", default=None, help="default: every task in the dataset")
+    p.add_argument("--tasks", nargs="+", default=None,
+                   help="default: the preset's tasks with --preset, else the dataset's tasks less held-out ones "
+                        "(a held-out task is trained on only when named here)")
     p.add_argument("--second-views", nargs="+", default=None)
     p.add_argument("--device", default="auto")
-    p.add_argument("--in-ram", action="store_true", help="load the cache into RAM")
+    p.add_argument("--token-storage", choices=["auto", "resident", "memmap"], default="auto",
+                   help="resident: the cache as one 16-bit tensor on the device; memmap: read per batch; "
+                        "auto: resident when it fits half the free memory")
+    p.add_argument("--in-ram", action="store_true", help="same as --token-storage resident")
+    p.add_argument("--precision", choices=["auto", "bf16", "fp32"], default="auto",
+                   help="head autocast (auto: bf16 on CUDA and on CPUs with native bf16)")
     p.add_argument("--no-resume", action="store_true")
 
 
 def config_from_args(args: argparse.Namespace) -> TrainConfig:
-    pre = PRESETS[args.preset]
+    pre = preset(args.preset or "cpu-small")
+    tasks = tuple(args.tasks) if args.tasks else (pre.tasks if args.preset else None)
     return TrainConfig(features=args.features, out=args.out, epochs=args.epochs or pre.epochs,
                        pairs_per_epoch=args.pairs_per_epoch or pre.pairs_per_epoch,
                        batch_size=args.batch_size or pre.batch_size, lr=args.lr, weight_decay=args.weight_decay,
                        tau=args.tau, lr_schedule=args.lr_schedule or pre.lr_schedule, seed=args.seed,
                        supervision=args.supervision,
-                       preference_file=args.preference_file, tasks=tuple(args.tasks) if args.tasks else None,
+                       preference_file=args.preference_file, tasks=tasks,
                        second_views=tuple(args.second_views) if args.second_views else None, device=args.device,
-                       in_ram=args.in_ram, resume=not args.no_resume, preset=args.preset)
+                       token_storage="resident" if args.in_ram else args.token_storage, precision=args.precision,
+                       resume=not args.no_resume, preset=args.preset or "cpu-small")
 
 
 def run(args: argparse.Namespace) -> int:

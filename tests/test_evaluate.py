@@ -41,7 +41,7 @@ def test_report(trained, tmp_path, tiny_encoder, text_encoder):
     assert 0.4 < o["baselines"]["policy_kind"] < 1.0 and 0 < o["baselines"]["step_index"] < 1
     assert o["tau_mean"]["expert"] > 0.8
     cal = report["calibration"]
-    assert cal["isotonic"]["ece"] <= cal["raw_sigmoid_ds_over_2"]["ece"] + 0.02
+    assert cal["isotonic"]["ece"] <= cal["raw_sigmoid_training_tau"]["ece"] + 0.02
     assert cal["temperature"] > 0
     text = (tmp_path / "rep" / "report.md").read_text()
     assert "SURROGATE ENCODER" in text and "informative figures" in text
@@ -88,3 +88,35 @@ def test_refuses_dataset_rendered_differently(trained, tmp_path, tiny_encoder, t
     with pytest.raises(ValueError, match=r"rendered differently.*width"):
         evaluate(EvalConfig(model=root / "run" / "best", dataset=other, out=tmp_path / "r"), model=model,
                  progress=False)
+
+
+def test_calibration_uses_the_models_training_temperature(trained, tmp_path, tiny_encoder, text_encoder):
+    root, eval_ds, eval_cache = trained
+    model = RewardModel.from_pretrained(root / "run" / "best", image_encoder=tiny_encoder, text_encoder=text_encoder)
+    model.config.metadata["recipe"]["tau"] = 0.5
+    report = evaluate(EvalConfig(model=root / "run" / "best", dataset=eval_ds, out=tmp_path / "t", features=eval_cache,
+                                 pairs_per_task=1000), model=model, progress=False)
+    assert report["calibration"]["training_tau"] == 0.5 and report["calibration"]["training_tau_recorded"]
+    assert "sigmoid(ds / 0.5)" in (tmp_path / "t" / "report.md").read_text()
+
+
+def test_score_rows_feeds_the_head_on_the_models_device(trained, tiny_encoder, text_encoder):
+    import torch
+
+    from rewarding_dino_gym.embed import FeatureCache
+    from rewarding_dino_gym.evaluate import score_rows
+
+    root, _, eval_cache = trained
+    model = RewardModel.from_pretrained(root / "run" / "best", image_encoder=tiny_encoder, text_encoder=text_encoder)
+    seen = []
+    real = model.head.forward
+
+    def spy(tokens, goal):
+        seen.append((tokens.device, tokens.dtype))
+        return real(tokens, goal)
+
+    model.head.forward = spy
+    cache = FeatureCache(eval_cache)
+    out = score_rows(model, cache, cache.rows[:10], "corner", ["open the drawer"])
+    assert out["open the drawer"].shape == (10,)
+    assert seen and all(d == model.device and t == torch.float16 for d, t in seen)  # no host float32 copy

@@ -60,3 +60,33 @@ def test_film_learns_goal_dependent_ranking():
     corr_a = torch.corrcoef(torch.stack([sa, progress]))[0, 1]
     corr_b = torch.corrcoef(torch.stack([sb, progress]))[0, 1]
     assert corr_a > 0.8 and corr_b < -0.8
+
+
+def _conv1d_reference(head: RewardHead, tokens: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
+    """The head as first written (one Conv1d per view over transposed tokens): the batched form must equal it."""
+    x = torch.cat([p(tokens[:, v].transpose(1, 2)).flatten(1) for v, p in enumerate(head.proj)], dim=1)
+    film = head.film(goal.unsqueeze(0).expand(len(tokens), -1))
+    for i, (lin, norm) in enumerate(zip(head.linears, head.norms)):
+        x = norm(lin(x))
+        if i < len(film):
+            x = film[i][0] * x + film[i][1]
+        x = head.act(x)
+    return head.out(x).squeeze(-1)
+
+
+def test_batched_projection_equals_conv1d_formulation():
+    torch.manual_seed(3)
+    head = RewardHead(HeadConfig(num_views=2, num_tokens=16, token_dim=32, goal_dim=6, hidden=(64, 32, 16, 8)))
+    with torch.no_grad():  # FiLM off identity, so the goal path is compared too
+        for p in head.film.parameters():
+            p.add_(torch.randn_like(p) * 0.1)
+    tokens, goal = torch.randn(7, 2, 16, 32), torch.randn(6)
+    with torch.no_grad():
+        torch.testing.assert_close(head(tokens, goal), _conv1d_reference(head, tokens, goal), rtol=1e-5, atol=1e-5)
+        # 16-bit tokens are promoted outside autocast, used as they are inside it
+        torch.testing.assert_close(head(tokens.half(), goal), _conv1d_reference(head, tokens.half().float(), goal),
+                                   rtol=1e-5, atol=1e-5)
+        with torch.autocast("cpu", dtype=torch.bfloat16):
+            fast = head(tokens.bfloat16(), goal).float()
+    ref = _conv1d_reference(head, tokens, goal).detach()
+    assert float((fast - ref).abs().max()) < 0.05 * float(ref.abs().max()) + 0.05

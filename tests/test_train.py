@@ -71,10 +71,38 @@ def test_resume_reproduces_uninterrupted_losses(cache, tmp_path, monkeypatch):
     assert a.keys() == b.keys() and all(np.array_equal(a[k], b[k]) for k in a)
 
 
-def test_in_ram_equals_memmap(cache, tmp_path):
-    a = train(cfg(cache, tmp_path / "m", epochs=1), progress=False)
-    b = train(cfg(cache, tmp_path / "r", epochs=1, in_ram=True), progress=False)
+@pytest.mark.parametrize("precision", ["fp32", "bf16"])
+def test_resident_equals_memmap(cache, tmp_path, precision):
+    a = train(cfg(cache, tmp_path / "m", epochs=1, token_storage="memmap", precision=precision), progress=False)
+    b = train(cfg(cache, tmp_path / "r", epochs=1, token_storage="resident", precision=precision), progress=False)
     assert a.history[0]["losses"] == b.history[0]["losses"]
+    assert np.isfinite(a.history[0]["losses"]).all()
+
+
+def test_batches_are_16_bit_views_in_pair_order(cache):
+    import torch
+
+    from rewarding_dino_gym.batches import TokenBatcher
+    from rewarding_dino_gym.embed import FeatureCache
+    from rewarding_dino_gym.pairs import PairBatch
+
+    fc = FeatureCache(cache)
+    cams = fc.cameras
+    batch = PairBatch(better=fc.rows[[0, 5]], worse=fc.rows[[3, 1]], task=np.zeros(2, int), prompt=np.zeros(2, int),
+                      second_view=np.array([0, len(cams) - 2]))
+    expect_rows = [0, 5, 3, 1]
+    for storage in ("resident", "memmap"):
+        for dtype, tok in ((torch.float32, torch.float16), (torch.bfloat16, torch.bfloat16)):
+            b = TokenBatcher(fc, cams[0], cams[1:], torch.device("cpu"), dtype, storage)
+            assert b.storage == storage
+            out = b.gather(batch)
+            assert out.shape == (4, 2, *fc.tokens[cams[0]].shape[1:]) and out.dtype == tok
+            for i, r in enumerate(expect_rows):
+                second = cams[1:][batch.second_view[i % 2]]
+                ref0 = torch.from_numpy(np.array(fc.tokens[cams[0]][r])).to(tok)
+                ref1 = torch.from_numpy(np.array(fc.tokens[second][r])).to(tok)
+                assert torch.equal(out[i, 0], ref0) and torch.equal(out[i, 1], ref1)
+    assert TokenBatcher(fc, cams[0], cams[1:], torch.device("cpu"), storage="auto", budget_bytes=0).storage == "memmap"
 
 
 def test_other_supervision_sources_train(cache, tmp_path):
@@ -114,3 +142,41 @@ def test_val_split_by_trajectory_and_presets():
     assert preset("paper").image_size == 512 and len(preset("paper").tasks) == 24
     with pytest.raises(ValueError, match="unknown preset"):
         preset("huge")
+
+
+def test_held_out_task_is_never_trained_on_unless_named(tmp_path, tiny_encoder):
+    ds = write_fake_dataset(tmp_path / "ds", tasks=("drawer-open-v3", "drawer-close-v3"), episodes=4, steps=10)
+    feats = write_synthetic_cache(ds, tiny_encoder, tmp_path / "features")
+    default = train(cfg(feats, tmp_path / "a", epochs=1, pairs_per_epoch=256), progress=False)
+    meta = RewardModel.load_config(default.out / "last").metadata
+    assert meta["tasks"] == ["drawer-open-v3"]
+    named = train(cfg(feats, tmp_path / "b", epochs=1, pairs_per_epoch=256,
+                      tasks=("drawer-open-v3", "drawer-close-v3")), progress=False)
+    assert RewardModel.load_config(named.out / "last").metadata["tasks"] == ["drawer-open-v3", "drawer-close-v3"]
+    only_held = write_fake_dataset(tmp_path / "ho", tasks=("drawer-close-v3",), episodes=2, steps=5)
+    with pytest.raises(ValueError, match="only held-out tasks.*name them in --tasks"):
+        train(cfg(write_synthetic_cache(only_held, tiny_encoder, tmp_path / "hof"), tmp_path / "c"), progress=False)
+
+
+def test_cli_preset_applies_its_tasks():
+    import argparse
+
+    p = argparse.ArgumentParser()
+    train_mod.add_arguments(p)
+    with_preset = train_mod.config_from_args(p.parse_args(["f", "--out", "o", "--preset", "cpu-small"]))
+    assert with_preset.tasks == preset("cpu-small").tasks and with_preset.preset == "cpu-small"
+    assert train_mod.config_from_args(p.parse_args(["f", "--out", "o"])).tasks is None
+    paper = train_mod.config_from_args(p.parse_args(["f", "--out", "o", "--preset", "paper"]))
+    assert "drawer-close-v3" not in paper.tasks and len(paper.tasks) == 24
+
+
+def test_resume_with_another_recipe_is_refused(cache, tmp_path):
+    train(cfg(cache, tmp_path / "r", epochs=1, pairs_per_epoch=256), progress=False)
+    for change, name in (({"lr": 3e-4}, "lr"), ({"epochs": 2}, "epochs"), ({"supervision": "sparse"}, "supervision"),
+                         ({"tasks": ("drawer-open-v3",)}, "tasks"), ({"lr_schedule": "constant"}, "lr_schedule")):
+        with pytest.raises(ValueError, match=rf"another recipe \({name}: .*--no-resume"):
+            train(cfg(cache, tmp_path / "r", pairs_per_epoch=256, **{"epochs": 1, **change}), progress=False)
+    again = train(cfg(cache, tmp_path / "r", epochs=1, pairs_per_epoch=256), progress=False)  # same recipe: resumes
+    assert len(again.history) == 1
+    fresh = train(cfg(cache, tmp_path / "r", epochs=1, pairs_per_epoch=256, lr=3e-4, resume=False), progress=False)
+    assert len(fresh.history) == 1
