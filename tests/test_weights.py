@@ -57,3 +57,26 @@ def test_publish_round_trip(tmp_path, tiny_encoder, text_encoder):
     (dest / "config.json").write_text((dest / "config.json").read_text() + " ")
     assert verify(tmp_path / "weights") == ["tiny/config.json"]
     assert Path(json.loads((tmp_path / "weights" / "registry.json").read_text())["default"]) == Path("tiny")
+
+
+def test_shipped_head_loads_and_scores_under_other_cpu_kernels():
+    """What another CPU sees: the surrogate rebuilt with torch's generic kernels still matches the shipped head."""
+    import os
+    import subprocess
+    import sys
+
+    code = (
+        "import warnings, numpy as np\n"
+        "warnings.simplefilter('ignore')\n"
+        "from rewarding_dino_gym.model import RewardModel\n"
+        "from rewarding_dino_gym.registration import default_weights\n"
+        "m = RewardModel.from_pretrained(default_weights())\n"
+        "v = [np.random.default_rng(0).integers(0, 256, (2, 224, 224, 3), dtype=np.uint8)] * 2\n"
+        "s = m.score(v, 'open the drawer')\n"
+        "assert s.shape == (2,) and np.isfinite(s).all(), s\n"
+        "print('OK', m.config.encoder_fingerprint)\n"
+    )
+    env = {**os.environ, "ATEN_CPU_CAPABILITY": "default", "OMP_NUM_THREADS": "1"}
+    res = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr[-3000:]
+    assert f"OK {GOLDEN_S16_224}" in res.stdout
