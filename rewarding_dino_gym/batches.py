@@ -70,10 +70,14 @@ class TokenBatcher:
         device: where the head trains. ``dtype``: the head's compute dtype (:func:`compute_dtype`).
         storage: "resident", "memmap" or "auto" (resident when it fits ``budget_bytes``, default half the free
             memory of ``device``).
+        ring: reused output buffers; a gathered batch stays valid for ``ring - 1`` further gathers. Default 1
+            for resident storage (the training loop gathers inline) and 4 for memmap (its prefetch thread keeps
+            at most ``depth + 2 = 4`` batches alive).
     """
 
     def __init__(self, cache: Any, gripper: str, second_views: list[str], device: torch.device,
-                 dtype: torch.dtype = torch.float32, storage: str = "auto", budget_bytes: int | None = None) -> None:
+                 dtype: torch.dtype = torch.float32, storage: str = "auto", budget_bytes: int | None = None,
+                 ring: int | None = None) -> None:
         if storage not in STORAGES:
             raise ValueError(f"unknown token storage {storage!r}; use {', '.join(STORAGES)}")
         self.cache, self.gripper, self.second_views = cache, gripper, list(second_views)
@@ -87,8 +91,11 @@ class TokenBatcher:
         self.storage = storage if storage != "auto" else ("resident" if need <= budget else "memmap")
         log.info("token storage: %s (%.2f GB needed, budget %.2f GB)", self.storage, need / 1e9, budget / 1e9)
         self.resident = self._load_resident() if self.storage == "resident" else None
-        self._buffer: torch.Tensor | None = None  # the pinned host buffer of the CUDA memmap path
-        self._stream: Any = None
+        # resident batches are consumed before the next gather; memmap ones are prefetched two ahead
+        self.ring = int(ring or (1 if self.storage == "resident" else 4))
+        self._slots: list[dict[str, Any] | None] = [None] * self.ring
+        self._next = 0
+        self._stream: Any = None  # the CUDA copy stream of the memmap path
 
     def _load_resident(self) -> torch.Tensor:
         out = torch.empty((len(self.cameras) * self.rows, *self.token_shape), dtype=self.token_dtype,
@@ -108,13 +115,34 @@ class TokenBatcher:
         return np.stack([rows, (1 + second) * self.rows + rows], axis=1).reshape(-1)
 
     def gather(self, batch: Any) -> torch.Tensor:
-        """Tokens ``(2B, 2, T, D)`` on the device in the head's 16-bit dtype (better states first)."""
+        """Tokens ``(2B, 2, T, D)`` on the device in the head's 16-bit dtype (better states first).
+
+        The result lives in one of ``ring`` reused buffers: it stays valid for the next ``ring - 1`` gathers.
+        Fresh 100-MB-scale allocations per batch cost more than the gather itself (page faults on every new
+        mapping), so batches are written in place.
+        """
         flat = self._flat_index(batch)
         n = len(flat) // 2
+        slot = self._slot(len(flat))
+        out = slot["out"][: len(flat)]
         if self.resident is not None:
-            idx = torch.from_numpy(flat).to(self.device)
-            return self.resident.index_select(0, idx).view(n, 2, *self.token_shape)
-        return self._gather_memmap(flat, n)
+            torch.index_select(self.resident, 0, torch.from_numpy(flat).to(self.device), out=out)
+        else:
+            self._gather_memmap(flat, slot, out)
+        return out.view(n, 2, *self.token_shape)
+
+    def _slot(self, rows: int) -> dict[str, Any]:
+        """The next ring slot, with buffers of at least ``rows`` rows (host staging only for memmap)."""
+        k = self._next
+        self._next = (k + 1) % self.ring
+        slot = self._slots[k]
+        if slot is None or slot["out"].shape[0] < rows:
+            slot = {"out": torch.empty((rows, *self.token_shape), dtype=self.token_dtype, device=self.device)}
+            if self.resident is None and (self.device.type == "cuda" or self.token_dtype != torch.float16):
+                slot["host"] = torch.empty((rows, *self.token_shape), dtype=torch.float16,
+                                           pin_memory=self.device.type == "cuda")
+            self._slots[k] = slot
+        return slot
 
     def _fill(self, buf: np.ndarray, flat: np.ndarray) -> None:
         cam = flat // self.rows
@@ -125,19 +153,17 @@ class TokenBatcher:
                 order = np.argsort(rows, kind="stable")  # sorted reads are kinder to the page cache
                 buf[sel[order]] = self.cache.tokens[name][rows[order]]
 
-    def _gather_memmap(self, flat: np.ndarray, n: int) -> torch.Tensor:
-        shape = (n, 2, *self.token_shape)
+    def _gather_memmap(self, flat: np.ndarray, slot: dict[str, Any], out: torch.Tensor) -> None:
+        if "host" not in slot:  # CPU, float16 compute: read straight into the output
+            self._fill(out.numpy(), flat)
+            return
+        host = slot["host"][: len(flat)]
+        self._fill(host.numpy(), flat)
         if self.device.type != "cuda":
-            host = np.empty((len(flat), *self.token_shape), np.float16)  # a fresh buffer: the prefetch thread
-            self._fill(host, flat)  # fills the next batch while this one trains
-            t = torch.from_numpy(host)
-            return (t if self.token_dtype == torch.float16 else t.to(self.token_dtype)).view(shape)
-        if self._buffer is None or self._buffer.shape[0] != len(flat):
-            self._buffer = torch.empty((len(flat), *self.token_shape), dtype=torch.float16, pin_memory=True)
+            out.copy_(host)  # float16 -> bfloat16 on the CPU, in place
+            return
+        if self._stream is None:
             self._stream = torch.cuda.Stream(self.device)
-        self._fill(self._buffer.numpy(), flat)
         with torch.cuda.stream(self._stream):  # the copy overlaps the training step running on the main stream
-            out = self._buffer.to(self.device, non_blocking=True).to(self.token_dtype)
-            out.record_stream(torch.cuda.default_stream(self.device))
-        self._stream.synchronize()  # waits for this copy only; then the pinned buffer may be refilled
-        return out.view(shape)
+            out.copy_(host, non_blocking=True)
+        self._stream.synchronize()  # this copy only; the pinned buffer may then be refilled

@@ -183,6 +183,7 @@ class Setup:
     prompts: list[tuple[str, str]]  # (task, prompt) per goal row
     device: Any
     dtype: Any  # the head's autocast dtype (torch.bfloat16 or torch.float32)
+    val_batcher: Any  # float16 tokens from the memmap: validation scores as deployed, in float32
 
 
 def _task_prompts(tasks: list[str]) -> tuple[list[tuple[str, str]], dict[int, list[int]]]:
@@ -287,7 +288,8 @@ def setup(config: TrainConfig) -> Setup:
 
     dtype = compute_dtype(config.precision, device)
     batcher = TokenBatcher(cache, config.gripper_camera, second, device, dtype, config.token_storage)
-    return Setup(model, sampler, val_batch, batcher, goals, prompts, device, dtype)
+    val_batcher = TokenBatcher(cache, config.gripper_camera, second, device, torch.float32, "memmap", ring=1)
+    return Setup(model, sampler, val_batch, batcher, goals, prompts, device, dtype, val_batcher)
 
 
 def _provenance(config: TrainConfig, ds: Any, cache: Any, tasks: list[str], second: list[str], n_val: int) -> dict:
@@ -305,11 +307,11 @@ def _provenance(config: TrainConfig, ds: Any, cache: Any, tasks: list[str], seco
 
 
 # ------------------------------------------------------------------------------------------------- loop
-def _scores(s: Setup, batch: PairBatch, tokens: Any) -> Any:
+def _scores(s: Setup, batch: PairBatch, tokens: Any, autocast: bool = True) -> Any:
     import torch
 
     goal = s.goals[torch.from_numpy(np.concatenate([batch.prompt, batch.prompt])).to(s.device)]
-    with torch.autocast(s.device.type, dtype=torch.bfloat16, enabled=s.dtype == torch.bfloat16):
+    with torch.autocast(s.device.type, dtype=torch.bfloat16, enabled=autocast and s.dtype == torch.bfloat16):
         out = s.model.head(tokens, goal).float()
     return out[: len(batch.better)], out[len(batch.better) :]
 
@@ -319,6 +321,9 @@ def validate(s: Setup, batch_size: int = 512) -> float | None:
 
     Also stores the 5th/95th percentiles of the validation scores in the model's metadata: the shaping
     wrapper maps raw scores (arbitrary scale) to ~[0, 1] with them.
+
+    Scored as deployed: float32, from the cache's float16 tokens. bfloat16 scores (training's autocast) flip
+    pairs whose reward differs by 1-2% and cost ~0.05 validation accuracy, although training itself is unharmed.
     """
     import torch
 
@@ -330,7 +335,7 @@ def validate(s: Setup, batch_size: int = 512) -> float | None:
         for i in range(0, len(vb.better), batch_size):
             part = PairBatch(*(getattr(vb, f)[i : i + batch_size] for f in ("better", "worse", "task", "prompt",
                                                                                "second_view")))
-            a, b = _scores(s, part, s.batcher.gather(part))
+            a, b = _scores(s, part, s.val_batcher.gather(part), autocast=False)
             correct += int((a > b).sum())
             scores += [a.cpu().numpy(), b.cpu().numpy()]
     s.model.config.metadata["score_percentiles"] = np.percentile(np.concatenate(scores), [5, 95]).tolist()
@@ -354,7 +359,10 @@ def train_epoch(s: Setup, config: TrainConfig, optimizer: Any, epoch: int) -> li
     batches = [s.sampler.sample(config.batch_size, rng) for _ in range(steps)]
     s.model.head.train()
     losses = []
-    loader = prefetch(lambda i: (batches[i], s.batcher.gather(batches[i])), steps)
+    make = lambda i: (batches[i], s.batcher.gather(batches[i]))
+    # a resident gather is one in-place index_select, cheaper than a thread competing for the cores; reading a
+    # memmap is I/O and overlaps the step on a prefetch thread
+    loader = (make(i) for i in range(steps)) if s.batcher.storage == "resident" else prefetch(make, steps)
     for k, (batch, tokens) in enumerate(tqdm(loader, total=steps, desc=f"epoch {epoch}", leave=False, unit="batch")):
         for group in optimizer.param_groups:
             group["lr"] = learning_rate(config, (epoch - 1) * steps + k, config.epochs * steps)
