@@ -222,6 +222,32 @@ def pooled(results: list[dict[str, Any]]) -> dict[str, Any]:
                                             if res["tau_step_baseline"][k] is not None]) for k in ("expert", "random")}}
 
 
+QUALITY_GOALS = {"margin": 0.05, "small_bins_below": 0.1, "tau_random": 0.3, "tau_expert": 0.6}
+"""What "beats the trivial baselines" means here: overall accuracy above the best baseline by ``margin``, above the
+best baseline in every |dr| bin below ``small_bins_below``, and these mean Kendall taus."""
+
+
+def verdict(overall: dict[str, Any], goals: dict[str, float] = QUALITY_GOALS) -> dict[str, Any]:
+    """Whether the model beats every trivial baseline, and where it does not (the report's first section)."""
+    best_name = max(BASELINES, key=lambda k: overall["baselines"][k])
+    margin = overall["accuracy"] - overall["baselines"][best_name]
+    bins, failing = [], []
+    for k, row in enumerate(overall["stratified"]):
+        if row["hi"] > goals["small_bins_below"] + 1e-9 or not row["pairs"]:
+            continue
+        best = max(overall["baselines_stratified"][n][k]["accuracy"] for n in BASELINES)
+        bins.append({"lo": row["lo"], "hi": row["hi"], "model": row["accuracy"], "best_baseline": best,
+                     "beats": bool(row["accuracy"] > best)})
+        if not row["accuracy"] > best:
+            failing.append(f"[{row['lo']:.2f}, {row['hi']:.2f})")
+    tau = overall["tau_mean"]
+    checks = {"overall_margin": bool(margin >= goals["margin"]), "small_bins": not failing,
+              "tau_random": bool(tau["random"] is not None and tau["random"] >= goals["tau_random"]),
+              "tau_expert": bool(tau["expert"] is not None and tau["expert"] >= goals["tau_expert"])}
+    return {"beats_baselines": all(checks.values()), "checks": checks, "goals": dict(goals),
+            "best_baseline": best_name, "margin": float(margin), "small_bins": bins, "failing_bins": failing}
+
+
 def evaluate(config: EvalConfig, model: Any | None = None, progress: bool = True) -> dict[str, Any]:
     """Run the whole evaluation; writes report.json, report.md, plots and the model's calibration.json."""
     from tqdm import tqdm
@@ -257,6 +283,7 @@ def evaluate(config: EvalConfig, model: Any | None = None, progress: bool = True
         "cameras": list(model.config.render.cameras),
         "trained_tasks": sorted(trained), "held_out_tasks": [r["task"] for r in held],
         "overall": pooled(known) if known else None, "held_out": pooled(held) if held else None,
+        "verdict": verdict(pooled(known)) if known else None,
         "calibration": calib,
         "prompt_generalisation": _prompt_deltas(known),
         "tasks": [{k: v for k, v in r.items() if not k.startswith("_")} for r in results],

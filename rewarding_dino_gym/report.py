@@ -35,13 +35,32 @@ def encoder_banner(enc: dict[str, Any]) -> str:
             f"(fingerprint `{enc['encoder_fingerprint']}`).")
 
 
+def verdict_lines(v: dict[str, Any] | None) -> list[str]:
+    """The report's first finding: does the model beat every trivial baseline, and where not."""
+    if not v:
+        return []
+    g, c = v["goals"], v["checks"]
+    head = ("**Beats every trivial baseline** by the goals below." if v["beats_baselines"] else
+            "**Does NOT beat every trivial baseline**: " + "; ".join(
+                k.replace("_", " ") for k, ok in c.items() if not ok) + ".")
+    mark = {True: "yes", False: "**no**"}
+    lines = ["## Verdict", "", head, "",
+             f"- overall accuracy minus the best baseline ({v['best_baseline'].replace('_', ' ')}): "
+             f"{v['margin']:+.3f} (goal >= {g['margin']:+.2f}): {mark[c['overall_margin']]}",
+             f"- above the best baseline in every |dr| bin below {g['small_bins_below']}: {mark[c['small_bins']]}"
+             + (f" (not in {', '.join(v['failing_bins'])})" if v["failing_bins"] else ""),
+             f"- Kendall tau random >= {g['tau_random']}: {mark[c['tau_random']]}; expert >= {g['tau_expert']}: "
+             f"{mark[c['tau_expert']]}", ""]
+    return lines
+
+
 def write_report(report: dict[str, Any], out: Path) -> Path:
     o, cal = report["overall"] or report["held_out"], report["calibration"]
     lines = ["# Reward model evaluation", "", encoder_banner(report["encoder"]), "",
              f"- model: `{report['model']}`", f"- dataset: `{report['dataset']}`",
              f"- cameras: {report['cameras']}; selection: {report['selection']}",
              f"- trained tasks: {', '.join(report['trained_tasks'])}; held-out tasks: "
-             f"{', '.join(report['held_out_tasks']) or 'none'}", "",
+             f"{', '.join(report['held_out_tasks']) or 'none'}", "", *verdict_lines(report.get("verdict")),
              "## The informative figures", "",
              "Accuracy on the smallest reward differences, and Kendall tau on random trajectories (model vs the "
              "trivial baselines on the same pairs):", "",

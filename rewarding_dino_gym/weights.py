@@ -51,7 +51,11 @@ def _copy_report(report_dir: Path, dest: Path) -> None:
     rep_path = report_dir / "report.json"
     if not rep_path.is_file():
         return
+    from .evaluate import verdict
+
     report = json.loads(rep_path.read_text())
+    if report.get("overall") and not report.get("verdict"):
+        report["verdict"] = verdict(report["overall"])  # reports written before the verdict existed
     report["dataset"] = _portable(report["dataset"], report_dir)  # relative to the run that made the report
     report["model"] = "."  # the published folder is the model
     (dest / "report.json").write_text(json.dumps(report, indent=1) + "\n")

@@ -45,6 +45,9 @@ def test_report(trained, tmp_path, tiny_encoder, text_encoder):
     assert cal["temperature"] > 0
     text = (tmp_path / "rep" / "report.md").read_text()
     assert "SURROGATE ENCODER" in text and "informative figures" in text
+    v = report["verdict"]
+    assert v["checks"]["overall_margin"] == (o["accuracy"] - max(o["baselines"].values()) >= 0.05)
+    assert text.index("## Verdict") < text.index("## The informative figures")
     for png in ("stratified_accuracy", "tau_distributions", "reliability", "reward_curves"):
         assert (tmp_path / "rep" / f"{png}.png").stat().st_size > 5000
     assert json.loads((tmp_path / "rep" / "report.json").read_text())["tasks"][0]["pairs"] > 0
@@ -120,3 +123,21 @@ def test_score_rows_feeds_the_head_on_the_models_device(trained, tiny_encoder, t
     out = score_rows(model, cache, cache.rows[:10], "corner", ["open the drawer"])
     assert out["open the drawer"].shape == (10,)
     assert seen and all(d == model.device and t == torch.float16 for d, t in seen)  # no host float32 copy
+
+
+def test_verdict_names_where_the_model_loses():
+    from rewarding_dino_gym.evaluate import verdict
+
+    def block(model, bins):
+        return {"accuracy": model, "pairs": 10,
+                "stratified": [{"lo": lo, "hi": hi, "pairs": 5, "accuracy": a} for lo, hi, a, _ in bins],
+                "baselines": {"policy_kind": 0.7, "step_index": 0.6, "policy_then_step": 0.8},
+                "baselines_stratified": {k: [{"accuracy": b} for *_, b in bins]
+                                         for k in ("policy_kind", "step_index", "policy_then_step")},
+                "tau_mean": {"random": 0.35, "expert": 0.7}}
+
+    good = verdict(block(0.86, [(0.01, 0.02, 0.6, 0.55), (0.06, 0.1, 0.7, 0.65), (0.1, 0.2, 0.5, 0.9)]))
+    assert good["beats_baselines"] and good["best_baseline"] == "policy_then_step"  # bins >= 0.1 do not count
+    bad = verdict(block(0.84, [(0.01, 0.02, 0.5, 0.55), (0.06, 0.1, 0.7, 0.65)]))
+    assert not bad["beats_baselines"] and bad["failing_bins"] == ["[0.01, 0.02)"]
+    assert not bad["checks"]["overall_margin"] and bad["checks"]["tau_random"]
