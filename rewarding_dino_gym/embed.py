@@ -178,11 +178,39 @@ def embed(config: EmbedConfig, encoder: Any | None = None, progress: bool = True
     return FeatureCache(config.out)
 
 
+def cache_bytes(shape: tuple[int, ...], cameras: int) -> int:
+    """Bytes of a float16 token cache of ``shape`` (rows, tokens, dim) per camera."""
+    return int(np.prod(shape)) * 2 * cameras
+
+
+def check_disk(out: Path, files: list[Path], shape: tuple[int, ...], announce: bool = True) -> int:
+    """Print the cache size this run needs and refuse, before any work, when the disk under ``out`` cannot hold it.
+
+    Memmaps are sparse until written, so the need is the full size less what the files already occupy (a resume).
+    """
+    import shutil
+
+    total = cache_bytes(shape, len(files))
+    held = sum(f.stat().st_blocks * 512 for f in files if f.is_file())
+    need = max(total - held, 0)
+    free = shutil.disk_usage(out).free
+    if announce:
+        print(f"feature cache: {shape[0]} rows x {len(files)} camera(s) x {shape[1]} tokens x {shape[2]} float16 = "
+              f"{total / 1e9:.2f} GB ({need / 1e9:.2f} GB still to write, {free / 1e9:.1f} GB free at {out})",
+              flush=True)
+    if need > free:
+        raise OSError(f"the feature cache needs {need / 1e9:.1f} GB more but only {free / 1e9:.1f} GB are free at "
+                      f"{out}; options: --out on a larger disk, --kept-only (dedup keeps about half the frames), "
+                      "fewer --cameras, or a lower collection resolution (tokens grow with the square of the side)")
+    return need
+
+
 def _embed_shards(config: EmbedConfig, ds: Dataset, enc: Any, meta: dict[str, Any], rows: np.ndarray,
                   done: np.ndarray, progress: bool) -> None:
     from tqdm import tqdm
 
     shape = (len(rows), meta["tokens"], meta["dim"])
+    check_disk(config.out, [config.out / f"tokens_{c}.npy" for c in meta["cameras"]], shape, progress)
     tokens = {c: _open_tokens(config.out / f"tokens_{c}.npy", shape) for c in meta["cameras"]}
     shard_of = ds.index["shard"][rows]
     todo = [s for s in range(len(ds.shards)) if not done[s]]

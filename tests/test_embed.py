@@ -85,3 +85,20 @@ def test_refuses_other_encoder_or_size(dataset, tmp_path, tiny_encoder):
     with pytest.raises(ValueError, match="camera 'topview' is not in the dataset"):
         embed(cfg(dataset, tmp_path / "h", cameras=("topview",)), encoder=tiny_encoder, progress=False)
 
+
+
+def test_refuses_before_work_when_the_disk_cannot_hold_the_cache(dataset, tmp_path, tiny_encoder, monkeypatch,
+                                                                  capsys):
+    import shutil
+    from collections import namedtuple
+
+    usage = namedtuple("usage", "total used free")
+    monkeypatch.setattr(shutil, "disk_usage", lambda path: usage(10**6, 10**6 - 1000, 1000))
+    with pytest.raises(OSError, match=r"needs .* GB more but only .* free.*--kept-only.*fewer --cameras"):
+        embed(cfg(dataset, tmp_path / "full"), encoder=tiny_encoder, progress=True)
+    assert not list((tmp_path / "full").glob("tokens_*.npy"))  # refused before any token file was made
+    ds = Dataset(dataset)
+    need = ds.num_frames * 3 * 4 * 384 * 2
+    monkeypatch.setattr(shutil, "disk_usage", lambda path: usage(10**12, 0, 10**12))
+    embed(cfg(dataset, tmp_path / "full"), encoder=tiny_encoder, progress=True)
+    assert f"= {need / 1e9:.2f} GB" in capsys.readouterr().out
