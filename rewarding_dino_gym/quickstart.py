@@ -17,9 +17,8 @@ from pathlib import Path
 from typing import Any
 
 from .encoders import DEFAULT_ENCODER, WEIGHTS_ENV_VAR
-from .render import GRIPPER_CAMERA, RenderSpec
+from .render import RenderSpec
 
-CAMERAS = (GRIPPER_CAMERA, "corner", "corner2")
 HELD_OUT_EVAL_TASKS = ("drawer-close-v3",)
 
 
@@ -45,8 +44,20 @@ def resolve_encoder_weights(flag: str | None) -> str:
         return "random"
 
 
-def _stage(name: str, t0: float) -> None:
-    print(f"\n=== [{time.perf_counter() - t0:6.0f} s] {name}", flush=True)
+class Stages:
+    """Announces each stage with the elapsed time and records its wall time (quickstart.json)."""
+
+    def __init__(self) -> None:
+        self.t0 = self.last = time.perf_counter()
+        self.current: str | None = None
+        self.minutes: dict[str, float] = {}
+
+    def __call__(self, key: str, text: str) -> None:
+        now = time.perf_counter()
+        if self.current:
+            self.minutes[self.current] = round((now - self.last) / 60, 2)
+        self.current, self.last = key, now
+        print(f"\n=== [{now - self.t0:6.0f} s] {text}", flush=True)
 
 
 def dry_run_preset(p: Any) -> Any:
@@ -67,7 +78,7 @@ def run_quickstart(out: Path, preset_name: str = "cpu-small", weights: str | Non
     from .train import TrainConfig, preset, train
 
     p = dry_run_preset(preset(preset_name)) if dry_run else preset(preset_name)
-    t0 = time.perf_counter()
+    stage = Stages()
     if dry_run:
         print(f"DRY RUN of preset {preset_name!r}: {p.image_size} px, tasks {list(p.tasks)}, tiny counts", flush=True)
     enc_weights = resolve_encoder_weights(weights)
@@ -77,38 +88,40 @@ def run_quickstart(out: Path, preset_name: str = "cpu-small", weights: str | Non
               "its numbers check the pipeline, not DINO features.", flush=True)
     else:
         print(f"encoder weights: {enc_weights}", flush=True)
-    spec = RenderSpec(cameras=CAMERAS, width=p.image_size, height=p.image_size, jitter_pos=0.01, jitter_rot_deg=3.0)
-    _stage(f"collect training set: {', '.join(p.tasks)}", t0)
+    spec = RenderSpec(cameras=p.cameras, width=p.image_size, height=p.image_size, jitter_pos=0.01, jitter_rot_deg=3.0)
+    stage("collect", f"collect training set: {', '.join(p.tasks)}")
     train_ds = out / "data" / "train"
     collect(CollectConfig(out=train_ds, tasks=list(p.tasks), random_episodes=p.random_episodes,
                           expert_episodes=p.expert_episodes, max_steps=p.max_steps, render=spec, seed=0,
                           workers=workers))
     print(summary_text(train_ds))
-    _stage("collect evaluation set (seed 1, plus held-out drawer-close)", t0)
+    stage("collect_eval", "collect evaluation set (seed 1, plus held-out drawer-close)")
     eval_ds = out / "data" / "eval"
     collect(CollectConfig(out=eval_ds, tasks=[*p.tasks, *HELD_OUT_EVAL_TASKS], random_episodes=p.eval_episodes,
                           expert_episodes=p.eval_episodes, max_steps=p.max_steps, render=spec, seed=1,
                           workers=workers))
-    _stage("embed training set (frames kept by dedup)", t0)
+    stage("embed", "embed training set (frames kept by dedup)")
     cache = embed(EmbedConfig(dataset=train_ds, encoder_weights=enc_weights, kept_only=True))
-    _stage(f"train ({preset_name})", t0)
+    stage("train", f"train ({preset_name})")
     run_dir = out / "run"
     result = train(TrainConfig(features=cache.root, out=run_dir, epochs=epochs or p.epochs,
-                               pairs_per_epoch=p.pairs_per_epoch, batch_size=p.batch_size,
+                               pairs_per_epoch=p.pairs_per_epoch, batch_size=p.batch_size, lr=p.lr,
                                val_pairs=512 if dry_run else 4096, lr_schedule=p.lr_schedule, preset=preset_name,
                                tasks=tuple(p.tasks)))
-    _stage("evaluate on the evaluation set", t0)
+    stage("evaluate", "evaluate on the evaluation set (embeds it first)")
     model_dir = run_dir / "best"
     report = evaluate(EvalConfig(model=model_dir, dataset=eval_ds, out=out / "report",
                                  best_config=preset_name == "paper", pairs_per_task=2000 if dry_run else 20_000,
                                  save_calibration=True))
-    _stage("done", t0)
-    summary = {"seconds": round(time.perf_counter() - t0, 1), "encoder_weights": enc_weights,
+    stage("done", "done")
+    summary = {"seconds": round(time.perf_counter() - stage.t0, 1), "minutes_per_stage": stage.minutes,
+               "encoder_weights": enc_weights,
                "surrogate": enc_weights == "random", "model": str(model_dir), "report": str(out / "report"),
                "best_val_accuracy": result.best_val_accuracy, "eval_accuracy": report["overall"]["accuracy"],
                "eval_baselines": report["overall"]["baselines"],
                "eval_tau_random": report["overall"]["tau_mean"]["random"],
-               "eval_tau_expert": report["overall"]["tau_mean"]["expert"]}
+               "eval_tau_expert": report["overall"]["tau_mean"]["expert"],
+               "beats_baselines": (report.get("verdict") or {}).get("beats_baselines")}
     (out / "quickstart.json").write_text(json.dumps(summary, indent=1) + "\n")
     print(usage_text(model_dir, p.tasks[0], summary))
     return model_dir
@@ -118,11 +131,15 @@ def usage_text(model_dir: Path, task: str, summary: dict) -> str:
     tag = " (SURROGATE encoder)" if summary["surrogate"] else ""
     val = summary["best_val_accuracy"]
     val_text = "-" if val is None else f"{val:.3f}"
+    beats = {True: "beats every trivial baseline", False: "does NOT beat every trivial baseline (see the report)",
+             None: "no verdict"}[summary.get("beats_baselines")]
+    b = summary["eval_baselines"]
     return f"""
 Model: {model_dir}{tag}
-  validation pairwise accuracy {val_text}; evaluation set {summary['eval_accuracy']:.3f}
-  (baselines: policy kind {summary['eval_baselines']['policy_kind']:.3f}, step index \
-{summary['eval_baselines']['step_index']:.3f}); report: {summary['report']}/report.md
+  {beats}: evaluation set accuracy {summary['eval_accuracy']:.3f} (baselines: policy kind \
+{b['policy_kind']:.3f}, step index {b['step_index']:.3f}, both {b['policy_then_step']:.3f}); Kendall tau random \
+{summary['eval_tau_random']:.3f}, expert {summary['eval_tau_expert']:.3f}; validation {val_text}
+  report: {summary['report']}/report.md; minutes per stage: {summary.get('minutes_per_stage')}
 
 Use it:
   # wrap any Meta-World env

@@ -41,7 +41,16 @@ log = logging.getLogger(__name__)
 
 @dataclass(frozen=True)
 class Preset:
-    """Defaults for one scale of the whole pipeline (collect -> train)."""
+    """Defaults for one scale of the whole pipeline (collect -> embed -> train -> evaluate).
+
+    Attributes:
+        image_size: render resolution (square). ``cameras``: gripper camera first, then the second-view choices.
+        tasks: training tasks (empty: the catalogue's 24 paper tasks).
+        epochs / pairs_per_epoch / batch_size / lr / lr_schedule: the training recipe.
+        random_episodes / expert_episodes / max_steps: training collection per task.
+        eval_episodes: random and expert episodes per task of the separately seeded evaluation set.
+        note: one line on what the preset is for.
+    """
 
     image_size: int
     tasks: tuple[str, ...]
@@ -54,6 +63,8 @@ class Preset:
     eval_episodes: int
     lr_schedule: str
     note: str
+    cameras: tuple[str, ...] = (GRIPPER_CAMERA, "corner", "corner2")
+    lr: float = 3e-4
 
 
 def _paper_tasks() -> tuple[str, ...]:
@@ -63,10 +74,17 @@ def _paper_tasks() -> tuple[str, ...]:
 
 
 PRESETS: dict[str, Preset] = {
-    "paper": Preset(512, (), 3000, 100_000, 512, 16, 16, 500, 10, "constant",
-                    "paper scale: 24 tasks at 512 px, 3000 epochs of 100k pairs; for a GPU machine"),
-    "cpu-small": Preset(224, ("drawer-open-v3", "door-open-v3", "button-press-topdown-v3"), 12, 8192, 512, 4, 4, 150,
-                        2, "cosine", "minutes on 2 CPU cores: 3 tasks at 224 px, 12 epochs of 8192 pairs"),
+    # The paper's recipe: 24 tasks, 512 px, second view drawn from several scene cameras, constant lr 3e-4.
+    "paper": Preset(image_size=512, tasks=(), epochs=3000, pairs_per_epoch=100_000, batch_size=512,
+                    random_episodes=16, expert_episodes=16, max_steps=500, eval_episodes=10, lr_schedule="constant",
+                    note="paper scale: 24 tasks at 512 px, 3000 epochs of 100k pairs; for a GPU machine"),
+    # ~23 minutes on 2 CPU cores. Embedding is the costly stage, so one scene camera (not two) and the time goes to
+    # more, more varied episodes (16 + 16 per task: more object placements); with 2000x fewer pairs than the paper,
+    # lr 1e-3 with a cosine decay converges where 3e-4 does not (see README, "What the quickstart trades").
+    "cpu-small": Preset(image_size=224, tasks=("drawer-open-v3", "door-open-v3", "button-press-topdown-v3"),
+                        epochs=16, pairs_per_epoch=32768, batch_size=512, random_episodes=16, expert_episodes=16,
+                        max_steps=150, eval_episodes=3, lr_schedule="cosine", cameras=(GRIPPER_CAMERA, "corner"),
+                        lr=1e-3, note="minutes on 2 CPU cores: 3 tasks at 224 px, 2 cameras, 16 epochs of 32k pairs"),
 }
 
 
@@ -496,7 +514,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--epochs", type=int, default=None)
     p.add_argument("--pairs-per-epoch", type=int, default=None)
     p.add_argument("--batch-size", type=int, default=None)
-    p.add_argument("--lr", type=float, default=3e-4)
+    p.add_argument("--lr", type=float, default=None, help="default: the preset's (paper 3e-4, cpu-small 1e-3)")
     p.add_argument("--weight-decay", type=float, default=0.03)
     p.add_argument("--tau", type=float, default=2.0)
     p.add_argument("--lr-schedule", choices=["constant", "cosine"], default=None,
@@ -523,9 +541,9 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
     tasks = tuple(args.tasks) if args.tasks else (pre.tasks if args.preset else None)
     return TrainConfig(features=args.features, out=args.out, epochs=args.epochs or pre.epochs,
                        pairs_per_epoch=args.pairs_per_epoch or pre.pairs_per_epoch,
-                       batch_size=args.batch_size or pre.batch_size, lr=args.lr, weight_decay=args.weight_decay,
-                       tau=args.tau, lr_schedule=args.lr_schedule or pre.lr_schedule, seed=args.seed,
-                       supervision=args.supervision,
+                       batch_size=args.batch_size or pre.batch_size, lr=args.lr or pre.lr,
+                       weight_decay=args.weight_decay, tau=args.tau, lr_schedule=args.lr_schedule or pre.lr_schedule,
+                       seed=args.seed, supervision=args.supervision,
                        preference_file=args.preference_file, tasks=tasks,
                        second_views=tuple(args.second_views) if args.second_views else None, device=args.device,
                        token_storage="resident" if args.in_ram else args.token_storage, precision=args.precision,

@@ -19,7 +19,8 @@ def test_paper_preset_dry_run(tmp_path, capsys):
     assert cfg.metadata["tasks"] == ["assembly-v3", "disassemble-v3"]
     report = (tmp_path / "report" / "report.md").read_text()
     assert "best camera configuration" in report and "SURROGATE" in report
-    assert (tmp_path / "run" / "best" / "calibration.json").is_file()
+    assert (tmp_path / "run" / "best" / "calibration.json").is_file()  # the quickstart owns its model dir
+    assert set(summary["minutes_per_stage"]) == {"collect", "collect_eval", "embed", "train", "evaluate"}
     # re-running skips the finished stages (collection, embedding, training resume at their ends)
     assert main(["quickstart", "--out", str(tmp_path), "--preset", "paper", "--dry-run", "--workers", "1"]) == 0
     assert json.loads((tmp_path / "quickstart.json").read_text())["best_val_accuracy"] == summary["best_val_accuracy"]
