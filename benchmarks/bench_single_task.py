@@ -33,8 +33,9 @@ def main() -> None:
     ap.add_argument("--episodes", type=int, default=16, help="random and expert training episodes each")
     ap.add_argument("--test-episodes", type=int, default=4)
     ap.add_argument("--max-steps", type=int, default=150)
-    ap.add_argument("--epochs", type=int, default=40)
-    ap.add_argument("--pairs-per-epoch", type=int, default=16384)
+    ap.add_argument("--epochs", type=int, default=16)
+    ap.add_argument("--pairs-per-epoch", type=int, default=32768)
+    ap.add_argument("--lr", type=float, default=1e-3, help="cpu-small's; the paper's is 3e-4")
     ap.add_argument("--workers", type=int, default=2)
     args = ap.parse_args()
     warnings.simplefilter("ignore")
@@ -57,7 +58,7 @@ def main() -> None:
     cache = stage("embed", lambda: embed(EmbedConfig(dataset=train_ds, kept_only=True), progress=False))
     result = stage("train", lambda: train(TrainConfig(
         features=cache.root, out=args.out / "run", epochs=args.epochs, pairs_per_epoch=args.pairs_per_epoch,
-        lr_schedule="cosine", tasks=(args.task,)), progress=False))
+        lr=args.lr, lr_schedule="cosine", tasks=(args.task,)), progress=False))
     report = stage("evaluate", lambda: evaluate(EvalConfig(model=args.out / "run" / "best", dataset=test_ds,
                                                           out=args.out / "report"), progress=False))
     o = report["overall"]
