@@ -22,6 +22,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from gymnasium.core import ActType, ObsType
 
 from .render import MultiViewRenderer, mujoco_handles
 
@@ -101,6 +102,37 @@ class AnalyticPotential:
 BaseReward = str | Callable[[Any, float, dict], float]
 
 
+def check_gamma(gamma: float) -> float:
+    """The learner's discount, validated: shaping is potential-based only with the learner's own gamma."""
+    if not 0.0 < float(gamma) <= 1.0:
+        raise ValueError(f"gamma must be in (0, 1] (the learner's discount, SB3 PPO: 0.99), got {gamma}")
+    return float(gamma)
+
+
+def check_finite(phi: Any, where: str) -> np.ndarray:
+    """Potentials as float64, refusing NaN/inf: a broken model or callable must not reach the learner as a reward."""
+    arr = np.asarray(phi, dtype=np.float64)
+    bad = np.flatnonzero(~np.isfinite(arr.reshape(-1)))
+    if len(bad):
+        raise ValueError(f"the potential is not finite ({arr.reshape(-1)[bad].tolist()}) at {where}"
+                         f"{'' if arr.ndim == 0 else f' for sub-env(s) {bad.tolist()}'}; the reward model or "
+                         "potential callable returned it: check its inputs, or the model with rdino evaluate")
+    return arr
+
+
+def pbrs(phi: Any, phi_next: Any, terminated: Any, base: Any, gamma: float,
+         scale: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The one shaping rule every wrapper applies (scalars or one value per sub-env): ``(reward, shaping, phi')``.
+
+    ``reward = base + scale * (gamma * phi' - phi)`` with ``phi' = 0`` at a true terminal state: a terminal state
+    has no future, or the agent could be paid for ending episodes. On truncation the episode is cut, not finished:
+    the learner bootstraps from s', so ``phi(s')`` stays real.
+    """
+    phi_next = np.where(np.asarray(terminated, bool), 0.0, check_finite(phi_next, "s'"))
+    shaping = float(scale) * (float(gamma) * phi_next - check_finite(phi, "s"))
+    return np.asarray(base, np.float64) + shaping, shaping, phi_next
+
+
 def record_shaping(info: dict, env_reward: float, potential: float, shaping: float, base: float,
                    prompt: str | None) -> None:
     """The info keys every shaping wrapper adds (single-env and vectorised alike)."""
@@ -124,7 +156,7 @@ def base_reward_value(kind: BaseReward, obs: Any, env_reward: float, info: dict)
     raise ValueError(f"unknown base_reward {kind!r}; use 'success', 'env' or a callable (obs, reward, info)")
 
 
-class PBRSRewardWrapper(gym.Wrapper):
+class PBRSRewardWrapper(gym.Wrapper[ObsType, ActType, ObsType, ActType], gym.utils.RecordConstructorArgs):
     """Shape an env's reward with a potential: ``base + scale * (gamma * phi(s') - phi(s))``.
 
     Args:
@@ -154,13 +186,14 @@ class PBRSRewardWrapper(gym.Wrapper):
     def __init__(self, env: gym.Env, potential: Any = None, prompt: str | None = None, gamma: float = 0.99,
                  scale: float = 1.0, base_reward: BaseReward = "success",
                  prompt_schedule: Callable[[int, dict], str] | None = None) -> None:
-        super().__init__(env)
-        if not 0.0 < gamma <= 1.0:
-            raise ValueError(f"gamma must be in (0, 1], got {gamma}")
+        gym.utils.RecordConstructorArgs.__init__(self, potential=potential, prompt=prompt, gamma=gamma, scale=scale,
+                                                 base_reward=base_reward, prompt_schedule=prompt_schedule)
+        gym.Wrapper.__init__(self, env)
+        self.gamma = check_gamma(gamma)
         self.potential = make_potential(potential, prompt)
         if isinstance(self.potential, ModelPotential):
             self.potential.check_env(env)
-        self.gamma, self.scale, self.base_reward = float(gamma), float(scale), base_reward
+        self.scale, self.base_reward = float(scale), base_reward
         self.prompt_schedule = prompt_schedule
         self._phi: float | None = None
         self._t = 0
@@ -181,7 +214,7 @@ class PBRSRewardWrapper(gym.Wrapper):
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[Any, dict]:
         obs, info = self.env.reset(seed=seed, options=options)
         self._t = 0
-        self._phi = self.potential(self.env, obs, info)
+        self._phi = float(check_finite(self.potential(self.env, obs, info), "reset"))
         info[f"{NS}/potential"] = self._phi
         info[f"{NS}/prompt"] = self.prompt
         return obs, info
@@ -190,17 +223,16 @@ class PBRSRewardWrapper(gym.Wrapper):
         if self._phi is None:
             raise RuntimeError("call reset() before step()")
         obs, env_reward, terminated, truncated, info = self.env.step(action)
-        # A truly terminal state has no future: phi = 0 there, or the agent could be paid for ending episodes.
-        # On truncation the episode is cut, not finished: the learner bootstraps from s', so phi(s') stays real.
-        phi_next = 0.0 if terminated else self.potential(self.env, obs, info)
-        shaping = self.scale * (self.gamma * phi_next - self._phi)
+        phi_next = 0.0 if terminated else self.potential(self.env, obs, info)  # not rendered when terminal
         base = base_reward_value(self.base_reward, obs, float(env_reward), info)
+        reward, shaping, phi_next = (float(x) for x in pbrs(self._phi, phi_next, terminated, base, self.gamma,
+                                                            self.scale))
         record_shaping(info, env_reward, phi_next, shaping, base, self.prompt)
         self._phi = phi_next
         self._t += 1
         if self.prompt_schedule is not None and not (terminated or truncated):
             self.set_prompt(self.prompt_schedule(self._t, info))
-        return obs, base + shaping, terminated, truncated, info
+        return obs, reward, terminated, truncated, info
 
 
 def make_potential(potential: Any, prompt: str | None) -> Any:

@@ -21,7 +21,7 @@ import numpy as np
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecEnvWrapper
 
 from .render import MultiViewRenderer, RenderSpec
-from .shaping import NS, ModelPotential, base_reward_value, record_shaping
+from .shaping import NS, ModelPotential, base_reward_value, check_finite, check_gamma, pbrs, record_shaping
 
 FRAMES_KEY = f"{NS}/frames"
 
@@ -68,7 +68,7 @@ class PBRSVecEnvWrapper(VecEnvWrapper):
                  base_reward: Any = "success") -> None:
         super().__init__(venv)
         self.potential = ModelPotential(model, prompt)
-        self.gamma, self.scale, self.base_reward = float(gamma), float(scale), base_reward
+        self.gamma, self.scale, self.base_reward = check_gamma(gamma), float(scale), base_reward
         self._phi = np.zeros(self.num_envs, np.float64)
         self._current = np.arange(self.num_envs)  # rows of the cached tokens holding each env's current state
 
@@ -87,7 +87,7 @@ class PBRSVecEnvWrapper(VecEnvWrapper):
 
     def reset(self) -> Any:
         obs = self.venv.reset()
-        self._phi = self.potential.from_frames(self._frames(self.venv.reset_infos, "reset")).astype(np.float64)
+        self._phi = check_finite(self.potential.from_frames(self._frames(self.venv.reset_infos, "reset")), "reset")
         self._current = np.arange(self.num_envs)
         return obs
 
@@ -96,21 +96,28 @@ class PBRSVecEnvWrapper(VecEnvWrapper):
         n = self.num_envs
         done_idx = np.flatnonzero(dones)
         frames = self._frames(infos, "step") + self._frames([self.venv.reset_infos[i] for i in done_idx], "reset")
-        phis = self.potential.from_frames(frames).astype(np.float64)  # one encoder pass for all of them
+        phis = check_finite(self.potential.from_frames(frames), "step")  # one encoder pass for all of them
         truncated = np.array([bool(info.get("TimeLimit.truncated", False)) for info in infos])
-        phi_next = np.where(dones & ~truncated, 0.0, phis[:n])  # true terminal: phi = 0 (see shaping.py)
-        shaping = self.scale * (self.gamma * phi_next - self._phi)
-        rewards = np.empty(n, np.float32)
+        base = np.array([base_reward_value(self.base_reward, _step_obs(obs, i, dones[i], info), float(env_rewards[i]),
+                                           info) for i, info in enumerate(infos)])
+        rewards, shaping, phi_next = pbrs(self._phi, phis[:n], dones & ~truncated, base, self.gamma, self.scale)
         for i, info in enumerate(infos):
-            base = base_reward_value(self.base_reward, obs[i] if not isinstance(obs, dict) else None,
-                                     float(env_rewards[i]), info)
-            rewards[i] = base + shaping[i]
-            record_shaping(info, env_rewards[i], phi_next[i], shaping[i], base, self.potential.prompt)
+            record_shaping(info, env_rewards[i], phi_next[i], shaping[i], base[i], self.potential.prompt)
         self._phi = phi_next.copy()
         self._current = np.arange(n)
         self._phi[done_idx] = phis[n:]
         self._current[done_idx] = n + np.arange(len(done_idx))
-        return obs, rewards, dones, infos
+        return obs, rewards.astype(np.float32), dones, infos
+
+
+def _step_obs(obs: Any, i: int, done: bool, info: dict) -> Any:
+    """Sub-env i's observation of the state its step reached: SB3 has already reset a finished sub-env, whose
+    reached state is ``info["terminal_observation"]``."""
+    if done and "terminal_observation" in info:
+        return info["terminal_observation"]
+    if isinstance(obs, dict):
+        return {k: v[i] for k, v in obs.items()}
+    return obs[i]
 
 
 def make_shaped_vec_env(env_fn: Callable[[], gym.Env] | list[Callable[[], gym.Env]], n_envs: int, model: Any,

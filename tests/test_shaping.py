@@ -161,3 +161,32 @@ def test_over_metaworld_the_checkers_fail_only_as_metaworld_does():
         env.close()
     assert messages[0] == messages[1]
     assert "observation space" in messages[0][0]
+
+
+def test_non_finite_potential_is_a_clear_error():
+    env = PBRSRewardWrapper(PointMassEnv(max_steps=5), lambda e, o, i: float("nan"), base_reward="env")
+    with pytest.raises(ValueError, match=r"potential is not finite \(\[nan\]\) at reset.*callable"):
+        env.reset(seed=0)
+    calls = iter([0.5, float("inf")])
+    env = PBRSRewardWrapper(PointMassEnv(max_steps=5), lambda e, o, i: next(calls), base_reward="env")
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=r"not finite \(\[inf\]\) at s'"):
+        env.step(np.zeros(2, np.float32))
+
+
+def test_shaping_rule_is_one_pure_function():
+    from rewarding_dino_gym.shaping import check_gamma, pbrs
+
+    r, f, nxt = pbrs(np.array([0.2, 0.2]), np.array([0.5, 0.5]), np.array([False, True]), np.array([1.0, 0.0]),
+                     0.9, 10.0)
+    np.testing.assert_allclose(nxt, [0.5, 0.0])  # a true terminal state has phi = 0
+    np.testing.assert_allclose(f, [10 * (0.9 * 0.5 - 0.2), 10 * (0.0 - 0.2)])
+    np.testing.assert_allclose(r, [1.0 + f[0], f[1]])
+    with pytest.raises(ValueError, match=r"gamma must be in \(0, 1\]"):
+        check_gamma(0.0)
+
+
+def test_wrapper_records_constructor_args_and_types():
+    env = PBRSRewardWrapper(PointMassEnv(), phi, gamma=0.95, scale=3.0)
+    assert isinstance(env, gym.utils.RecordConstructorArgs)
+    assert env._saved_kwargs["gamma"] == 0.95 and env._saved_kwargs["scale"] == 3.0

@@ -72,3 +72,29 @@ def test_vec_prompt_change_and_missing_frames(model):
     bare = PBRSVecEnvWrapper(DummyVecEnv([lambda: PointMassEnv()]), model, "reach")
     with pytest.raises(RuntimeError, match="wrap each sub-env in RenderViews"):
         bare.reset()
+
+
+def test_callable_base_reward_sees_the_reached_state_not_the_reset_one(model):
+    seen = []
+
+    def base(obs, reward, info):
+        seen.append(np.array(obs))
+        return 0.0
+
+    venv = make_shaped_vec_env(lambda: PointMassEnv(max_steps=2), 1, model, "reach", base_reward=base, seed=0)
+    venv.reset()
+    for _ in range(2):
+        venv.step_async(np.array([[1.0, 1.0]], np.float32))
+        obs, _, dones, infos = venv.step_wait()
+    assert dones[0]
+    np.testing.assert_array_equal(seen[-1], infos[0]["terminal_observation"])
+    assert not np.array_equal(seen[-1], obs[0])  # obs[0] is already the next episode's reset observation
+
+
+def test_vec_non_finite_potential_is_a_clear_error(model):
+    venv = make_shaped_vec_env(lambda: PointMassEnv(max_steps=4), 2, model, "reach")
+    venv.reset()
+    venv.potential.offset = float("nan")
+    venv.step_async(np.zeros((2, 2), np.float32))
+    with pytest.raises(ValueError, match=r"not finite.*sub-env\(s\) \[0, 1\]"):
+        venv.step_wait()
