@@ -47,3 +47,55 @@ def test_module_prefix_registers_without_import():
 def test_missing_weights_is_a_clear_error(tmp_path):
     with pytest.raises(FileNotFoundError, match="not a model directory"):
         gym.make("RewardingDINO/drawer-open-v3", weights=str(tmp_path / "nope"))
+
+
+def _cleanrl_env(env_id, gamma=0.99, **kw):
+    """CleanRL's ppo_continuous_action.py wrapper stack (gymnasium 1.x), over a registered id."""
+
+    def thunk():
+        env = gym.make(env_id, **kw)
+        env = gym.wrappers.FlattenObservation(env)
+        env = gym.wrappers.RecordEpisodeStatistics(env)
+        env = gym.wrappers.ClipAction(env)
+        env = gym.wrappers.NormalizeObservation(env)
+        env = gym.wrappers.TransformObservation(env, lambda obs: np.clip(obs, -10, 10), env.observation_space)
+        env = gym.wrappers.NormalizeReward(env, gamma=gamma)
+        env = gym.wrappers.TransformReward(env, lambda reward: np.clip(reward, -10, 10))
+        return env
+
+    return thunk
+
+
+@pytest.mark.parametrize("mode", ["next_step", "same_step"])
+def test_registered_ids_work_under_cleanrls_stack_and_record_the_shaped_return(mode):
+    autoreset = {"next_step": gym.vector.AutoresetMode.NEXT_STEP, "same_step": gym.vector.AutoresetMode.SAME_STEP}
+    envs = gym.vector.SyncVectorEnv(
+        [_cleanrl_env("RewardingDINO/drawer-open-v3", potential="analytic", scale=10.0, seed=s) for s in range(2)],
+        autoreset_mode=autoreset[mode])
+    envs.reset(seed=0)
+    shaped = np.zeros(2)
+    episodes = []
+    for _ in range(502):  # Meta-World's own 500-step limit ends the episodes, as in a real run
+        _, _, term, trunc, infos = envs.step(envs.action_space.sample())
+        done = term | trunc
+        for i in range(2):
+            # SAME_STEP resets inside the step: the finished episode's info is under "final_info"
+            src = infos["final_info"] if mode == "same_step" and done[i] else infos
+            if src.get("_rdino/shaping", np.zeros(2, bool))[i]:  # NEXT_STEP: a reset step carries no reward
+                shaped[i] += src["rdino/base_reward"][i] + src["rdino/shaping"][i]
+            if "episode" in src and src["_episode"][i]:
+                episodes.append((src["episode"]["r"][i], shaped[i], src["episode"]["l"][i]))
+                shaped[i] = 0.0
+    assert len(episodes) >= 2
+    for recorded, agent_reward, length in episodes:  # the agent's (shaped) reward, not Meta-World's own
+        assert length == 500 and recorded == pytest.approx(agent_reward, rel=1e-4, abs=1e-4)
+    envs.close()
+
+
+def test_registered_env_carries_no_inner_episode_statistics():
+    env = gym.make("RewardingDINO/drawer-open-sparse-v3", seed=0)
+    e = env
+    while hasattr(e, "env"):
+        assert not isinstance(e, gym.wrappers.RecordEpisodeStatistics)
+        e = e.env
+    env.close()
