@@ -90,7 +90,10 @@ def make_shaped(task: str, weights: str | os.PathLike | None = None, prompt: str
         return PBRSRewardWrapper(env, "analytic", gamma=gamma, scale=scale, base_reward=base_reward)
     if potential != "model":
         raise ValueError(f"potential must be 'model' or 'analytic', got {potential!r}")
+    from .shaping import warn_outside_training
+
     model = load_model(str(weights or default_weights()), device)
+    warn_outside_training(model, task=task)
     return PBRSRewardWrapper(env, model, prompt=prompt or default_prompt(task), gamma=gamma, scale=scale,
                              base_reward=base_reward)
 

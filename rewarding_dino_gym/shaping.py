@@ -29,6 +29,40 @@ from .render import MultiViewRenderer, mujoco_handles
 NS = "rdino"  # info keys live under this namespace: rdino/potential, rdino/shaping, ...
 
 
+class OutsideTrainingWarning(UserWarning):
+    """A learned potential is used on a task or prompt its head was not trained on."""
+
+
+_WARNED: set[tuple[str, str]] = set()
+
+
+def warn_outside_training(model: Any, task: str | None = None, prompt: str | None = None) -> bool:
+    """Warn once per (model, task or prompt) when a model potential is used outside its training tasks/prompts.
+
+    A head trained on a few tasks gives untrained noise elsewhere, silently; this says so, naming its tasks.
+    Returns whether it warned.
+    """
+    import warnings
+
+    meta = model.config.metadata
+    tasks = list(meta.get("tasks") or [])
+    key = str(model.config.encoder_fingerprint) + ":" + ",".join(tasks)
+    known = {p for ps in (meta.get("prompts") or {}).values() for p in ps}
+    known |= {p for ps in (meta.get("held_out_prompts") or {}).values() for p in ps}
+    problem = None
+    if task is not None and tasks and task not in tasks:
+        problem, what = f"task {task!r}", task
+    elif prompt is not None and known and prompt not in known:
+        problem, what = f"prompt {prompt!r} (not one of its training prompts or their paraphrases)", prompt
+    if problem is None or (key, what) in _WARNED:
+        return False
+    _WARNED.add((key, what))
+    warnings.warn(f"the reward model was trained on tasks {tasks}, not on {problem}: its potential there is "
+                  "untested and may be noise; train a head on this task (rdino collect/embed/train) or pass "
+                  "potential='analytic' for an oracle", OutsideTrainingWarning, stacklevel=3)
+    return True
+
+
 class ModelPotential:
     """phi(s) from a RewardModel: normalised score of the rendered views under the current prompt."""
 
@@ -47,6 +81,7 @@ class ModelPotential:
     def set_prompt(self, prompt: str) -> None:
         if not isinstance(prompt, str) or not prompt.strip():
             raise ValueError(f"prompt must be a non-empty string, got {prompt!r}")
+        warn_outside_training(self.model, prompt=prompt)
         self.prompt = prompt
         self._goal = self.model.goal_embedding(prompt)
 

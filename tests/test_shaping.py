@@ -190,3 +190,22 @@ def test_wrapper_records_constructor_args_and_types():
     env = PBRSRewardWrapper(PointMassEnv(), phi, gamma=0.95, scale=3.0)
     assert isinstance(env, gym.utils.RecordConstructorArgs)
     assert env._saved_kwargs["gamma"] == 0.95 and env._saved_kwargs["scale"] == 3.0
+
+
+def test_warns_once_outside_the_models_training_tasks_and_prompts(tiny_encoder, text_encoder):
+    import warnings
+
+    from rewarding_dino_gym.shaping import OutsideTrainingWarning, warn_outside_training
+
+    m = RewardModel.from_config(tiny_config(), image_encoder=tiny_encoder, text_encoder=text_encoder)
+    m.config.metadata.update(tasks=["drawer-open-v3"], prompts={"drawer-open-v3": ["open the drawer"]},
+                             held_out_prompts={"drawer-open-v3": ["get the drawer open"]})
+    with pytest.warns(OutsideTrainingWarning, match=r"trained on tasks \['drawer-open-v3'\], not on task 'door-open"):
+        assert warn_outside_training(m, task="door-open-v3")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert not warn_outside_training(m, task="door-open-v3")  # once
+        assert not warn_outside_training(m, task="drawer-open-v3")
+        assert not warn_outside_training(m, prompt="get the drawer open")
+    with pytest.warns(OutsideTrainingWarning, match="prompt 'fly to the moon'"):
+        PBRSRewardWrapper(PointMassEnv(), m, prompt="fly to the moon")
