@@ -25,6 +25,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "train": ("rewarding_dino_gym.train", "train the reward head with the RankNet loss on a feature cache"),
     "evaluate": ("rewarding_dino_gym.evaluate", "pairwise accuracy, Kendall tau, calibration and plots on an eval set"),
     "score": ("rewarding_dino_gym.score", "score recorded frames/videos offline: CSV + reward-curve PNG"),
+    "weights": ("rewarding_dino_gym.weights", "the shipped reward heads: list, verify checksums, path"),
 }
 
 

@@ -18,7 +18,10 @@ import gymnasium as gym
 
 NAMESPACE = "RewardingDINO"
 WEIGHTS_ENV_VAR = "RDINO_WEIGHTS"
-REPO_WEIGHTS = Path(__file__).resolve().parent.parent / "weights"
+# The shipped heads travel inside the package: in a checkout ``rewarding_dino_gym/weights`` is a link to the
+# repository's ``weights/`` (the source of truth), which setuptools copies into the wheel as package data.
+PACKAGE_WEIGHTS = Path(__file__).parent / "weights"
+REPO_WEIGHTS = PACKAGE_WEIGHTS  # the same folder seen from a checkout
 
 
 def metaworld_v3_tasks() -> list[str]:
@@ -27,15 +30,24 @@ def metaworld_v3_tasks() -> list[str]:
 
 
 def default_weights() -> Path:
-    """``$RDINO_WEIGHTS``, else the registry's default checkpoint in the repository's ``weights/``."""
+    """``$RDINO_WEIGHTS``, else the registry's default checkpoint shipped in the package (``rdino weights list``)."""
     if os.environ.get(WEIGHTS_ENV_VAR):
         return Path(os.environ[WEIGHTS_ENV_VAR])
-    registry = REPO_WEIGHTS / "registry.json"
-    if registry.is_file():
-        reg = json.loads(registry.read_text())
-        return REPO_WEIGHTS / reg["models"][reg["default"]]["path"]
-    raise FileNotFoundError(f"no reward model given and none shipped ({registry} is missing): pass weights=DIR "
-                            f"(a directory from rdino train), or set ${WEIGHTS_ENV_VAR}")
+    return shipped_weights()
+
+
+def shipped_weights(name: str | None = None) -> Path:
+    """The folder of a shipped checkpoint (default: the registry's default), from the package data."""
+    registry = PACKAGE_WEIGHTS / "registry.json"
+    if not registry.is_file():
+        raise FileNotFoundError(f"no reward model given and none shipped ({registry} is missing; an install without "
+                                "package data?): pass weights=DIR (a directory from rdino train), set "
+                                f"${WEIGHTS_ENV_VAR}, or reinstall the package from its wheel")
+    reg = json.loads(registry.read_text())
+    name = name or reg["default"]
+    if name not in reg["models"]:
+        raise ValueError(f"no shipped checkpoint {name!r}; shipped: {sorted(reg['models'])}")
+    return PACKAGE_WEIGHTS / reg["models"][name]["path"]
 
 
 @lru_cache(maxsize=4)

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import argparse
 import hashlib
 import json
 import shutil
@@ -161,3 +162,29 @@ def model_card(root: Path, name: str) -> str:
                                    "features; " if cfg["surrogate"] else "")
               + "small CPU-scale dataset; image-based, so partially observable; not a success detector.", ""]
     return "\n".join(lines)
+
+
+# ------------------------------------------------------------------------------------------------- CLI
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("action", choices=["list", "verify", "path"], help="list shipped heads, verify their "
+                   "checksums, or print a head's folder")
+    p.add_argument("name", nargs="?", default=None, help="checkpoint name for `path` (default: the default head)")
+
+
+def run(args: argparse.Namespace) -> int:
+    from .registration import PACKAGE_WEIGHTS, shipped_weights
+
+    if args.action == "path":
+        print(shipped_weights(args.name))
+        return 0
+    if args.action == "verify":
+        bad = verify(PACKAGE_WEIGHTS)
+        print("all checksums match" if not bad else "checksum MISMATCH: " + ", ".join(bad))
+        return 0 if not bad else 1
+    reg = json.loads((PACKAGE_WEIGHTS / REGISTRY).read_text())
+    for name, e in reg["models"].items():
+        enc = (f"SURROGATE (recipe v{e.get('surrogate_recipe') or 1})" if e["surrogate"]
+               else e["encoder_weights"])
+        print(f"{'*' if name == reg['default'] else ' '} {name}: {e['image_size']} px, cameras {e['cameras']}, "
+              f"encoder {enc} {e['encoder_fingerprint']}, tasks {', '.join(e['tasks'])}")
+    return 0
