@@ -40,13 +40,20 @@ class RenderViews(gym.Wrapper):
         super().__init__(env)
         self.renderer = MultiViewRenderer(spec)
         self.renderer.check_cameras(env)
+        self._reset_info: dict | None = None
 
     def reset(self, **kwargs: Any) -> tuple[Any, dict]:
         obs, info = self.env.reset(**kwargs)
         info[FRAMES_KEY] = self.renderer.render(self.env)
+        self._reset_info = info
         return obs, info
 
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict]:
+        # SB3's SubprocVecEnv worker re-sends the last reset info with every step: drop its frames once they have
+        # travelled, so each frame crosses the pipe once.
+        if self._reset_info is not None:
+            self._reset_info.pop(FRAMES_KEY, None)
+            self._reset_info = None
         obs, reward, terminated, truncated, info = self.env.step(action)
         info[FRAMES_KEY] = self.renderer.render(self.env)
         return obs, reward, terminated, truncated, info

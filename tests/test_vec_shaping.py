@@ -98,3 +98,28 @@ def test_vec_non_finite_potential_is_a_clear_error(model):
     venv.step_async(np.zeros((2, 2), np.float32))
     with pytest.raises(ValueError, match=r"not finite.*sub-env\(s\) \[0, 1\]"):
         venv.step_wait()
+
+
+def test_subproc_shaping_equals_dummy_and_sends_each_frame_once(model):
+    from stable_baselines3.common.vec_env import SubprocVecEnv
+
+    from rewarding_dino_gym.vec_shaping import FRAMES_KEY
+
+    rng = np.random.default_rng(1)
+    actions = rng.uniform(-1, 1, (9, 2, 2)).astype(np.float32)
+    runs = {}
+    for cls in ("dummy", "subproc"):
+        kw = {"vec_env_cls": SubprocVecEnv} if cls == "subproc" else {}
+        venv = make_shaped_vec_env(lambda: PointMassEnv(max_steps=MAX), 2, model, "reach the green ball", gamma=0.9,
+                                   seed=3, **kw)
+        venv.reset()
+        rewards, resent = [], 0
+        for t in range(len(actions)):
+            venv.step_async(actions[t])
+            _, r, dones, _ = venv.step_wait()
+            rewards.append(r)
+            resent += sum(FRAMES_KEY in venv.venv.reset_infos[i] for i in np.flatnonzero(~dones))
+        venv.close()
+        runs[cls] = (np.array(rewards), resent)
+    np.testing.assert_allclose(runs["subproc"][0], runs["dummy"][0], atol=1e-5)  # across auto-resets (MAX = 4)
+    assert runs["subproc"][1] == 0 and runs["dummy"][1] == 0  # a reset's frames are not sent again
