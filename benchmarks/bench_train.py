@@ -92,7 +92,7 @@ def previous_loop_pairs_per_s(s: object, steps: int, batch: int) -> float:
     """The loop as it was before 0.2, rebuilt here: numpy fp16 gather -> float32 batch -> Conv1d per view (fp32)."""
     import torch
 
-    from rewarding_dino_gym.head import RewardHead
+    from rewarding_dino_gym.head import RewardHead, conv1d_reference_forward
     from rewarding_dino_gym.losses import pairwise_logistic_loss
 
     head = RewardHead(s.model.head.config).to(s.device)
@@ -103,14 +103,7 @@ def previous_loop_pairs_per_s(s: object, steps: int, batch: int) -> float:
     goal = s.goals[torch.zeros(2 * batch, dtype=torch.long, device=s.device)]
 
     def forward(tokens: torch.Tensor) -> torch.Tensor:
-        x = torch.cat([p(tokens[:, v].transpose(1, 2)).flatten(1) for v, p in enumerate(head.proj)], dim=1)
-        film = head.film(goal)
-        for i, (lin, norm) in enumerate(zip(head.linears, head.norms)):
-            x = norm(lin(x))
-            if i < len(film):
-                x = film[i][0] * x + film[i][1]
-            x = head.act(x)
-        return head.out(x).squeeze(-1)
+        return conv1d_reference_forward(head, tokens, goal)
 
     def take(cam: str, rows: np.ndarray) -> np.ndarray:
         order = np.argsort(rows, kind="stable")

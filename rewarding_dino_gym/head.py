@@ -160,3 +160,19 @@ class RewardHead(nn.Module):
             tokens = tokens.to(w.dtype)
         y = torch.matmul(tokens, w.transpose(1, 2).unsqueeze(0))  # (N, V, T, K): contiguous (N*V) batched matmul
         return (y.transpose(2, 3) + b[None, :, :, None].to(y.dtype)).flatten(1)  # Conv1d's (K, T) order per view
+
+
+def conv1d_reference_forward(head: RewardHead, tokens: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
+    """The head as first written: one ``Conv1d`` per view over transposed tokens, goal ``(N, G)``.
+
+    The reference :meth:`RewardHead.project` must equal (tests), and the "previous loop" of
+    ``benchmarks/bench_train.py``. Not for use: it is several times slower.
+    """
+    x = torch.cat([p(tokens[:, v].transpose(1, 2)).flatten(1) for v, p in enumerate(head.proj)], dim=1)
+    film = head.film(goal)
+    for i, (lin, norm) in enumerate(zip(head.linears, head.norms)):
+        x = norm(lin(x))
+        if i < len(film):
+            x = film[i][0] * x + film[i][1]
+        x = head.act(x)
+    return head.out(x).squeeze(-1)

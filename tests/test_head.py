@@ -63,15 +63,9 @@ def test_film_learns_goal_dependent_ranking():
 
 
 def _conv1d_reference(head: RewardHead, tokens: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
-    """The head as first written (one Conv1d per view over transposed tokens): the batched form must equal it."""
-    x = torch.cat([p(tokens[:, v].transpose(1, 2)).flatten(1) for v, p in enumerate(head.proj)], dim=1)
-    film = head.film(goal.unsqueeze(0).expand(len(tokens), -1))
-    for i, (lin, norm) in enumerate(zip(head.linears, head.norms)):
-        x = norm(lin(x))
-        if i < len(film):
-            x = film[i][0] * x + film[i][1]
-        x = head.act(x)
-    return head.out(x).squeeze(-1)
+    from rewarding_dino_gym.head import conv1d_reference_forward
+
+    return conv1d_reference_forward(head, tokens, goal.unsqueeze(0).expand(len(tokens), -1))
 
 
 def test_batched_projection_equals_conv1d_formulation():
