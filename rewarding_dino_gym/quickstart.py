@@ -62,7 +62,7 @@ class Stages:
 
 def dry_run_preset(p: Any) -> Any:
     """The preset's resolution, cameras and recipe, with tiny counts: checks the whole path in about a minute."""
-    from .train import Preset
+    from .presets import Preset
 
     return Preset(**{**asdict(p), "tasks": p.tasks[:2], "epochs": 1, "pairs_per_epoch": 512, "batch_size": 256,
                      "random_episodes": 2, "expert_episodes": 2, "max_steps": 6, "eval_episodes": 1,

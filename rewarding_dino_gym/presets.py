@@ -1,0 +1,66 @@
+"""Pipeline presets: one scale of the whole pipeline (collect -> embed -> train -> evaluate) each.
+
+``paper`` is the paper's recipe; ``cpu-small`` is what ``rdino quickstart`` runs on a 2-core CPU.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+from .render import GRIPPER_CAMERA
+
+
+@dataclass(frozen=True)
+class Preset:
+    """Defaults for one scale of the whole pipeline (collect -> embed -> train -> evaluate).
+
+    Attributes:
+        image_size: render resolution (square). ``cameras``: gripper camera first, then the second-view choices.
+        tasks: training tasks (empty: the catalogue's 24 paper tasks).
+        epochs / pairs_per_epoch / batch_size / lr / lr_schedule: the training recipe.
+        random_episodes / expert_episodes / max_steps: training collection per task.
+        eval_episodes: random and expert episodes per task of the separately seeded evaluation set.
+        note: one line on what the preset is for.
+    """
+
+    image_size: int
+    tasks: tuple[str, ...]
+    epochs: int
+    pairs_per_epoch: int
+    batch_size: int
+    random_episodes: int
+    expert_episodes: int
+    max_steps: int
+    eval_episodes: int
+    lr_schedule: str
+    note: str
+    cameras: tuple[str, ...] = (GRIPPER_CAMERA, "corner", "corner2")
+    lr: float = 3e-4
+
+
+def _paper_tasks() -> tuple[str, ...]:
+    from .tasks import training_tasks
+
+    return tuple(training_tasks())
+
+
+PRESETS: dict[str, Preset] = {
+    # The paper's recipe: 24 tasks, 512 px, second view drawn from several scene cameras, constant lr 3e-4.
+    "paper": Preset(image_size=512, tasks=(), epochs=3000, pairs_per_epoch=100_000, batch_size=512,
+                    random_episodes=16, expert_episodes=16, max_steps=500, eval_episodes=10, lr_schedule="constant",
+                    note="paper scale: 24 tasks at 512 px, 3000 epochs of 100k pairs; for a GPU machine"),
+    # ~23 minutes on 2 CPU cores. Embedding is the costly stage, so one scene camera (not two) and the time goes to
+    # more, more varied episodes (16 + 16 per task: more object placements); with 2000x fewer pairs than the paper,
+    # lr 1e-3 with a cosine decay converges where 3e-4 does not (see README, "What the quickstart trades").
+    "cpu-small": Preset(image_size=224, tasks=("drawer-open-v3", "door-open-v3", "button-press-topdown-v3"),
+                        epochs=16, pairs_per_epoch=32768, batch_size=512, random_episodes=16, expert_episodes=16,
+                        max_steps=150, eval_episodes=3, lr_schedule="cosine", cameras=(GRIPPER_CAMERA, "corner"),
+                        lr=1e-3, note="minutes on 2 CPU cores: 3 tasks at 224 px, 2 cameras, 16 epochs of 32k pairs"),
+}
+
+
+def preset(name: str) -> Preset:
+    if name not in PRESETS:
+        raise ValueError(f"unknown preset {name!r}; choose from {sorted(PRESETS)}")
+    p = PRESETS[name]
+    return Preset(**{**asdict(p), "tasks": p.tasks or _paper_tasks()})
