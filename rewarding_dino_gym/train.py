@@ -396,7 +396,8 @@ def _restore(config: TrainConfig, s: Setup, optimizer: Any) -> list[dict[str, An
 def _checkpoint(config: TrainConfig, s: Setup, optimizer: Any, history: list[dict[str, Any]], best: bool) -> None:
     import torch
 
-    s.model.config.metadata["history_tail"] = history[-1]
+    # per-batch losses live in trainer_state.pt, not in the config.json that ships with a head
+    s.model.config.metadata["history_tail"] = {k: v for k, v in history[-1].items() if k != "losses"}
     s.model.save_pretrained(config.out / "last")
     if best:
         s.model.save_pretrained(config.out / "best")

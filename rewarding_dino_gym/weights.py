@@ -82,6 +82,8 @@ def publish(model_dir: Path, report_dir: Path | None, root: Path, name: str, mak
     if report_dir is not None and (report_dir / CALIBRATION_NAME).is_file():
         model.calibrator = Calibrator.from_dict(json.loads((report_dir / CALIBRATION_NAME).read_text()))
     cfg = model.config
+    if isinstance(cfg.metadata.get("history_tail"), dict):
+        cfg.metadata["history_tail"].pop("losses", None)  # per-batch losses of runs made before 0.2
     if "dataset" in cfg.metadata:
         cfg.metadata["dataset"] = _portable(cfg.metadata["dataset"], model_dir.parent)
     dest = root / name

@@ -36,6 +36,8 @@ def test_learns_known_ranking_quickly(cache, tmp_path, text_encoder):
     for d in ("best", "last"):
         for f in ("config.json", "head.safetensors"):
             assert (tmp_path / "run" / d / f).is_file()
+    tail = json.loads((tmp_path / "run" / "best" / "config.json").read_text())["metadata"]["history_tail"]
+    assert "losses" not in tail and tail["epoch"] >= 1  # per-batch losses stay out of the shipped config
     rows = list(csv.DictReader(open(tmp_path / "run" / "metrics.csv")))
     assert [int(r["epoch"]) for r in rows] == [1, 2, 3, 4, 5, 6]
     assert list((tmp_path / "run" / "tb").glob("events.out.tfevents.*"))

@@ -37,6 +37,8 @@ def test_shipped_registry_checksums_and_default_loads(text_encoder):
 def test_shipped_files_name_no_absolute_path():
     for f in sorted(REPO_WEIGHTS.rglob("*.json")):
         assert absolute_paths(json.loads(f.read_text())) == [], f
+    for f in sorted(REPO_WEIGHTS.rglob("config.json")):  # and no per-batch training losses
+        assert "losses" not in json.loads(f.read_text())["metadata"].get("history_tail", {}), f
     for f in sorted(REPO_WEIGHTS.rglob("*.md")):
         text = f.read_text()
         assert "`/" not in text and "/work/" not in text and "/home/" not in text, f
