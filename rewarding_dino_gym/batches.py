@@ -5,13 +5,15 @@ one of the second-view cameras per pair). At 224 px and B = 512 that is 154M val
 training speed: the head's own arithmetic is small. Two storages:
 
 * **resident**: every used camera's cache rows in one ``(C*R, T, D)`` torch tensor on the training device, in the
-  dtype the head computes in (bfloat16 under autocast, else float16). A batch is one ``index_select`` whose result
-  is already ``(2B, 2, T, D)`` (views interleaved), with no host copy at all. Chosen when the cache fits the memory
-  budget (half the free RAM, or half the free GPU memory).
-* **memmap**: rows are read from the float16 memmaps into one reusable host buffer (pinned on CUDA), copied with
-  ``non_blocking=True`` and converted on the device. A prefetch thread keeps one batch ahead.
+  dtype the head computes in (bfloat16 under autocast, else float16). A batch is one ``index_select`` into a reused
+  buffer whose result is already ``(2B, 2, T, D)`` (views interleaved), with no host copy at all. Chosen when the
+  cache fits the memory budget (half the free RAM, or half the free GPU memory).
+* **memmap**: rows are read from the float16 memmaps into reused host buffers (pinned on CUDA), copied with
+  ``non_blocking=True`` on a side stream and converted on the device. The training loop's prefetch thread keeps up
+  to two batches ahead.
 
-Tokens are never converted to float32 on the host.
+Output buffers are reused (a ring): a fresh ~300 MB allocation per batch costs more in page faults than the gather
+itself. Tokens are never converted to float32 on the host.
 """
 
 from __future__ import annotations
