@@ -239,14 +239,14 @@ def _embed_shards(config: EmbedConfig, ds: Dataset, enc: Any, meta: dict[str, An
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("dataset", type=Path)
     p.add_argument("--out", type=Path, default=None, help="cache directory (default DATASET/features)")
-    p.add_argument("--encoder", default=DEFAULT_ENCODER)
+    p.add_argument("--encoder", default=EmbedConfig.encoder_name)
     p.add_argument("--weights", default=None, help="hub | random | FILE (default $RDINO_DINOV3_WEIGHTS or random)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=EmbedConfig.seed)
     p.add_argument("--cameras", nargs="+", default=None)
     p.add_argument("--kept-only", action="store_true", help="only frames kept by dedup (training sets)")
-    p.add_argument("--batch-size", type=int, default=16)
+    p.add_argument("--batch-size", type=int, default=EmbedConfig.batch_size)
     p.add_argument("--fp32", action="store_true", help="no bf16 autocast")
-    p.add_argument("--device", default="auto")
+    p.add_argument("--device", default=EmbedConfig.device)
 
 
 def run(args: argparse.Namespace) -> int:

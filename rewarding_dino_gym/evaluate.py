@@ -313,9 +313,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("dataset", type=Path, help="evaluation dataset (collected with another seed)")
     p.add_argument("--out", type=Path, required=True)
     p.add_argument("--features", type=Path, default=None)
-    p.add_argument("--pairs-per-task", type=int, default=20_000)
+    p.add_argument("--pairs-per-task", type=int, default=EvalConfig.pairs_per_task)
     p.add_argument("--best-config", action="store_true", help="best camera config + prompt per task (paper)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=EvalConfig.seed)
     p.add_argument("--save-calibration", action="store_true",
                    help=f"also write {CALIBRATION_NAME} into the model directory (it always goes to --out)")
 

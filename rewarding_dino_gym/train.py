@@ -461,23 +461,24 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--pairs-per-epoch", type=int, default=None)
     p.add_argument("--batch-size", type=int, default=None)
     p.add_argument("--lr", type=float, default=None, help="default: the preset's (paper 3e-4, cpu-small 1e-3)")
-    p.add_argument("--weight-decay", type=float, default=0.03)
-    p.add_argument("--tau", type=float, default=2.0)
+    p.add_argument("--weight-decay", type=float, default=TrainConfig.weight_decay)
+    p.add_argument("--tau", type=float, default=TrainConfig.tau)
     p.add_argument("--lr-schedule", choices=["constant", "cosine"], default=None,
                    help="default: the preset's (paper: constant, cpu-small: cosine)")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--supervision", choices=["analytic", "sparse", "demo", "preferences"], default="analytic")
+    p.add_argument("--seed", type=int, default=TrainConfig.seed)
+    p.add_argument("--supervision", choices=["analytic", "sparse", "demo", "preferences"],
+                   default=TrainConfig.supervision)
     p.add_argument("--preference-file", type=Path, default=None)
     p.add_argument("--tasks", nargs="+", default=None,
                    help="default: the preset's tasks with --preset, else the dataset's tasks less held-out ones "
                         "(a held-out task is trained on only when named here)")
     p.add_argument("--second-views", nargs="+", default=None)
-    p.add_argument("--device", default="auto")
-    p.add_argument("--token-storage", choices=["auto", "resident", "memmap"], default="auto",
+    p.add_argument("--device", default=TrainConfig.device)
+    p.add_argument("--token-storage", choices=["auto", "resident", "memmap"], default=TrainConfig.token_storage,
                    help="resident: the cache as one 16-bit tensor on the device; memmap: read per batch; "
                         "auto: resident when it fits half the free memory")
     p.add_argument("--in-ram", action="store_true", help="same as --token-storage resident")
-    p.add_argument("--precision", choices=["auto", "bf16", "fp32"], default="auto",
+    p.add_argument("--precision", choices=["auto", "bf16", "fp32"], default=TrainConfig.precision,
                    help="head autocast (auto: bf16 on CUDA and on CPUs with native bf16)")
     p.add_argument("--no-resume", action="store_true")
 
