@@ -126,13 +126,17 @@ def verify(root: Path) -> list[str]:
 
 def model_card(root: Path, name: str) -> str:
     """A markdown model card for a registered checkpoint, from its config, metadata and report."""
+    from .model import RewardModelConfig, recorded_recipe
+    from .surrogate import SURROGATE_RECIPE
+
     entry = json.loads((root / REGISTRY).read_text())["models"][name]
     cfg = json.loads((root / entry["path"] / "config.json").read_text())
     meta, rep_path = cfg["metadata"], root / entry["path"] / "report.json"
     rep = json.loads(rep_path.read_text()) if rep_path.is_file() else None
     rec = meta.get("recipe", {})
-    enc = ("**SURROGATE**: seeded random-init (seed " + str(cfg["seed"]) + ", portable recipe v"
-           + str(cfg.get("surrogate_recipe") or 1) + "), not pretrained DINOv3"
+    recipe = recorded_recipe(RewardModelConfig.from_dict(cfg))
+    kind = "portable recipe" if recipe == SURROGATE_RECIPE else "withdrawn CPU-dependent recipe"
+    enc = (f"**SURROGATE**: seeded random-init (seed {cfg['seed']}, {kind} v{recipe}), not pretrained DINOv3"
            if cfg["surrogate"] else f"pretrained ({cfg['encoder_weights']})")
     lines = [f"## `{name}`", "",
              f"- encoder: `{cfg['encoder_name']}`, {enc}; fingerprint `{cfg['encoder_fingerprint']}`",
