@@ -7,20 +7,32 @@ Reward modes:
   shaped-analytic  success + PBRS with phi = analytic reward / 10   RewardingDINO/<task>-v3 (potential="analytic")
 
 Every --eval-freq steps: --eval-episodes deterministic rollouts on a separate env; a rollout counts as solved if
-`success` occurs at any step. Training stops once all evaluation rollouts are solved. Logs: TensorBoard (SB3) and
-a CSV of evaluations in --out.
+`success` occurs at any step. Training stops once all evaluation rollouts are solved. Logs: TensorBoard (SB3), a
+CSV of evaluations in --out and, for the shaped modes, a CSV of on-policy shaping diagnostics per rollout
+(rdino/phi_mean, phi_std, phi_spearman against the analytic reward; see rewarding_dino_gym.diagnostics).
+
+With --n-envs N > 1 the run steps N envs (--vec-env subproc renders them in parallel processes; the learned
+potential scores all N in one encoder pass) and PPO's rollout is --n-steps // N steps per env, so each update
+sees the same number of samples as the single-env run.
+
+Runs resume: a checkpoint (SB3 zip) is written at every evaluation; the same command continues from the last
+one, appending to the CSVs (the rollout in progress when it stopped is redone; env seeds restart).
 
   python examples/train_ppo.py --task window-close-v3 --mode dense --seed 0 --steps 1000000
+  # learned-potential PPO on a 2-core CPU (the cpu-rl preset's head, 8 parallel envs):
+  python examples/train_ppo.py --mode shaped --scale 10 --weights runs/cpu-rl/run/best --n-envs 8 --vec-env subproc
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import json
 import os
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Any
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
@@ -29,6 +41,9 @@ import gymnasium as gym  # noqa: E402
 import rewarding_dino_gym  # noqa: E402,F401  (registers RewardingDINO/*)
 
 MODES = ("sparse", "dense", "shaped", "shaped-analytic")
+VEC_ENVS = ("dummy", "subproc")
+# Settings that may change between a run and its resumption (everything else must match the checkpoint's run).
+RESUMABLE = ("steps", "out")
 
 
 @dataclass
@@ -42,9 +57,24 @@ class Args:
     scale: float = 1.0  # shaping scale (shaped modes)
     weights: str | None = None  # reward model directory (shaped mode); default: the shipped one
     prompt: str | None = None
-    n_steps: int = 2048  # PPO rollout length (SB3 default); tiny values for smoke tests
+    n_steps: int = 2048  # PPO samples per rollout, over all envs (SB3 default for one env); tiny for smoke tests
     batch_size: int = 64
+    n_envs: int = 1
+    vec_env: str = "dummy"
+    resume: bool = True
     out: Path = Path("runs/ppo")
+
+    def __post_init__(self) -> None:
+        if self.mode not in MODES:
+            raise ValueError(f"unknown mode {self.mode!r}; choose from {MODES}")
+        if self.vec_env not in VEC_ENVS:
+            raise ValueError(f"unknown --vec-env {self.vec_env!r}; choose from {VEC_ENVS}")
+        if self.n_envs < 1 or self.n_steps % self.n_envs:
+            raise ValueError(f"--n-steps {self.n_steps} must be a positive multiple of --n-envs {self.n_envs}")
+
+    @property
+    def run(self) -> str:
+        return f"{self.task}_{self.mode}_s{self.seed}" + (f"_x{self.scale:g}" if self.mode.startswith("shaped") else "")
 
 
 def make_env(a: Args, seed: int) -> gym.Env:
@@ -56,6 +86,28 @@ def make_env(a: Args, seed: int) -> gym.Env:
         return make_metaworld_env(a.task, seed=seed)
     kwargs = {"potential": "analytic"} if a.mode == "shaped-analytic" else {"weights": a.weights, "prompt": a.prompt}
     return gym.make(f"RewardingDINO/{a.task.removesuffix('-v3')}-v3", seed=seed, scale=a.scale, **kwargs)
+
+
+def make_vec_env(a: Args) -> Any:
+    """``a.n_envs`` training envs as an SB3 VecEnv; the learned potential batches them (one encoder pass)."""
+    from stable_baselines3.common.monitor import Monitor
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor
+
+    cls = SubprocVecEnv if a.vec_env == "subproc" else DummyVecEnv
+    seeds = [a.seed + 1000 * i for i in range(a.n_envs)]  # env i of seed s; n_envs=1 is the single-env run
+    if a.mode != "shaped" or a.n_envs == 1:
+        return cls([lambda s=s: Monitor(make_env(a, s)) for s in seeds])
+    from rewarding_dino_gym.envs import make_metaworld_env
+    from rewarding_dino_gym.registration import default_prompt, default_weights, load_model
+    from rewarding_dino_gym.shaping import warn_outside_training
+    from rewarding_dino_gym.vec_shaping import make_shaped_vec_env
+
+    model = load_model(a.weights or str(default_weights()))
+    warn_outside_training(model, task=a.task)
+    fns = [lambda s=s: make_metaworld_env(a.task, seed=s) for s in seeds]
+    venv = make_shaped_vec_env(fns, a.n_envs, model, a.prompt or default_prompt(a.task), scale=a.scale,
+                               vec_env_cls=cls)
+    return VecMonitor(venv)  # outside the shaping: episode returns of the reward the agent gets
 
 
 def evaluate(model, env: gym.Env, episodes: int) -> float:
@@ -73,42 +125,77 @@ def evaluate(model, env: gym.Env, episodes: int) -> float:
     return solved / episodes
 
 
+def _resume_state(a: Args, csv_path: Path, ckpt: Path, args_path: Path) -> list[dict]:
+    """The evaluations of the run so far (empty for a new run); refuses a resumption with other settings."""
+    settings = {k: v for k, v in asdict(a).items() if k not in (*RESUMABLE, "resume")}
+    if not (a.resume and ckpt.exists()):
+        args_path.write_text(json.dumps(settings, indent=1, default=str) + "\n")
+        for path in (csv_path, csv_path.with_name(csv_path.stem + "_diagnostics.csv")):
+            path.unlink(missing_ok=True)  # a fresh run does not append to an older run's rows
+        return []
+    before = json.loads(args_path.read_text()) if args_path.exists() else {}
+    changed = {k: (before.get(k), v) for k, v in json.loads(json.dumps(settings, default=str)).items()
+               if before.get(k) != v}
+    if changed:
+        raise ValueError(f"cannot resume {ckpt}: settings differ from the checkpoint's run {changed}; use the same "
+                         "flags, another --out, or --resume false to start over")
+    with open(csv_path, newline="") as f:
+        return [{**r, "steps": int(r["steps"]), "solved_fraction": float(r["solved_fraction"])}
+                for r in csv.DictReader(f)]
+
+
 def train(a: Args) -> list[dict]:
     import torch
     from stable_baselines3 import PPO
+    from stable_baselines3.common.callbacks import BaseCallback, CallbackList
+
+    from rewarding_dino_gym.diagnostics import ShapingDiagnostics
 
     if a.mode != "shaped":
         torch.set_num_threads(1)  # a 64-unit MLP runs fastest on one thread; leaves the other core free
-    from stable_baselines3.common.callbacks import BaseCallback
-
-    if a.mode not in MODES:
-        raise ValueError(f"unknown mode {a.mode!r}; choose from {MODES}")
-    run = f"{a.task}_{a.mode}_s{a.seed}" + (f"_x{a.scale:g}" if a.mode.startswith("shaped") else "")
+    run = a.run
     a.out.mkdir(parents=True, exist_ok=True)
-    env = make_env(a, a.seed)
+    csv_path, ckpt = a.out / f"{run}.csv", a.out / "checkpoints" / f"{run}.zip"
+    rows = _resume_state(a, csv_path, ckpt, a.out / f"{run}.json")
+    if rows and rows[-1]["solved_fraction"] >= 1.0 or rows and rows[-1]["steps"] >= a.steps:
+        print(f"[{run}] already finished at {rows[-1]['steps']} steps", flush=True)
+        return rows
+    env = make_vec_env(a)
     eval_env = gym.make(f"RewardingDINO/{a.task.removesuffix('-v3')}-sparse-v3", seed=10_000 + a.seed)
-    model = PPO("MlpPolicy", env, seed=a.seed, n_steps=a.n_steps, batch_size=a.batch_size, verbose=0,
-                tensorboard_log=str(a.out / "tb"))
-    rows: list[dict] = []
-    csv_path = a.out / f"{run}.csv"
-    t0 = time.perf_counter()
+    if rows:
+        model = PPO.load(ckpt, env=env, tensorboard_log=str(a.out / "tb"), device="cpu")
+        print(f"[{run}] resuming from {ckpt} at {model.num_timesteps} steps", flush=True)
+    else:
+        model = PPO("MlpPolicy", env, seed=a.seed, n_steps=a.n_steps // a.n_envs, batch_size=a.batch_size,
+                    verbose=0, tensorboard_log=str(a.out / "tb"), device="cpu")
+    t0 = time.perf_counter() - (float(rows[-1]["seconds"]) if rows else 0.0)
 
     class Eval(BaseCallback):
+        def _init_callback(self) -> None:
+            self.next_eval = (self.model.num_timesteps // a.eval_freq + 1) * a.eval_freq
+
         def _on_step(self) -> bool:
-            if self.num_timesteps % a.eval_freq:
+            if self.num_timesteps < self.next_eval:
                 return True
+            self.next_eval += a.eval_freq
             solved = evaluate(self.model, eval_env, a.eval_episodes)
             rows.append({**{k: str(v) for k, v in asdict(a).items() if k in ("task", "mode", "seed", "scale")},
                          "steps": self.num_timesteps, "solved_fraction": solved,
                          "seconds": round(time.perf_counter() - t0, 1)})
-            with open(csv_path, "w", newline="") as f:  # rewritten whole: a crash keeps every finished eval
+            ckpt.parent.mkdir(exist_ok=True)
+            self.model.save(ckpt)  # before the CSV row: a row on disk always has its checkpoint
+            with open(csv_path, "w", newline="") as f:
                 w = csv.DictWriter(f, fieldnames=list(rows[0]))
                 w.writeheader()
                 w.writerows(rows)
             print(f"[{run}] {self.num_timesteps} steps: solved {solved:.0%}", flush=True)
             return solved < 1.0
 
-    model.learn(total_timesteps=a.steps, callback=Eval(), tb_log_name=run)
+    callbacks: list[BaseCallback] = [Eval()]
+    if a.mode.startswith("shaped"):
+        callbacks.insert(0, ShapingDiagnostics(a.out / f"{run}_diagnostics.csv"))
+    model.learn(total_timesteps=a.steps - model.num_timesteps, callback=CallbackList(callbacks), tb_log_name=run,
+                reset_num_timesteps=not rows)
     env.close()
     eval_env.close()
     return rows
@@ -118,7 +205,11 @@ def parse() -> Args:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     for name, default in asdict(Args()).items():
         kind = type(default) if default is not None else str
-        p.add_argument(f"--{name.replace('_', '-')}", type=kind if kind is not bool else str, default=default)
+        if kind is bool:
+            p.add_argument(f"--{name.replace('_', '-')}", type=lambda s: s.lower() in ("1", "true", "yes"),
+                           default=default, help="true|false")
+        else:
+            p.add_argument(f"--{name.replace('_', '-')}", type=kind, default=default)
     ns = p.parse_args()
     return Args(**{**vars(ns), "out": Path(ns.out)})
 

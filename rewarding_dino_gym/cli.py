@@ -22,6 +22,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "collect": ("rewarding_dino_gym.collect", "collect multi-camera Meta-World trajectories (random + expert)"),
     "data": ("rewarding_dino_gym.dataset", "summarise a dataset and write coverage plots"),
     "embed": ("rewarding_dino_gym.embed", "run the frozen image encoder once over a dataset into a feature cache"),
+    "compress": ("rewarding_dino_gym.compress", "PCA-compress a feature cache (heads fold back to full tokens)"),
     "train": ("rewarding_dino_gym.train", "train the reward head with the RankNet loss on a feature cache"),
     "evaluate": ("rewarding_dino_gym.evaluate", "pairwise accuracy, Kendall tau, calibration and plots on an eval set"),
     "score": ("rewarding_dino_gym.score", "score recorded frames/videos offline: CSV + reward-curve PNG"),

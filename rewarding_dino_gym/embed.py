@@ -236,12 +236,24 @@ def _embed_shards(config: EmbedConfig, ds: Dataset, enc: Any, meta: dict[str, An
         _save_atomic(config.out / "done.npy", done)
 
 
+def _json_dict(text: str) -> dict[str, Any]:
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError as e:
+        raise argparse.ArgumentTypeError(f"--encoder-kwargs {text!r} is not JSON ({e}); e.g. '{{\"depth\": 4}}'") from e
+    if not isinstance(value, dict):
+        raise argparse.ArgumentTypeError(f"--encoder-kwargs {text!r} must be a JSON object, e.g. '{{\"depth\": 4}}'")
+    return value
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("dataset", type=Path)
     p.add_argument("--out", type=Path, default=None, help="cache directory (default DATASET/features)")
     p.add_argument("--encoder", default=EmbedConfig.encoder_name)
     p.add_argument("--weights", default=None, help="hub | random | FILE (default $RDINO_DINOV3_WEIGHTS or random)")
     p.add_argument("--seed", type=int, default=EmbedConfig.seed)
+    p.add_argument("--encoder-kwargs", type=_json_dict, default={},
+                   help='timm build arguments as JSON, e.g. \'{"depth": 4}\' (a reduced-depth surrogate)')
     p.add_argument("--cameras", nargs="+", default=None)
     p.add_argument("--kept-only", action="store_true", help="only frames kept by dedup (training sets)")
     p.add_argument("--batch-size", type=int, default=EmbedConfig.batch_size)
@@ -252,7 +264,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     cfg = EmbedConfig(dataset=args.dataset, out=args.out, encoder_name=args.encoder,
                       encoder_weights=args.weights or default_weights_source(), seed=args.seed,
-                      cameras=tuple(args.cameras) if args.cameras else None, kept_only=args.kept_only,
+                      encoder_kwargs=args.encoder_kwargs, cameras=tuple(args.cameras) if args.cameras else None,
+                      kept_only=args.kept_only,
                       batch_size=args.batch_size, bf16=not args.fp32, device=args.device)
     cache = embed(cfg)
     enc = cache.meta["encoder"]

@@ -5,7 +5,8 @@
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
+from typing import Any
 
 from .render import GRIPPER_CAMERA
 
@@ -21,6 +22,9 @@ class Preset:
         random_episodes / expert_episodes / max_steps: training collection per task.
         eval_episodes: random and expert episodes per task of the separately seeded evaluation set.
         note: one line on what the preset is for.
+        encoder_kwargs: timm build arguments of the encoder (``{"depth": 4}``: a reduced-depth surrogate for CPU RL;
+            empty: the full ViT-S/16).
+        rl_envs: vector envs the preset's PPO runs use (``examples/train_ppo.py --preset``).
     """
 
     image_size: int
@@ -36,6 +40,8 @@ class Preset:
     note: str
     cameras: tuple[str, ...] = (GRIPPER_CAMERA, "corner", "corner2")
     lr: float = 3e-4
+    encoder_kwargs: dict[str, Any] = field(default_factory=dict)
+    rl_envs: int = 1
 
 
 def _paper_tasks() -> tuple[str, ...]:
@@ -56,6 +62,14 @@ PRESETS: dict[str, Preset] = {
                         epochs=16, pairs_per_epoch=32768, batch_size=512, random_episodes=16, expert_episodes=16,
                         max_steps=150, eval_episodes=3, lr_schedule="cosine", cameras=(GRIPPER_CAMERA, "corner"),
                         lr=1e-3, note="minutes on 2 CPU cores: 3 tasks at 224 px, 2 cameras, 16 epochs of 32k pairs"),
+    # Learned-potential PPO on a 2-core CPU (issue 12): at 64 px a shaped step is dominated by MuJoCo rendering
+    # (~5 ms per view on llvmpipe at any size up to 224 px), so the encoder is cut to 4 blocks (2.2 ms per env step
+    # batched over 8 envs vs 5.7 for 12 blocks) and 8 SubprocVecEnv workers render in parallel. NOT the product's
+    # default (224/512 px, full ViT-S/16); benchmarks/bench_rl_config.py measures the trade-off against 224 px.
+    "cpu-rl": Preset(image_size=64, tasks=("window-close-v3",), epochs=16, pairs_per_epoch=32768, batch_size=512,
+                     random_episodes=16, expert_episodes=16, max_steps=150, eval_episodes=3, lr_schedule="cosine",
+                     cameras=(GRIPPER_CAMERA, "corner"), lr=1e-3, encoder_kwargs={"depth": 4}, rl_envs=8,
+                     note="learned-potential PPO on 2 CPU cores: window-close at 64 px, 4-block surrogate, 8 envs"),
 }
 
 
@@ -63,4 +77,4 @@ def preset(name: str) -> Preset:
     if name not in PRESETS:
         raise ValueError(f"unknown preset {name!r}; choose from {sorted(PRESETS)}")
     p = PRESETS[name]
-    return Preset(**{**asdict(p), "tasks": p.tasks or _paper_tasks()})
+    return Preset(**{**asdict(p), "tasks": p.tasks or _paper_tasks(), "encoder_kwargs": dict(p.encoder_kwargs)})

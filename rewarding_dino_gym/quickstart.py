@@ -70,14 +70,20 @@ def dry_run_preset(p: Any) -> Any:
 
 
 def run_quickstart(out: Path, preset_name: str = "cpu-small", weights: str | None = None, workers: int = 2,
-                   epochs: int | None = None, dry_run: bool = False) -> Path:
+                   epochs: int | None = None, dry_run: bool = False, custom: Any = None) -> Path:
+    """Collect, embed, train and evaluate at the preset's scale; returns the best model's directory.
+
+    ``custom``: a :class:`~rewarding_dino_gym.presets.Preset` to run instead of the named one (benchmarks compare
+    resolutions this way); ``preset_name`` then only labels the run.
+    """
     from .collect import CollectConfig, collect
     from .dataset import summary_text
     from .embed import EmbedConfig, embed
     from .evaluate import EvalConfig, evaluate
     from .train import TrainConfig, preset, train
 
-    p = dry_run_preset(preset(preset_name)) if dry_run else preset(preset_name)
+    p = custom if custom is not None else preset(preset_name)
+    p = dry_run_preset(p) if dry_run else p
     stage = Stages()
     if dry_run:
         print(f"DRY RUN of preset {preset_name!r}: {p.image_size} px, tasks {list(p.tasks)}, tiny counts", flush=True)
@@ -101,7 +107,10 @@ def run_quickstart(out: Path, preset_name: str = "cpu-small", weights: str | Non
                           expert_episodes=p.eval_episodes, max_steps=p.max_steps, render=spec, seed=1,
                           workers=workers))
     stage("embed", "embed training set (frames kept by dedup)")
-    cache = embed(EmbedConfig(dataset=train_ds, encoder_weights=enc_weights, kept_only=True))
+    if p.encoder_kwargs:
+        print(f"encoder build arguments {p.encoder_kwargs} (recorded in the cache and the model config)", flush=True)
+    cache = embed(EmbedConfig(dataset=train_ds, encoder_weights=enc_weights, kept_only=True,
+                              encoder_kwargs=dict(p.encoder_kwargs)))
     stage("train", f"train ({preset_name})")
     run_dir = out / "run"
     result = train(TrainConfig(features=cache.root, out=run_dir, epochs=epochs or p.epochs,
@@ -134,6 +143,9 @@ def usage_text(model_dir: Path, task: str, summary: dict) -> str:
     beats = {True: "beats every trivial baseline", False: "does NOT beat every trivial baseline (see the report)",
              None: "no verdict"}[summary.get("beats_baselines")]
     b = summary["eval_baselines"]
+    from .registration import default_prompt
+
+    prompt = default_prompt(task)
     return f"""
 Model: {model_dir}{tag}
   {beats}: evaluation set accuracy {summary['eval_accuracy']:.3f} (baselines: policy kind \
@@ -144,20 +156,22 @@ Model: {model_dir}{tag}
 Use it:
   # wrap any Meta-World env
   from rewarding_dino_gym import RewardModel, PBRSRewardWrapper
-  env = PBRSRewardWrapper(base_env, RewardModel.from_pretrained("{model_dir}"), prompt="open the drawer")
+  env = PBRSRewardWrapper(base_env, RewardModel.from_pretrained("{model_dir}"), prompt="{prompt}")
   # or make a registered shaped env
   import gymnasium as gym, rewarding_dino_gym
   env = gym.make("RewardingDINO/{task}", weights="{model_dir}")
   # train SB3 PPO on it
   python examples/train_ppo.py --task {task} --mode shaped --weights {model_dir}
   # score recorded frames offline
-  rdino score {model_dir} frames_gripper/ frames_corner/ --prompt "open the drawer"
+  rdino score {model_dir} frames_gripper/ frames_corner/ --prompt "{prompt}"
 """
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", type=Path, default=Path("quickstart"))
-    p.add_argument("--preset", default="cpu-small", choices=["cpu-small", "paper"])
+    from .presets import PRESETS
+
+    p.add_argument("--preset", default="cpu-small", choices=sorted(PRESETS))
     p.add_argument("--weights", default=None, help=f"DINOv3 weights: FILE or hub (default ${WEIGHTS_ENV_VAR})")
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--epochs", type=int, default=None, help="override the preset's epochs")

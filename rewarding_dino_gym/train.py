@@ -147,6 +147,7 @@ class Setup:
     device: Any
     dtype: Any  # the head's autocast dtype (torch.bfloat16 or torch.float32)
     val_batcher: Any  # float16 tokens from the memmap: validation scores as deployed, in float32
+    projection: Any = None  # compress.PCAProjection when the cache is PCA-compressed (model.head then takes k dims)
 
 
 def _task_prompts(tasks: list[str]) -> tuple[list[tuple[str, str]], dict[int, list[int]]]:
@@ -164,6 +165,8 @@ def _task_prompts(tasks: list[str]) -> tuple[list[tuple[str, str]], dict[int, li
 
 def _build_model(config: TrainConfig, cache: Any, second_views: list[str], device: Any) -> Any:
     import warnings
+
+    import torch
 
     from .encoders import ImageEncoder, SurrogateEncoderWarning
     from .head import HeadConfig
@@ -183,6 +186,13 @@ def _build_model(config: TrainConfig, cache: Any, second_views: list[str], devic
                              num_views=2, seed=config.seed, encoder_kwargs=enc.model_kwargs, render=render,
                              head=HeadConfig(film_hidden=config.film_hidden))
     model = RewardModel.from_config(mcfg, image_encoder=enc)
+    if cache.meta.get("compression"):
+        # trained on k-dim PCA tokens; model.config.head stays the full-token head the checkpoints fold into
+        from .head import RewardHead
+
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(config.seed)
+            model.head = RewardHead(HeadConfig(**{**model.config.head.to_dict(), "token_dim": cache.meta["dim"]}))
     model.head.to(device)
     return model
 
@@ -252,7 +262,13 @@ def setup(config: TrainConfig) -> Setup:
     dtype = compute_dtype(config.precision, device)
     batcher = TokenBatcher(cache, config.gripper_camera, second, device, dtype, config.token_storage)
     val_batcher = TokenBatcher(cache, config.gripper_camera, second, device, torch.float32, "memmap", ring=1)
-    return Setup(model, sampler, val_batch, batcher, goals, prompts, device, dtype, val_batcher)
+    from .compress import cache_projection
+
+    projection = cache_projection(cache)
+    if projection is not None:
+        model.config.metadata["compression"] = {k: cache.meta["compression"][k]
+                                                for k in ("method", "k", "full_dim", "slots", "explained_variance")}
+    return Setup(model, sampler, val_batch, batcher, goals, prompts, device, dtype, val_batcher, projection)
 
 
 def _provenance(config: TrainConfig, ds: Any, cache: Any, tasks: list[str], second: list[str], n_val: int) -> dict:
@@ -385,8 +401,10 @@ def _restore(config: TrainConfig, s: Setup, optimizer: Any) -> list[dict[str, An
     if saved.encoder_fingerprint != s.model.config.encoder_fingerprint:
         raise ValueError(f"{config.out} holds a run on encoder {saved.encoder_fingerprint}, this cache is "
                          f"{s.model.config.encoder_fingerprint}; use a new --out")
-    s.model.head.load_state_dict(load_file(str(config.out / "last" / HEAD_NAME)))
     state = torch.load(state_path, weights_only=True)
+    # a compressed run's checkpoints hold the folded full-token head; its k-dim training head is in the state
+    s.model.head.load_state_dict(state["train_head"] if s.projection is not None
+                                 else load_file(str(config.out / "last" / HEAD_NAME)))
     optimizer.load_state_dict(state["optimizer"])
     history = json.loads(state["history"])
     log.info("resuming %s after epoch %d", config.out, history[-1]["epoch"] if history else 0)
@@ -398,11 +416,20 @@ def _checkpoint(config: TrainConfig, s: Setup, optimizer: Any, history: list[dic
 
     # per-batch losses live in trainer_state.pt, not in the config.json that ships with a head
     s.model.config.metadata["history_tail"] = {k: v for k, v in history[-1].items() if k != "losses"}
-    s.model.save_pretrained(config.out / "last")
+    deployable = s.model
+    if s.projection is not None:
+        from .compress import fold_into_head
+        from .model import RewardModel
+
+        deployable = RewardModel(s.model.config, s.model.image_encoder, fold_into_head(s.model.head, s.projection))
+    deployable.save_pretrained(config.out / "last")
     if best:
-        s.model.save_pretrained(config.out / "best")
+        deployable.save_pretrained(config.out / "best")
     tmp = config.out / "trainer_state.tmp.pt"
-    torch.save({"optimizer": optimizer.state_dict(), "history": json.dumps(history)}, tmp)
+    state = {"optimizer": optimizer.state_dict(), "history": json.dumps(history)}
+    if s.projection is not None:
+        state["train_head"] = s.model.head.state_dict()
+    torch.save(state, tmp)
     tmp.replace(config.out / "trainer_state.pt")
     with open(config.out / "metrics.csv", "w", newline="") as f:  # rewritten from history: never duplicated rows
         w = csv.DictWriter(f, fieldnames=[k for k in history[0] if k != "losses"])

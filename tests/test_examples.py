@@ -48,6 +48,33 @@ def test_train_ppo_every_mode(mode, tmp_path, tiny_weights):
     assert list(tmp_path.glob("*.csv")) and list((tmp_path / "tb").iterdir())
 
 
+def test_train_ppo_resumes_where_it_stopped_and_refuses_other_settings(tmp_path):
+    ppo = load_example("train_ppo")
+    kw = dict(task="window-close-v3", mode="shaped-analytic", eval_freq=64, eval_episodes=1, n_steps=64,
+              batch_size=32, n_envs=2, out=tmp_path)
+    first = ppo.train(ppo.Args(steps=128, **kw))
+    assert [r["steps"] for r in first] == [64, 128]
+    run = ppo.Args(steps=128, **kw).run
+    assert (tmp_path / "checkpoints" / f"{run}.zip").is_file()
+    diag_rows = (tmp_path / f"{run}_diagnostics.csv").read_text().splitlines()
+    assert diag_rows[0].startswith("steps,") and len(diag_rows) == 3  # header + one row per rollout of 64
+    rows = ppo.train(ppo.Args(steps=192, **kw))  # the same command with more steps continues
+    assert [r["steps"] for r in rows] == [64, 128, 192]
+    assert [int(r["steps"]) for r in csv_rows(tmp_path / f"{run}.csv")] == [64, 128, 192]
+    assert len((tmp_path / f"{run}_diagnostics.csv").read_text().splitlines()) == 4  # appended, not rewritten
+    with pytest.raises(ValueError, match="settings differ"):
+        ppo.train(ppo.Args(steps=256, **{**kw, "batch_size": 16}))
+    fresh = ppo.train(ppo.Args(steps=64, resume=False, **kw))  # --resume false starts over
+    assert [r["steps"] for r in fresh] == [64]
+
+
+def csv_rows(path: Path) -> list[dict]:
+    import csv
+
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
 def test_plot_rl(tmp_path):
     plot = load_example("plot_rl")
     for mode, seed, solved in (("dense", 0, [0.2, 1.0]), ("dense", 1, [0.0, 0.5]), ("sparse", 0, [0.0, 0.0])):

@@ -1,0 +1,60 @@
+"""The CPU-RL configuration's trade-off: head quality at 64 px with a 4-block surrogate vs 64 px full depth vs 224 px.
+
+Each row is the whole ``cpu-rl`` pipeline (``rdino quickstart --preset cpu-rl``: window-close-v3, 2 cameras,
+16 + 16 episodes of 150 steps, 16 epochs of 32k pairs, evaluation set of another seed) with only the resolution
+and the encoder depth changed; collection seeds are equal, so every row sees the same states rendered at its size.
+Surrogate encoder (random-init ViT-S/16): these numbers compare configurations, not DINOv3 features.
+The per-env-step cost of each configuration is ``benchmarks/bench_wrapper.py``'s.
+
+Usage: python benchmarks/bench_rl_config.py [--out runs/bench_rl_config] [--configs 64:4 64:12 224:12]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import warnings
+from dataclasses import asdict
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).parent))
+from common import machine, table  # noqa: E402
+
+from rewarding_dino_gym.presets import Preset, preset  # noqa: E402
+from rewarding_dino_gym.quickstart import run_quickstart  # noqa: E402
+
+FULL_DEPTH = 12
+
+
+def config(size: int, depth: int) -> Preset:
+    base = preset("cpu-rl")
+    kwargs = {} if depth == FULL_DEPTH else {"depth": depth}
+    return Preset(**{**asdict(base), "image_size": size, "encoder_kwargs": kwargs,
+                     "note": f"cpu-rl at {size} px, {depth} blocks"})
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--out", type=Path, default=Path("runs/bench_rl_config"))
+    ap.add_argument("--configs", nargs="+", default=["64:4", "64:12", "224:12"], help="SIZE:DEPTH pairs")
+    args = ap.parse_args()
+    warnings.simplefilter("ignore")
+    rows = []
+    for c in args.configs:
+        size, depth = (int(x) for x in c.split(":"))
+        out = args.out / f"{size}px_d{depth}"
+        if not (out / "quickstart.json").is_file():
+            run_quickstart(out, "cpu-rl", custom=config(size, depth))
+        q = json.loads((out / "quickstart.json").read_text())
+        b = q["eval_baselines"]
+        rows.append([f"{size} px, {depth} blocks", f"{q['best_val_accuracy']:.3f}", f"{q['eval_accuracy']:.3f}",
+                     f"{max(b.values()):.3f}", f"{q['eval_tau_random']:.3f}", f"{q['eval_tau_expert']:.3f}",
+                     f"{q['seconds'] / 60:.1f}", "yes" if q["beats_baselines"] else "no"])
+    print(f"# CPU-RL configuration: head quality per resolution and depth (SURROGATE encoder) — {machine()}\n")
+    print(table(["config", "val acc", "eval acc", "best baseline", "tau random", "tau expert", "pipeline min",
+                 "beats baselines"], rows))
+
+
+if __name__ == "__main__":
+    main()

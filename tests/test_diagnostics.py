@@ -1,0 +1,59 @@
+"""On-policy shaping diagnostics: the statistics are scipy's, and the SB3 callback logs and appends them."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.stats import spearmanr
+
+from rewarding_dino_gym.diagnostics import ShapingDiagnostics, read_diagnostics, rollout_statistics
+
+from .fake_envs import PointMassEnv
+
+
+def test_rollout_statistics_match_scipy_and_numpy():
+    rng = np.random.default_rng(0)
+    phi = rng.normal(size=200)
+    analytic = phi + rng.normal(scale=0.5, size=200)
+    shaping, success = rng.normal(size=200), rng.random(200) < 0.1
+    s = rollout_statistics(phi, analytic, shaping, success.astype(float))
+    assert s["phi_spearman"] == pytest.approx(spearmanr(phi, analytic).statistic)
+    assert 0.6 < s["phi_spearman"] < 1.0
+    assert (s["phi_mean"], s["phi_std"]) == pytest.approx((phi.mean(), phi.std()))
+    assert s["success_rate"] == pytest.approx(success.mean()) and s["states"] == 200
+    # no analytic reward (NaN) or a constant potential: no correlation, not a made-up number
+    assert math.isnan(rollout_statistics(phi, np.full(200, np.nan), shaping, success)["phi_spearman"])
+    assert math.isnan(rollout_statistics(np.ones(200), analytic, shaping, success)["phi_spearman"])
+    with pytest.raises(ValueError, match="unequal length"):
+        rollout_statistics(phi, analytic[:3], shaping, success)
+
+
+def test_callback_logs_every_rollout_and_skips_terminal_states(tmp_path):
+    """PPO on the point mass with phi = its dense reward of the state: phi and the env reward agree, Spearman 1."""
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.logger import configure
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from rewarding_dino_gym.shaping import PBRSRewardWrapper
+
+    def make():
+        return PBRSRewardWrapper(PointMassEnv(max_steps=20), lambda e, obs, info: e.unwrapped.dense_reward(),
+                                 base_reward="env")
+
+    venv = DummyVecEnv([make, make])
+    model = PPO("MlpPolicy", venv, n_steps=32, batch_size=32, n_epochs=1, seed=0, device="cpu")
+    model.set_logger(configure(str(tmp_path / "log"), ["csv"]))
+    diag = ShapingDiagnostics(tmp_path / "diag.csv")
+    model.learn(3 * 64, callback=diag)
+    cols = read_diagnostics(tmp_path / "diag.csv")
+    assert list(cols["steps"]) == [64, 128, 192] and list(cols["states"]) == [64, 64, 64]
+    np.testing.assert_allclose(cols["phi_spearman"], 1.0)
+    assert (cols["phi_std"] > 0).all()
+    logged = (tmp_path / "log" / "progress.csv").read_text().splitlines()[0]
+    assert "rdino/phi_spearman" in logged and "rdino/phi_mean" in logged
+    # a resumed run appends to the same file
+    diag2 = ShapingDiagnostics(tmp_path / "diag.csv")
+    model.learn(64, callback=diag2, reset_num_timesteps=False)
+    assert list(read_diagnostics(tmp_path / "diag.csv")["steps"]) == [64, 128, 192, 256]
