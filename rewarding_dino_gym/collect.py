@@ -97,6 +97,8 @@ class CollectConfig:
         episodes_per_chunk: episodes per shard (the resume granularity).
         seed: the dataset seed; every chunk's RNGs derive from it.
         workers: parallel worker processes (1 = in this process).
+        ray / ray_address: run the chunks as Ray tasks instead (``ray_address`` None: a local cluster; see
+            :mod:`.distributed`); the shards' bytes equal a local run's.
         eps_c / eps_r: dedup bin sizes for TCP position (m) and normalised reward.
     """
 
@@ -111,6 +113,8 @@ class CollectConfig:
     episodes_per_chunk: int = 2
     seed: int = 0
     workers: int = 1
+    ray: bool = False
+    ray_address: str | None = None
     eps_c: float = 0.01
     eps_r: float = 0.01
 
@@ -253,9 +257,13 @@ def collect(config: CollectConfig, progress: bool = True) -> dict[str, Any]:
     bar = tqdm(total=total, initial=total - len(todo), unit="chunk", desc="collect", disable=not progress)
     cfg_dict = {**asdict(config), "render": config.render.to_dict(), "out": str(config.out)}
     jobs = [(cfg_dict, t, c) for t, c in todo]
-    if config.workers == 1:
+    pool = None
+    if config.ray:
+        from .distributed import ray_imap_unordered
+
+        results = ray_imap_unordered(_worker, jobs, config.ray_address)
+    elif config.workers == 1:
         results = map(_worker, jobs)
-        pool = None
     else:
         # spawn: a forked child would inherit the parent's GL/EGL state
         pool = mp.get_context("spawn").Pool(config.workers)
@@ -291,6 +299,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--episodes-per-chunk", type=int, default=2)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--workers", type=int, default=1)
+    p.add_argument("--ray", action="store_true", help="run the chunks as Ray tasks (a local cluster unless "
+                   "--ray-address); needs pip install -e '.[distributed]'")
+    p.add_argument("--ray-address", default=None, help="an existing Ray cluster: auto | ray://HOST:10001")
 
 
 def config_from_args(args: argparse.Namespace) -> CollectConfig:
@@ -303,7 +314,8 @@ def config_from_args(args: argparse.Namespace) -> CollectConfig:
     return CollectConfig(out=args.out, tasks=tasks, random_episodes=args.random_episodes,
                          expert_episodes=args.expert_episodes, max_steps=args.max_steps, render=render,
                          action_repeat=args.action_repeat, episodes_per_chunk=args.episodes_per_chunk,
-                         seed=args.seed, workers=args.workers)
+                         seed=args.seed, workers=args.workers, ray=args.ray or bool(args.ray_address),
+                         ray_address=args.ray_address)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -50,15 +50,28 @@ def shard_path(root: Path, task: str, chunk: int, tmp: bool = False) -> Path:
     return Path(root) / "shards" / task / (f"{chunk:05d}.tmp.npz" if tmp else f"{chunk:05d}.npz")
 
 
+def write_npz(path: Path, arrays: dict[str, np.ndarray], compresslevel: int | None = 1) -> None:
+    """An ``.npz`` whose bytes depend only on the arrays: fixed member timestamps (``np.savez`` stamps the time of
+    writing), so a dataset collected on Ray, in other processes or another day is byte-identical.
+
+    ``compresslevel``: deflate level (1: ~3x faster than ``np.savez_compressed``'s fixed default); None: stored.
+    """
+    with zipfile.ZipFile(path, "w") as zf:
+        for name, value in arrays.items():
+            info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
+            info.compress_type = zipfile.ZIP_STORED if compresslevel is None else zipfile.ZIP_DEFLATED
+            # what ZipFile.open(name) sets from the archive's level: `compress_level` from Python 3.13 on
+            setattr(info, "compress_level" if hasattr(info, "compress_level") else "_compresslevel", compresslevel)
+            info.external_attr = 0o600 << 16
+            with zf.open(info, "w", force_zip64=True) as f:
+                np.lib.format.write_array(f, np.asanyarray(value), allow_pickle=False)
+
+
 def write_shard(root: Path, task: str, chunk: int, arrays: dict[str, np.ndarray]) -> Path:
     """Write atomically: to the ``.tmp`` name, then rename (a crash leaves no complete-looking shard)."""
     final, tmp = shard_path(root, task, chunk), shard_path(root, task, chunk, tmp=True)
     final.parent.mkdir(parents=True, exist_ok=True)
-    # np.savez_compressed with deflate level 1: same .npz format, ~3x faster than its fixed default level.
-    with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=1) as zf:
-        for name, value in arrays.items():
-            with zf.open(f"{name}.npy", "w", force_zip64=True) as f:
-                np.lib.format.write_array(f, np.asanyarray(value), allow_pickle=False)
+    write_npz(tmp, arrays)
     tmp.replace(final)
     return final
 
@@ -188,8 +201,7 @@ def build_index(root: str | Path) -> dict[str, Any]:
                                        for i, k in enumerate(POLICY_KINDS)},
                           "expert_success_rate": _success_rate(index, sel, pol)}
     tmp = root / "index.tmp.npz"
-    with open(tmp, "wb") as f:
-        np.savez(f, **index)
+    write_npz(tmp, index, compresslevel=None)
     tmp.replace(root / INDEX_NAME)
     stats = {"tasks": per_task, "frames": n, "kept": int(index["kept"].sum()), "shards": shards}
     (root / STATS_NAME).write_text(json.dumps(stats, indent=1) + "\n")

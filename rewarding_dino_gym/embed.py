@@ -17,7 +17,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -42,6 +42,8 @@ class EmbedConfig:
         batch_size: images per encoder pass.
         bf16: bf16 autocast (1.3-1.5x faster on this CPU, relative error ~0.003).
         device: "auto" picks CUDA when present.
+        ray / ray_address / ray_workers / ray_threads: embed shards on Ray actors (``ray_address`` None: a local
+            cluster), ``ray_workers`` actors of ``ray_threads`` CPU threads each, one encoder per actor.
     """
 
     dataset: Path
@@ -55,6 +57,10 @@ class EmbedConfig:
     batch_size: int = 16
     bf16: bool = True
     device: str = "auto"
+    ray: bool = False
+    ray_address: str | None = None
+    ray_workers: int = 2
+    ray_threads: int = 1
 
     def __post_init__(self) -> None:
         self.dataset = Path(self.dataset)
@@ -162,7 +168,11 @@ def _prepare(config: EmbedConfig, ds: Dataset, encoder: Any) -> tuple[dict[str, 
 
 
 def embed(config: EmbedConfig, encoder: Any | None = None, progress: bool = True) -> FeatureCache:
-    """Embed every selected image of the dataset; resumes a killed run; returns the cache."""
+    """Embed every selected image of the dataset; resumes a killed run; returns the cache.
+
+    With ``config.ray`` the shards are embedded on Ray actors (one encoder each, see :mod:`.distributed`);
+    the cache's bytes are the same as a local run's.
+    """
 
     from .encoders import ImageEncoder
 
@@ -176,6 +186,52 @@ def embed(config: EmbedConfig, encoder: Any | None = None, progress: bool = True
     finally:
         enc.bf16 = was_bf16
     return FeatureCache(config.out)
+
+
+class CacheWriter:
+    """Writes one shard's token rows (every camera) into a prepared cache's memory-mapped files.
+
+    The unit of embedding: a shard's rows depend only on its images and the encoder, so local runs and Ray
+    actors (:mod:`.distributed`) use this same writer, and any process may write any shard.
+    """
+
+    def __init__(self, config: EmbedConfig, encoder: Any) -> None:
+        self.config, self.encoder = config, encoder
+        self.ds = Dataset(config.dataset)
+        self.meta = meta = json.loads((config.out / CACHE_NAME).read_text())
+        self.rows = np.load(config.out / "rows.npy")
+        shape = (len(self.rows), meta["tokens"], meta["dim"])
+        self.tokens = {c: _open_tokens(config.out / f"tokens_{c}.npy", shape) for c in meta["cameras"]}
+        self.shard_of = self.ds.index["shard"][self.rows]
+
+    def images_in(self, shards: list[int]) -> int:
+        return int(np.isin(self.shard_of, shards).sum()) * len(self.tokens)
+
+    def embed_shard(self, shard: int, on_batch: Any = None) -> int:
+        """Encode and write every cached row of ``shard``; returns the number of images."""
+        cache_rows = np.flatnonzero(self.shard_of == shard)
+        frames = self.ds.index["frame"][self.rows[cache_rows]]
+        n, bs = 0, self.config.batch_size
+        for cam, arr in self.tokens.items():
+            images = self.ds.load_images(shard, cam)[frames]
+            for i in range(0, len(images), bs):
+                out, _ = self.encoder.encode(images[i : i + bs])
+                arr[cache_rows[i : i + bs]] = out.cpu().numpy().astype(np.float16)
+                n += len(out)
+                if on_batch is not None:
+                    on_batch(len(out))
+            arr.flush()
+        return n
+
+
+def open_cache_writer(config: EmbedConfig) -> CacheWriter:
+    """A :class:`CacheWriter` with its own encoder built from the config (what each Ray actor holds)."""
+    from .encoders import ImageEncoder
+
+    ds = Dataset(config.dataset)
+    enc = ImageEncoder(config.encoder_name, config.encoder_weights, ds.render.width, seed=config.seed,
+                       device=config.device, bf16=config.bf16, model_kwargs=config.encoder_kwargs)
+    return CacheWriter(config, enc)
 
 
 def cache_bytes(shape: tuple[int, ...], cameras: int) -> int:
@@ -211,24 +267,29 @@ def _embed_shards(config: EmbedConfig, ds: Dataset, enc: Any, meta: dict[str, An
 
     shape = (len(rows), meta["tokens"], meta["dim"])
     check_disk(config.out, [config.out / f"tokens_{c}.npy" for c in meta["cameras"]], shape, progress)
-    tokens = {c: _open_tokens(config.out / f"tokens_{c}.npy", shape) for c in meta["cameras"]}
-    shard_of = ds.index["shard"][rows]
+    for c in meta["cameras"]:
+        _open_tokens(config.out / f"tokens_{c}.npy", shape)  # created here, before any worker opens them
+    writer = CacheWriter(config, enc)
     todo = [s for s in range(len(ds.shards)) if not done[s]]
-    total = int(np.isin(shard_of, todo).sum()) * len(tokens)
-    bar = tqdm(total=total, unit="img", desc="embed", disable=not progress)
+    bar = tqdm(total=writer.images_in(todo), unit="img", desc="embed", disable=not progress)
     t0, n_img = time.perf_counter(), 0
-    for s in todo:
-        cache_rows = np.flatnonzero(shard_of == s)
-        frames = ds.index["frame"][rows[cache_rows]]
-        for cam, arr in tokens.items():
-            images = ds.load_images(s, cam)[frames]
-            for i in range(0, len(images), config.batch_size):
-                out, _ = enc.encode(images[i : i + config.batch_size])
-                arr[cache_rows[i : i + config.batch_size]] = out.cpu().numpy().astype(np.float16)
-                n_img += len(out)
-                bar.update(len(out))
-                bar.set_postfix(img_per_s=f"{n_img / (time.perf_counter() - t0):.1f}")
-            arr.flush()
+
+    def advance(n: int) -> None:
+        nonlocal n_img
+        n_img += n
+        bar.update(n)
+        bar.set_postfix(img_per_s=f"{n_img / (time.perf_counter() - t0):.1f}")
+
+    if config.ray:
+        from .distributed import ray_embed_shards
+
+        cfg = {**asdict(config), "ray": False}
+        results = ray_embed_shards(cfg, todo, config.ray_address, config.ray_workers, config.ray_threads)
+    else:
+        results = ((s, writer.embed_shard(s, on_batch=advance)) for s in todo)
+    for s, n in results:
+        if config.ray:
+            advance(n)
         done[s] = True
         _save_atomic(config.out / "done.npy", done)
     bar.close()
@@ -259,14 +320,20 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--batch-size", type=int, default=EmbedConfig.batch_size)
     p.add_argument("--fp32", action="store_true", help="no bf16 autocast")
     p.add_argument("--device", default=EmbedConfig.device)
+    p.add_argument("--ray", action="store_true", help="embed shards on Ray actors (a local cluster unless "
+                   "--ray-address); needs pip install -e '.[distributed]'")
+    p.add_argument("--ray-address", default=None, help="an existing Ray cluster: auto | ray://HOST:10001")
+    p.add_argument("--ray-workers", type=int, default=EmbedConfig.ray_workers, help="Ray actors (one encoder each)")
+    p.add_argument("--ray-threads", type=int, default=EmbedConfig.ray_threads, help="CPU threads per actor")
 
 
 def run(args: argparse.Namespace) -> int:
     cfg = EmbedConfig(dataset=args.dataset, out=args.out, encoder_name=args.encoder,
                       encoder_weights=args.weights or default_weights_source(), seed=args.seed,
                       encoder_kwargs=args.encoder_kwargs, cameras=tuple(args.cameras) if args.cameras else None,
-                      kept_only=args.kept_only,
-                      batch_size=args.batch_size, bf16=not args.fp32, device=args.device)
+                      kept_only=args.kept_only, batch_size=args.batch_size, bf16=not args.fp32, device=args.device,
+                      ray=args.ray or bool(args.ray_address), ray_address=args.ray_address,
+                      ray_workers=args.ray_workers, ray_threads=args.ray_threads)
     cache = embed(cfg)
     enc = cache.meta["encoder"]
     label = " (SURROGATE: random-init, not pretrained DINOv3)" if enc["surrogate"] else ""

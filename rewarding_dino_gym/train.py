@@ -13,7 +13,6 @@ Outputs in ``out``: ``best/`` and ``last/`` (``save_pretrained`` model directori
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import logging
 import queue
@@ -36,6 +35,7 @@ from .pairs import (
 )
 from .presets import PRESETS, Preset, preset  # noqa: F401  (re-exported: train.preset is the public name)
 from .render import GRIPPER_CAMERA
+from .train_state import RESUME_KEYS, resolved_recipe, restore, save_checkpoint  # noqa: F401  (RESUME_KEYS re-exported)
 
 log = logging.getLogger(__name__)
 
@@ -68,10 +68,17 @@ class TrainConfig:
     precision: str = "auto"  # head autocast: bf16 on CUDA and CPUs with native bf16 | bf16 | fp32
     resume: bool = True
     preset: str | None = None
+    # Task groups sampled with separate RNG streams, batch_size / task_partitions pairs each per batch. Under
+    # torchrun it is the world size (one group per rank); a single process with the same value draws the same
+    # global batches (see ddp.py).
+    task_partitions: int = 1
     metadata: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         self.features, self.out = Path(self.features), Path(self.out)
+        if self.task_partitions < 1 or self.batch_size % self.task_partitions:
+            raise ValueError(f"batch_size {self.batch_size} must be a multiple of task_partitions "
+                             f"{self.task_partitions} (the ranks under torchrun)")
         if self.supervision not in ("analytic", "sparse", "demo", "preferences"):
             raise ValueError(f"unknown supervision {self.supervision!r}; use analytic, sparse, demo or preferences")
         if self.supervision == "preferences" and not self.preference_file:
@@ -147,6 +154,9 @@ class Setup:
     device: Any
     dtype: Any  # the head's autocast dtype (torch.bfloat16 or torch.float32)
     val_batcher: Any  # float16 tokens from the memmap: validation scores as deployed, in float32
+    group_samplers: list[PairSampler] = field(default_factory=list)  # one per task partition
+    dist: Any = None  # ddp.DistInfo
+    forward: Any = None  # the head, or the head in DistributedDataParallel (what training calls)
     projection: Any = None  # compress.PCAProjection when the cache is PCA-compressed (model.head then takes k dims)
 
 
@@ -217,10 +227,14 @@ def training_task_list(asked: tuple[str, ...] | None, dataset_tasks: list[str]) 
     return tasks
 
 
-def setup(config: TrainConfig) -> Setup:
-    """Everything training needs, with every bad config a clear error before the first step."""
+def setup(config: TrainConfig, dist: Any = None) -> Setup:
+    """Everything training needs, with every bad config a clear error before the first step.
+
+    ``dist``: the rank's :class:`~rewarding_dino_gym.ddp.DistInfo` under torchrun (default: a single process).
+    """
     import torch
 
+    from . import ddp
     from .dataset import Dataset
     from .embed import FeatureCache
     from .encoders import TextEncoder, resolve_device
@@ -247,20 +261,27 @@ def setup(config: TrainConfig) -> Setup:
     task_of_row = np.full(ds.num_frames, -1)
     for ti, t in enumerate(tasks):
         task_of_row[ix["task"] == ds.tasks.index(t)] = ti
-    sampler = PairSampler(make_source(config, ix), task_of_row, rows, task_prompts, second)
+    source = make_source(config, ix)
+    sampler = PairSampler(source, task_of_row, rows, task_prompts, second)
+    groups = [sampler] if config.task_partitions == 1 else [
+        PairSampler(source, task_of_row, {t: rows[t] for t in g}, task_prompts, second)
+        for g in ddp.task_groups(sorted(rows), config.task_partitions)]
     val_source = AnalyticRewardSource(ix["reward_norm"], config.min_delta)
     val_rows = {ti: r for ti, t in enumerate(tasks)
                 if val_source.has_pairs(r := np.flatnonzero(in_cache & val & (ix["task"] == ds.tasks.index(t))))}
     val_batch = (PairSampler(val_source, task_of_row, val_rows, task_prompts, second)
                  .sample(config.val_pairs, np.random.default_rng([config.seed, 99])) if val_rows else None)
-    device = resolve_device(config.device)
+    dist = dist or ddp.DistInfo()
+    device = ddp.device_for(dist, resolve_device(config.device))
     model = _build_model(config, cache, second, device)
     goals = torch.from_numpy(TextEncoder(model.config.text_encoder).embed([p for _, p in prompts])).to(device)
     model.config.metadata.update(_provenance(config, ds, cache, tasks, second, int(val.sum())))
     from .batches import TokenBatcher, compute_dtype
 
     dtype = compute_dtype(config.precision, device)
-    batcher = TokenBatcher(cache, config.gripper_camera, second, device, dtype, config.token_storage)
+    # a rank reads only its own tasks' rows: memory-mapped, not the whole cache resident on every rank
+    storage = "memmap" if dist.enabled and config.token_storage == "auto" else config.token_storage
+    batcher = TokenBatcher(cache, config.gripper_camera, second, device, dtype, storage)
     val_batcher = TokenBatcher(cache, config.gripper_camera, second, device, torch.float32, "memmap", ring=1)
     from .compress import cache_projection
 
@@ -268,7 +289,9 @@ def setup(config: TrainConfig) -> Setup:
     if projection is not None:
         model.config.metadata["compression"] = {k: cache.meta["compression"][k]
                                                 for k in ("method", "k", "full_dim", "slots", "explained_variance")}
-    return Setup(model, sampler, val_batch, batcher, goals, prompts, device, dtype, val_batcher, projection)
+    ddp.init_process_group(dist, device)
+    return Setup(model, sampler, val_batch, batcher, goals, prompts, device, dtype, val_batcher, groups, dist,
+                 ddp.wrap(model.head, dist, device), projection)
 
 
 def _provenance(config: TrainConfig, ds: Any, cache: Any, tasks: list[str], second: list[str], n_val: int) -> dict:
@@ -290,8 +313,9 @@ def _scores(s: Setup, batch: PairBatch, tokens: Any, autocast: bool = True) -> A
     import torch
 
     goal = s.goals[torch.from_numpy(np.concatenate([batch.prompt, batch.prompt])).to(s.device)]
+    head = s.forward if s.forward is not None and s.model.head.training else s.model.head
     with torch.autocast(s.device.type, dtype=torch.bfloat16, enabled=autocast and s.dtype == torch.bfloat16):
-        out = s.model.head(tokens, goal).float()
+        out = head(tokens, goal).float()
     return out[: len(batch.better)], out[len(batch.better) :]
 
 
@@ -328,14 +352,22 @@ def learning_rate(config: TrainConfig, step: int, total: int) -> float:
     return float(config.lr * (0.05 + 0.95 * 0.5 * (1 + np.cos(np.pi * min(step / max(total, 1), 1.0)))))
 
 
+def concat_batches(parts: list[PairBatch]) -> PairBatch:
+    if len(parts) == 1:
+        return parts[0]
+    return PairBatch(*(np.concatenate([getattr(b, f) for b in parts]) for f in PairBatch.__dataclass_fields__))
+
+
 def train_epoch(s: Setup, config: TrainConfig, optimizer: Any, epoch: int) -> list[float]:
     from tqdm import tqdm
 
-    from .losses import pairwise_logistic_loss
+    from .ddp import partition_rngs
 
-    rng = np.random.default_rng([config.seed, epoch])  # per-epoch RNG: exact resume at epoch boundaries
+    rngs = partition_rngs(config.seed, epoch, config.task_partitions)  # per epoch: exact resume at epoch boundaries
     steps = config.pairs_per_epoch // config.batch_size
-    batches = [s.sampler.sample(config.batch_size, rng) for _ in range(steps)]
+    mine = [s.dist.rank] if s.dist is not None and s.dist.enabled else range(config.task_partitions)
+    per = config.batch_size // config.task_partitions
+    batches = [concat_batches([s.group_samplers[p].sample(per, rngs[p]) for p in mine]) for _ in range(steps)]
     s.model.head.train()
     losses = []
     make = lambda i: (batches[i], s.batcher.gather(batches[i]))
@@ -345,13 +377,35 @@ def train_epoch(s: Setup, config: TrainConfig, optimizer: Any, epoch: int) -> li
     for k, (batch, tokens) in enumerate(tqdm(loader, total=steps, desc=f"epoch {epoch}", leave=False, unit="batch")):
         for group in optimizer.param_groups:
             group["lr"] = learning_rate(config, (epoch - 1) * steps + k, config.epochs * steps)
-        a, b = _scores(s, batch, tokens)
-        loss = pairwise_logistic_loss(a - b, a.new_ones(len(a)), config.tau)
         optimizer.zero_grad(set_to_none=True)
-        loss.backward()
+        losses.append(_backward(s, batch, tokens, len(mine), config.tau))
         optimizer.step()
-        losses.append(float(loss.detach()))
     return losses
+
+
+def _backward(s: Setup, batch: PairBatch, tokens: Any, parts: int, tau: float) -> float:
+    """Gradients of the mean loss over ``parts`` equal sub-batches (one per task partition), accumulated one
+    sub-batch at a time: the same operations, on the same rows, as ``parts`` DDP ranks, so one process reproduces
+    a torchrun run (Adam turns float noise in near-zero gradients into full steps, so the order matters)."""
+    import torch
+
+    from .losses import pairwise_logistic_loss
+
+    n = len(batch.better)
+    per = n // parts
+    total = 0.0
+    for p in range(parts):
+        if parts == 1:
+            sub, tok = batch, tokens
+        else:
+            rows = slice(p * per, (p + 1) * per)
+            sub = PairBatch(*(getattr(batch, f)[rows] for f in PairBatch.__dataclass_fields__))
+            tok = torch.cat([tokens[rows], tokens[n + p * per : n + (p + 1) * per]])
+        a, b = _scores(s, sub, tok)
+        loss = pairwise_logistic_loss(a - b, a.new_ones(len(a)), tau)
+        (loss / parts if parts > 1 else loss).backward()  # a power-of-two 1/parts scales exactly, as DDP's mean
+        total += float(loss.detach()) / parts
+    return total
 
 
 # ------------------------------------------------------------------------------------------------- driver
@@ -362,111 +416,63 @@ class TrainResult:
     history: list[dict[str, Any]]
 
 
-RESUME_KEYS = ("epochs", "pairs_per_epoch", "batch_size", "lr", "lr_schedule", "weight_decay", "tau", "min_delta",
-               "seed", "supervision", "tasks", "second_views", "gripper_camera", "val_fraction", "film_hidden")
-
-
-def resolved_recipe(config: TrainConfig, s: Setup) -> dict[str, Any]:
-    """What a resumed run must share with the run it continues (tasks and second views as resolved)."""
-    d = {**config.to_dict(), "tasks": s.model.config.metadata["tasks"],
-         "second_views": s.model.config.metadata["second_view_choices"]}
-    return {k: list(d[k]) if isinstance(d[k], (list, tuple)) else d[k] for k in RESUME_KEYS}
-
-
-def _check_same_recipe(config: TrainConfig, s: Setup) -> None:
-    """Refuse to resume a run with another recipe: its epochs would silently mix two trainings."""
-    path = config.out / "train_config.json"
-    saved = json.loads(path.read_text()).get("resolved_recipe") if path.is_file() else None
-    if saved is None:
-        return
-    now = resolved_recipe(config, s)
-    differ = {k: (saved.get(k), now[k]) for k in RESUME_KEYS if saved.get(k) != now[k]}
-    if differ:
-        text = ", ".join(f"{k}: {a!r} -> {b!r}" for k, (a, b) in differ.items())
-        raise ValueError(f"{config.out} holds a run with another recipe ({text}); resuming would mix the two. Use "
-                         "a new --out, --no-resume to start over there, or the run's own settings")
-
-
-def _restore(config: TrainConfig, s: Setup, optimizer: Any) -> list[dict[str, Any]]:
-    import torch
-    from safetensors.torch import load_file
-
-    from .model import HEAD_NAME, RewardModel
-
-    state_path = config.out / "trainer_state.pt"
-    if not (config.resume and state_path.is_file()):
-        return []
-    _check_same_recipe(config, s)
-    saved = RewardModel.load_config(config.out / "last")
-    if saved.encoder_fingerprint != s.model.config.encoder_fingerprint:
-        raise ValueError(f"{config.out} holds a run on encoder {saved.encoder_fingerprint}, this cache is "
-                         f"{s.model.config.encoder_fingerprint}; use a new --out")
-    state = torch.load(state_path, weights_only=True)
-    # a compressed run's checkpoints hold the folded full-token head; its k-dim training head is in the state
-    s.model.head.load_state_dict(state["train_head"] if s.projection is not None
-                                 else load_file(str(config.out / "last" / HEAD_NAME)))
-    optimizer.load_state_dict(state["optimizer"])
-    history = json.loads(state["history"])
-    log.info("resuming %s after epoch %d", config.out, history[-1]["epoch"] if history else 0)
-    return history
-
-
-def _checkpoint(config: TrainConfig, s: Setup, optimizer: Any, history: list[dict[str, Any]], best: bool) -> None:
-    import torch
-
-    # per-batch losses live in trainer_state.pt, not in the config.json that ships with a head
-    s.model.config.metadata["history_tail"] = {k: v for k, v in history[-1].items() if k != "losses"}
-    deployable = s.model
-    if s.projection is not None:
-        from .compress import fold_into_head
-        from .model import RewardModel
-
-        deployable = RewardModel(s.model.config, s.model.image_encoder, fold_into_head(s.model.head, s.projection))
-    deployable.save_pretrained(config.out / "last")
-    if best:
-        deployable.save_pretrained(config.out / "best")
-    tmp = config.out / "trainer_state.tmp.pt"
-    state = {"optimizer": optimizer.state_dict(), "history": json.dumps(history)}
-    if s.projection is not None:
-        state["train_head"] = s.model.head.state_dict()
-    torch.save(state, tmp)
-    tmp.replace(config.out / "trainer_state.pt")
-    with open(config.out / "metrics.csv", "w", newline="") as f:  # rewritten from history: never duplicated rows
-        w = csv.DictWriter(f, fieldnames=[k for k in history[0] if k != "losses"])
-        w.writeheader()
-        w.writerows({k: v for k, v in h.items() if k != "losses"} for h in history)
-
-
 def train(config: TrainConfig, progress: bool = True) -> TrainResult:
-    """Train (or resume) to ``config.epochs``; returns the best validation accuracy and the history."""
+    """Train (or resume) to ``config.epochs``; returns the best validation accuracy and the history.
+
+    Under ``torchrun`` every rank runs this; see :mod:`rewarding_dino_gym.ddp`.
+    """
+    import torch
+
+    from . import ddp
+
+    dist = ddp.launched_by_torchrun()
+    if dist.enabled and config.task_partitions not in (1, dist.world_size):
+        raise ValueError(f"task_partitions={config.task_partitions} but torchrun started {dist.world_size} ranks; "
+                         "leave it at 1 (it becomes the world size)")
+    if dist.enabled:
+        config = TrainConfig(**{**config.__dict__, "task_partitions": dist.world_size})
+    torch.manual_seed(config.seed)
+    s = setup(config, dist)
+    try:
+        return _run_epochs(config, s, progress and dist.is_main)
+    finally:
+        ddp.shutdown(dist)
+
+
+def _run_epochs(config: TrainConfig, s: Setup, progress: bool) -> TrainResult:
     import torch
     from torch.utils.tensorboard import SummaryWriter
 
-    torch.manual_seed(config.seed)
-    s = setup(config)
-    if s.model.surrogate:
+    from .ddp import barrier, mean_across_ranks
+
+    main = s.dist.is_main
+    if s.model.surrogate and main:
         log.warning("training on the SURROGATE encoder (random-init ViT, not pretrained DINOv3): numbers check "
                     "the pipeline, not DINO features")
     config.out.mkdir(parents=True, exist_ok=True)
     optimizer = torch.optim.AdamW(s.model.head.parameters(), lr=config.lr, weight_decay=config.weight_decay)
-    history = _restore(config, s, optimizer)
-    saved = {**config.to_dict(), "resolved_recipe": resolved_recipe(config, s)}
-    (config.out / "train_config.json").write_text(json.dumps(saved, indent=1) + "\n")
+    history = restore(config, s, optimizer)
+    barrier(s.dist)  # every rank has read the previous run before rank 0 writes this one's files
+    if main:
+        saved = {**config.to_dict(), "resolved_recipe": resolved_recipe(config, s)}
+        (config.out / "train_config.json").write_text(json.dumps(saved, indent=1) + "\n")
     best = max((h["val_accuracy"] for h in history if h["val_accuracy"] is not None), default=-1.0)
-    writer = SummaryWriter(str(config.out / "tb"))
+    writer = SummaryWriter(str(config.out / "tb")) if main else None
     for epoch in range(len(history) + 1, config.epochs + 1):
         t0 = time.perf_counter()
         losses = train_epoch(s, config, optimizer, epoch)
         seconds = time.perf_counter() - t0
-        acc = validate(s)
-        rec = {"epoch": epoch, "train_loss": float(np.mean(losses)), "val_accuracy": acc,
-               "pairs_per_s": config.pairs_per_epoch // config.batch_size * config.batch_size / seconds,
-               "seconds": seconds, "losses": losses}
+        rec = {"epoch": epoch, "train_loss": mean_across_ranks(float(np.mean(losses)), s.dist, s.device),
+               "val_accuracy": None, "pairs_per_s": config.pairs_per_epoch // config.batch_size * config.batch_size
+               / seconds, "seconds": seconds, "losses": losses}
         history.append(rec)
+        if not main:
+            continue  # rank 0 validates, checkpoints and logs
+        acc = rec["val_accuracy"] = validate(s)
         is_best = acc is not None and acc > best
         best = max(best, acc if acc is not None else best)
         s.model.config.metadata["val_accuracy"] = best if best >= 0 else None
-        _checkpoint(config, s, optimizer, history, is_best or (acc is None and epoch == config.epochs))
+        save_checkpoint(config, s, optimizer, history, is_best or (acc is None and epoch == config.epochs))
         writer.add_scalar("loss/train", rec["train_loss"], epoch)
         if acc is not None:
             writer.add_scalar("accuracy/val", acc, epoch)
@@ -474,7 +480,9 @@ def train(config: TrainConfig, progress: bool = True) -> TrainResult:
         if progress:
             print(f"epoch {epoch}/{config.epochs}: loss {rec['train_loss']:.4f} val_acc "
                   f"{'-' if acc is None else f'{acc:.4f}'} ({rec['pairs_per_s']:.0f} pairs/s)", flush=True)
-    writer.close()
+    if writer is not None:
+        writer.close()
+    barrier(s.dist)  # the last checkpoint is on disk before any rank returns
     return TrainResult(config.out, best if best >= 0 else None, history)
 
 
@@ -507,6 +515,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--in-ram", action="store_true", help="same as --token-storage resident")
     p.add_argument("--precision", choices=["auto", "bf16", "fp32"], default=TrainConfig.precision,
                    help="head autocast (auto: bf16 on CUDA and on CPUs with native bf16)")
+    p.add_argument("--task-partitions", type=int, default=TrainConfig.task_partitions,
+                   help="task groups with their own RNG streams; under torchrun the world size (reproduce a "
+                        "torchrun run in one process with the same value)")
     p.add_argument("--no-resume", action="store_true")
 
 
@@ -521,11 +532,16 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
                        preference_file=args.preference_file, tasks=tasks,
                        second_views=tuple(args.second_views) if args.second_views else None, device=args.device,
                        token_storage="resident" if args.in_ram else args.token_storage, precision=args.precision,
-                       resume=not args.no_resume, preset=args.preset or "cpu-small")
+                       resume=not args.no_resume, preset=args.preset or "cpu-small",
+                       task_partitions=args.task_partitions)
 
 
 def run(args: argparse.Namespace) -> int:
+    from .ddp import launched_by_torchrun
+
     result = train(config_from_args(args))
+    if not launched_by_torchrun().is_main:
+        return 0
     acc = "-" if result.best_val_accuracy is None else f"{result.best_val_accuracy:.4f}"
     print(f"best validation pairwise accuracy {acc}; model in {result.out / 'best'}")
     return 0

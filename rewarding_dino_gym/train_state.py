@@ -1,0 +1,92 @@
+"""Checkpoints of ``rdino train``: what a resumed run must share with its predecessor, saving and restoring.
+
+``best/`` and ``last/`` are ordinary model directories (a compressed-cache run saves its head folded back to full
+tokens, see :mod:`.compress`); ``trainer_state.pt`` holds the optimizer, the history (with per-batch losses) and,
+for compressed runs, the k-dim training head; ``metrics.csv`` is rewritten from the history.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import logging
+from typing import Any
+
+log = logging.getLogger("rewarding_dino_gym.train")
+
+RESUME_KEYS = ("epochs", "pairs_per_epoch", "batch_size", "lr", "lr_schedule", "weight_decay", "tau", "min_delta",
+               "seed", "supervision", "tasks", "second_views", "gripper_camera", "val_fraction", "film_hidden",
+               "task_partitions")
+
+
+def resolved_recipe(config: Any, s: Any) -> dict[str, Any]:
+    """What a resumed run must share with the run it continues (tasks and second views as resolved)."""
+    d = {**config.to_dict(), "tasks": s.model.config.metadata["tasks"],
+         "second_views": s.model.config.metadata["second_view_choices"]}
+    return {k: list(d[k]) if isinstance(d[k], (list, tuple)) else d[k] for k in RESUME_KEYS}
+
+
+def check_same_recipe(config: Any, s: Any) -> None:
+    """Refuse to resume a run with another recipe: its epochs would silently mix two trainings."""
+    path = config.out / "train_config.json"
+    saved = json.loads(path.read_text()).get("resolved_recipe") if path.is_file() else None
+    if saved is None:
+        return
+    now = resolved_recipe(config, s)
+    defaults = {"task_partitions": 1}  # keys newer than some saved runs
+    was = {k: saved.get(k, defaults.get(k)) for k in RESUME_KEYS}
+    differ = {k: (was[k], now[k]) for k in RESUME_KEYS if was[k] != now[k]}
+    if differ:
+        text = ", ".join(f"{k}: {a!r} -> {b!r}" for k, (a, b) in differ.items())
+        raise ValueError(f"{config.out} holds a run with another recipe ({text}); resuming would mix the two. Use "
+                         "a new --out, --no-resume to start over there, or the run's own settings")
+
+
+def restore(config: Any, s: Any, optimizer: Any) -> list[dict[str, Any]]:
+    import torch
+    from safetensors.torch import load_file
+
+    from .model import HEAD_NAME, RewardModel
+
+    state_path = config.out / "trainer_state.pt"
+    if not (config.resume and state_path.is_file()):
+        return []
+    check_same_recipe(config, s)
+    saved = RewardModel.load_config(config.out / "last")
+    if saved.encoder_fingerprint != s.model.config.encoder_fingerprint:
+        raise ValueError(f"{config.out} holds a run on encoder {saved.encoder_fingerprint}, this cache is "
+                         f"{s.model.config.encoder_fingerprint}; use a new --out")
+    state = torch.load(state_path, weights_only=True)
+    # a compressed run's checkpoints hold the folded full-token head; its k-dim training head is in the state
+    s.model.head.load_state_dict(state["train_head"] if s.projection is not None
+                                 else load_file(str(config.out / "last" / HEAD_NAME)))
+    optimizer.load_state_dict(state["optimizer"])
+    history = json.loads(state["history"])
+    log.info("resuming %s after epoch %d", config.out, history[-1]["epoch"] if history else 0)
+    return history
+
+
+def save_checkpoint(config: Any, s: Any, optimizer: Any, history: list[dict[str, Any]], best: bool) -> None:
+    import torch
+
+    # per-batch losses live in trainer_state.pt, not in the config.json that ships with a head
+    s.model.config.metadata["history_tail"] = {k: v for k, v in history[-1].items() if k != "losses"}
+    deployable = s.model
+    if s.projection is not None:
+        from .compress import fold_into_head
+        from .model import RewardModel
+
+        deployable = RewardModel(s.model.config, s.model.image_encoder, fold_into_head(s.model.head, s.projection))
+    deployable.save_pretrained(config.out / "last")
+    if best:
+        deployable.save_pretrained(config.out / "best")
+    tmp = config.out / "trainer_state.tmp.pt"
+    state = {"optimizer": optimizer.state_dict(), "history": json.dumps(history)}
+    if s.projection is not None:
+        state["train_head"] = s.model.head.state_dict()
+    torch.save(state, tmp)
+    tmp.replace(config.out / "trainer_state.pt")
+    with open(config.out / "metrics.csv", "w", newline="") as f:  # rewritten from history: never duplicated rows
+        w = csv.DictWriter(f, fieldnames=[k for k in history[0] if k != "losses"])
+        w.writeheader()
+        w.writerows({k: v for k, v in h.items() if k != "losses"} for h in history)
