@@ -24,7 +24,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.core import ActType, ObsType
 
-from .render import MultiViewRenderer, mujoco_handles
+from .render import MultiViewRenderer, RenderSpec, mujoco_handles
 
 NS = "rdino"  # info keys live under this namespace: rdino/potential, rdino/shaping, ...
 
@@ -284,3 +284,39 @@ def make_potential(potential: Any, prompt: str | None) -> Any:
     if callable(potential):
         return potential
     raise TypeError(f"potential must be a RewardModel, 'analytic' or a callable, got {type(potential).__name__}")
+
+
+FRAMES_KEY = f"{NS}/frames"
+
+
+class RenderViews(gym.Wrapper):
+    """Puts the views of the state after every ``reset``/``step`` into ``info["rdino/frames"]``.
+
+    Example:
+        >>> env = RenderViews(env, RenderSpec(cameras=("gripperPOV", "corner")))  # doctest: +SKIP
+        >>> obs, info = env.reset()  # doctest: +SKIP
+        >>> [f.shape for f in info["rdino/frames"]]  # doctest: +SKIP
+        [(224, 224, 3), (224, 224, 3)]
+    """
+
+    def __init__(self, env: gym.Env, spec: RenderSpec) -> None:
+        super().__init__(env)
+        self.renderer = MultiViewRenderer(spec)
+        self.renderer.check_cameras(env)
+        self._reset_info: dict | None = None
+
+    def reset(self, **kwargs: Any) -> tuple[Any, dict]:
+        obs, info = self.env.reset(**kwargs)
+        info[FRAMES_KEY] = self.renderer.render(self.env)
+        self._reset_info = info
+        return obs, info
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict]:
+        # SB3's SubprocVecEnv worker re-sends the last reset info with every step: drop its frames once they have
+        # travelled, so each frame crosses the pipe once.
+        if self._reset_info is not None:
+            self._reset_info.pop(FRAMES_KEY, None)
+            self._reset_info = None
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        info[FRAMES_KEY] = self.renderer.render(self.env)
+        return obs, reward, terminated, truncated, info

@@ -5,10 +5,8 @@ its own views in :class:`RenderViews` (a gymnasium wrapper *inside* the sub-env)
 reset: the terminal frame travels in the step's ``info`` and the new episode's first frame in
 ``venv.reset_infos``. :class:`PBRSVecEnvWrapper` then scores all those frames in one encoder pass.
 
-Gymnasium's own vector envs (``gymnasium.vector.SyncVectorEnv``/``AsyncVectorEnv``) work with the single-env
-:class:`~rewarding_dino_gym.shaping.PBRSRewardWrapper` applied to each sub-env (correct, one encoder pass per
-sub-env). Batched encoding is SB3-only: gymnasium's default NEXT_STEP autoreset returns the reset observation
-one call later, with its own reward conventions, which would need a second design.
+Gymnasium's own vector envs (``SyncVectorEnv``/``AsyncVectorEnv``, CleanRL-style code) have their batched
+wrapper in :mod:`rewarding_dino_gym.vector`; all of them apply the one shaping rule, :func:`~.shaping.pbrs`.
 """
 
 from __future__ import annotations
@@ -20,43 +18,16 @@ import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecEnvWrapper
 
-from .render import MultiViewRenderer, RenderSpec
-from .shaping import NS, ModelPotential, base_reward_value, check_finite, check_gamma, pbrs, record_shaping
-
-FRAMES_KEY = f"{NS}/frames"
-
-
-class RenderViews(gym.Wrapper):
-    """Puts the views of the state after every ``reset``/``step`` into ``info["rdino/frames"]``.
-
-    Example:
-        >>> env = RenderViews(env, RenderSpec(cameras=("gripperPOV", "corner")))  # doctest: +SKIP
-        >>> obs, info = env.reset()  # doctest: +SKIP
-        >>> [f.shape for f in info["rdino/frames"]]  # doctest: +SKIP
-        [(224, 224, 3), (224, 224, 3)]
-    """
-
-    def __init__(self, env: gym.Env, spec: RenderSpec) -> None:
-        super().__init__(env)
-        self.renderer = MultiViewRenderer(spec)
-        self.renderer.check_cameras(env)
-        self._reset_info: dict | None = None
-
-    def reset(self, **kwargs: Any) -> tuple[Any, dict]:
-        obs, info = self.env.reset(**kwargs)
-        info[FRAMES_KEY] = self.renderer.render(self.env)
-        self._reset_info = info
-        return obs, info
-
-    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict]:
-        # SB3's SubprocVecEnv worker re-sends the last reset info with every step: drop its frames once they have
-        # travelled, so each frame crosses the pipe once.
-        if self._reset_info is not None:
-            self._reset_info.pop(FRAMES_KEY, None)
-            self._reset_info = None
-        obs, reward, terminated, truncated, info = self.env.step(action)
-        info[FRAMES_KEY] = self.renderer.render(self.env)
-        return obs, reward, terminated, truncated, info
+from .shaping import (  # noqa: F401  (RenderViews, FRAMES_KEY: re-exported, their historical home)
+    FRAMES_KEY,
+    ModelPotential,
+    RenderViews,
+    base_reward_value,
+    check_finite,
+    check_gamma,
+    pbrs,
+    record_shaping,
+)
 
 
 class PBRSVecEnvWrapper(VecEnvWrapper):

@@ -10,6 +10,7 @@ import sys
 import warnings
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from rewarding_dino_gym.model import RewardModel
@@ -73,6 +74,19 @@ def csv_rows(path: Path) -> list[dict]:
 
     with open(path, newline="") as f:
         return list(csv.DictReader(f))
+
+
+@pytest.mark.parametrize("vectorization", ["sync", "async"])
+def test_cleanrl_ppo_on_the_vector_wrapper(tiny_weights, vectorization):
+    """CleanRL's wrapper stack over PBRSVectorWrapper: episodes finish, their statistics are of the shaped reward."""
+    cleanrl = load_example("cleanrl_ppo")
+    args = cleanrl.Args(task="window-close-v3", weights=str(tiny_weights), num_envs=2, num_steps=16,
+                        total_timesteps=64, num_minibatches=2, update_epochs=1, max_episode_steps=10,
+                        vectorization=vectorization)
+    result = cleanrl.train(args)
+    assert result["steps"] == 64 and len(result["episodes"]) >= 4  # 2 envs x 32 steps, episodes of 10
+    returns = [e["return"] for e in result["episodes"]]
+    assert all(np.isfinite(returns)) and len(set(returns)) > 1
 
 
 def test_plot_rl(tmp_path):

@@ -1,0 +1,98 @@
+"""The gymnasium VectorWrapper equals N single-env wrappers across auto-resets, both autoreset modes, Sync and Async."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from gymnasium.vector import AutoresetMode
+
+from rewarding_dino_gym.model import RewardModel
+from rewarding_dino_gym.shaping import PBRSRewardWrapper
+from rewarding_dino_gym.vector import PBRSVectorWrapper, make_shaped_vector_env
+
+from .conftest import tiny_config
+from .fake_envs import PointMassEnv
+
+N, STEPS, MAX, PROMPT = 3, 11, 4, "reach the green ball"
+
+
+def point_mass():
+    return PointMassEnv(max_steps=MAX)
+
+
+@pytest.fixture()
+def model(tiny_encoder, text_encoder):
+    import torch
+
+    m = RewardModel.from_config(tiny_config(), image_encoder=tiny_encoder, text_encoder=text_encoder)
+    with torch.no_grad():
+        for p in m.head.parameters():
+            p.add_(torch.randn_like(p) * 0.05)
+    return m
+
+
+@pytest.mark.parametrize("vectorization", ["sync", "async"])
+@pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP])
+def test_vector_wrapper_equals_single_env_wrappers(model, mode, vectorization):
+    actions = np.random.default_rng(0).uniform(-1, 1, (STEPS, N, 2)).astype(np.float32)
+    envs = make_shaped_vector_env([point_mass] * N, model, PROMPT, gamma=0.9, base_reward="env",
+                                  vectorization=vectorization, autoreset_mode=mode)
+    calls = model.image_encoder.calls
+    envs.reset(seed=10)
+    singles = [PBRSRewardWrapper(point_mass(), model, prompt=PROMPT, gamma=0.9, base_reward="env") for _ in range(N)]
+    for i, env in enumerate(singles):
+        env.reset(seed=10 + i)
+    calls_after_reset = model.image_encoder.calls
+    pending = np.zeros(N, bool)  # NEXT_STEP: the single env must reset where the vector env's step resets
+    ended = 0
+    for t in range(STEPS):
+        before = model.image_encoder.calls
+        _, rewards, term, trunc, info = envs.step(actions[t])
+        assert model.image_encoder.calls == before + 1  # one encoder pass for every sub-env (and final frames)
+        assert "rdino/frames" not in info and "rdino/frames" not in info.get("final_info", {})
+        for i, env in enumerate(singles):
+            if pending[i]:
+                _, reset_info = env.reset()
+                assert rewards[i] == 0.0 and not (term[i] or trunc[i])
+                assert info["rdino/potential"][i] == pytest.approx(reset_info["rdino/potential"], abs=1e-5)
+                pending[i] = False
+                continue
+            _, r, te, tr, single_info = env.step(actions[t, i])
+            assert rewards[i] == pytest.approx(r, abs=1e-5), (t, i)
+            assert info["rdino/shaping"][i] == pytest.approx(single_info["rdino/shaping"], abs=1e-5)
+            assert info["original_env_rew"][i] == pytest.approx(single_info["original_env_rew"], abs=1e-6)
+            assert (te, tr) == (bool(term[i]), bool(trunc[i]))
+            if te or tr:
+                ended += 1
+                if mode == AutoresetMode.SAME_STEP:
+                    env.reset()
+                else:
+                    pending[i] = True
+    assert ended >= N  # every sub-env finished an episode and restarted within the run
+    assert calls_after_reset - calls == 1 + N  # vector reset: one pass; the singles: one each
+    envs.close()
+
+
+def test_vector_wrapper_needs_rendered_frames_and_a_supported_mode(model):
+    from gymnasium.vector import SyncVectorEnv
+
+    bare = PBRSVectorWrapper(SyncVectorEnv([point_mass] * 2), model, PROMPT)
+    with pytest.raises(RuntimeError, match="wrap each sub-env in"):
+        bare.reset(seed=0)
+    with pytest.raises(ValueError, match="autoreset_mode"):
+        PBRSVectorWrapper(SyncVectorEnv([point_mass] * 2, autoreset_mode=AutoresetMode.DISABLED), model, PROMPT)
+    with pytest.raises(ValueError, match="gamma"):
+        make_shaped_vector_env([point_mass] * 2, model, PROMPT, gamma=1.5)
+
+
+def test_prompt_change_rescores_current_states_without_the_encoder(model):
+    envs = make_shaped_vector_env([point_mass] * 2, model, PROMPT, base_reward="env",
+                                  autoreset_mode=AutoresetMode.SAME_STEP)
+    envs.reset(seed=0)
+    for _ in range(MAX):  # past an auto-reset: the cached rows hold final frames first, current states last
+        _, _, _, _, info = envs.step(np.zeros((2, 2), np.float32))
+    calls = model.image_encoder.calls
+    envs.set_prompt("push the red box")
+    assert model.image_encoder.calls == calls
+    direct = envs.potential.from_frames([envs.potential.frames(e) for e in envs.env.envs])
+    np.testing.assert_allclose(envs._phi, direct, atol=1e-5)
