@@ -3,7 +3,7 @@
 Reads the CSVs written by train_ppo.py. A run counts as solved from the first evaluation at which all its
 rollouts succeeded (training stops there). Confidence intervals: scipy.stats.bootstrap over runs.
 
-  python examples/plot_rl.py runs/rl --out rl.png
+  python examples/plot_rl.py runs/rl --out rl.png [--diagnostics runs/rl/RUN_diagnostics.csv]
 """
 
 from __future__ import annotations
@@ -19,6 +19,8 @@ import numpy as np
 def load_runs(folder: Path) -> dict[str, list[list[dict]]]:
     runs: dict[str, list[list[dict]]] = defaultdict(list)
     for path in sorted(folder.glob("*.csv")):
+        if path.stem.endswith("_diagnostics"):
+            continue  # per-rollout shaping diagnostics, plotted by plot_diagnostics
         rows = list(csv.DictReader(open(path)))
         if rows:
             mode = rows[0]["mode"] + (f" x{float(rows[0]['scale']):g}" if rows[0]["mode"].startswith("shaped") else "")
@@ -83,12 +85,47 @@ def plot(runs: dict[str, list[list[dict]]], out: Path, title: str) -> Path:
     return out
 
 
+def plot_diagnostics(path: Path, out: Path, title: str) -> Path:
+    """The learned potential on the states PPO visits, per rollout: its level and spread, its Spearman correlation
+    with the analytic reward, and the rollout's success rate (a ShapingDiagnostics CSV)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from rewarding_dino_gym.diagnostics import read_diagnostics
+
+    d = read_diagnostics(path)
+    fig, axes = plt.subplots(3, 1, figsize=(7, 6.5), sharex=True)
+    axes[0].plot(d["steps"], d["phi_mean"], color="tab:orange", label="mean phi")
+    axes[0].fill_between(d["steps"], d["phi_mean"] - d["phi_std"], d["phi_mean"] + d["phi_std"], color="tab:orange",
+                         alpha=0.25, label="+- 1 std")
+    axes[0].set_ylabel("learned potential")
+    axes[1].plot(d["steps"], d["phi_spearman"], color="tab:blue")
+    axes[1].axhline(0, color="grey", lw=0.8)
+    axes[1].set_ylabel("Spearman(phi, analytic)")
+    axes[1].set_ylim(-1.05, 1.05)
+    axes[2].plot(d["steps"], d["success_rate"], color="tab:green")
+    axes[2].set_ylabel("rollout success rate")
+    axes[2].set_xlabel("training steps")
+    axes[0].legend(fontsize=8)
+    axes[0].set_title(title, fontsize=9)
+    fig.tight_layout()
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("folder", type=Path)
     ap.add_argument("--out", type=Path, default=Path("rl.png"))
     ap.add_argument("--title", default="PPO (SB3 defaults): fraction of runs solved (95% bootstrap CI)")
+    ap.add_argument("--diagnostics", type=Path, default=None, help="also plot this ShapingDiagnostics CSV")
+    ap.add_argument("--diagnostics-out", type=Path, default=Path("diagnostics.png"))
     args = ap.parse_args()
+    if args.diagnostics:
+        print(f"wrote {plot_diagnostics(args.diagnostics, args.diagnostics_out, args.diagnostics.stem)}")
     runs = load_runs(args.folder)
     print("\n".join(summary(runs)))
     print(f"wrote {plot(runs, args.out, args.title)}")

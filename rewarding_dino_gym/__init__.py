@@ -28,6 +28,10 @@ _LAZY = {
     "PBRSRewardWrapper": ("rewarding_dino_gym.shaping", "PBRSRewardWrapper"),
     "PBRSVecEnvWrapper": ("rewarding_dino_gym.vec_shaping", "PBRSVecEnvWrapper"),
     "make_shaped_vec_env": ("rewarding_dino_gym.vec_shaping", "make_shaped_vec_env"),
+    "RenderViews": ("rewarding_dino_gym.shaping", "RenderViews"),
+    "PBRSVectorWrapper": ("rewarding_dino_gym.vector", "PBRSVectorWrapper"),
+    "make_shaped_vector_env": ("rewarding_dino_gym.vector", "make_shaped_vector_env"),
+    "ShapingDiagnostics": ("rewarding_dino_gym.diagnostics", "ShapingDiagnostics"),
 }
 
 __all__ = sorted(_LAZY)

@@ -100,6 +100,12 @@ def test_plot_rl(tmp_path):
     assert "| dense | 2 | 1/2 | 100,000, not within 100,000 |" in table
     out = plot.plot(runs, tmp_path / "rl.png", "test")
     assert out.stat().st_size > 10_000
+    diag = ["steps,states,phi_mean,phi_std,phi_spearman,shaping_mean,env_reward_mean,success_rate"]
+    diag += [f"{2048 * (k + 1)},2048,{0.1 * k},0.2,{0.5 - 0.1 * k},0.0,1.0,{0.1 * k}" for k in range(5)]
+    (tmp_path / "t_shaped_s0_x10_diagnostics.csv").write_text("\n".join(diag) + "\n")
+    assert set(plot.load_runs(tmp_path)) == {"dense", "sparse"}  # diagnostics CSVs are not runs
+    figure = plot.plot_diagnostics(tmp_path / "t_shaped_s0_x10_diagnostics.csv", tmp_path / "d.png", "t")
+    assert figure.stat().st_size > 10_000
 
 
 def readme_snippets() -> list[str]:
