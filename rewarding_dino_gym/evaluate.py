@@ -78,8 +78,8 @@ def ensure_features(config: EvalConfig, model: Any, ds: Any) -> Any:
                          f"{ {k: getattr(model.config.render, k) for k in differ} }); collect the evaluation set "
                          "with the model's render settings")
     path = config.features or ds.root / f"features_{model.config.encoder_fingerprint}"
-    cams = [c for c in [model.config.render.gripper_camera, *model.config.metadata.get("second_view_choices",
-                        model.config.render.cameras[1:])] if c in ds.cameras]
+    cams = [c for c in [model.config.render.gripper_camera, *(model.config.training.second_view_choices
+                        or model.config.render.cameras[1:])] if c in ds.cameras]
     if (path / "cache.json").is_file():
         cache = FeatureCache(path)
     else:
@@ -145,7 +145,7 @@ def evaluate_task(model: Any, cache: Any, ds: Any, task: str, config: EvalConfig
     rows = ds.task_rows(task)
     rows = rows[np.isin(rows, cache.rows)]
     info = task_info(task)
-    seconds = [c for c in model.config.metadata.get("second_view_choices", model.config.render.cameras[1:])
+    seconds = [c for c in (model.config.training.second_view_choices or model.config.render.cameras[1:])
                if c in cache.cameras]
     r = ix["reward_norm"][rows]
     a, b = sample_pairs(np.zeros(len(rows)), r, config.pairs_per_task, rng, oriented=True)
@@ -181,7 +181,7 @@ def evaluate_task(model: Any, cache: Any, ds: Any, task: str, config: EvalConfig
 def training_tau(model: Any) -> tuple[float, bool]:
     """The RankNet temperature the model was trained with (its recorded recipe), and whether it was recorded;
     models without a recipe (not made by rdino train) get the paper's 2.0."""
-    tau = model.config.metadata.get("recipe", {}).get("tau")
+    tau = model.config.training.recipe.tau
     return (float(tau), True) if tau is not None else (2.0, False)
 
 
@@ -260,7 +260,7 @@ def evaluate(config: EvalConfig, model: Any | None = None, progress: bool = True
     ds = Dataset(config.dataset)
     cache = ensure_features(config, model, ds)
     rng = np.random.default_rng(config.seed)
-    trained = set(model.config.metadata.get("tasks", ds.tasks))
+    trained = set(model.config.training.tasks or ds.tasks)
     results = [evaluate_task(model, cache, ds, t, config, rng) for t in tqdm(ds.tasks, desc="evaluate",
                                                                             disable=not progress)]
     known = [r for r in results if r["task"] in trained]

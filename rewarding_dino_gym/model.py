@@ -20,6 +20,7 @@ import torch
 
 from .encoders import DEFAULT_ENCODER, DEFAULT_TEXT_ENCODER, ImageEncoder, TextEncoder, check_images
 from .head import HeadConfig, RewardHead
+from .provenance import CONFIG_FORMAT_VERSION, TrainingRecord, upgrade_config
 from .render import RenderSpec
 from .surrogate import SURROGATE_RECIPE
 
@@ -28,7 +29,7 @@ log = logging.getLogger(__name__)
 CONFIG_NAME = "config.json"
 HEAD_NAME = "head.safetensors"
 CALIBRATION_NAME = "calibration.json"
-FORMAT_VERSION = 1
+FORMAT_VERSION = CONFIG_FORMAT_VERSION  # config.json; see provenance.py for what changed
 
 
 class EncoderMismatchError(ValueError):
@@ -80,7 +81,9 @@ class RewardModelConfig:
         surrogate: True when the encoder is the random-init surrogate, not pretrained DINOv3.
         surrogate_recipe: version of the surrogate weight recipe the head was trained on (see
             :mod:`rewarding_dino_gym.surrogate`); ``None`` in configs written before versions existed, i.e. recipe 1.
-        metadata: free-form provenance (tasks, prompts, dataset, training recipe, calibration).
+        training: what the head was trained on, as later stages read it (tasks, prompts, second-view choices,
+            score percentiles, recipe); see :class:`~rewarding_dino_gym.provenance.TrainingRecord`.
+        metadata: free-form notes no code reads (dataset, history, compression).
 
     Example:
         >>> from rewarding_dino_gym.render import RenderSpec
@@ -101,9 +104,12 @@ class RewardModelConfig:
     encoder_fingerprint: str | None = None
     surrogate: bool | None = None
     surrogate_recipe: int | None = None
+    training: TrainingRecord = field(default_factory=TrainingRecord)
     metadata: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
+        if isinstance(self.training, dict):
+            self.training = TrainingRecord(**self.training)
         if isinstance(self.render, dict):
             self.render = RenderSpec(**self.render)
         if isinstance(self.head, dict):
@@ -121,12 +127,13 @@ class RewardModelConfig:
         d = asdict(self)
         d["render"] = self.render.to_dict()
         d["head"] = self.head.to_dict() if self.head else None
+        d["training"] = self.training.to_dict()
         return d
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> RewardModelConfig:
-        d = {k: v for k, v in d.items() if k != "format_version"}
-        return cls(**d)
+        """From a ``config.json`` dict of any format version this library reads (older ones are converted)."""
+        return cls(**upgrade_config(d))
 
 
 class RewardModel:

@@ -44,11 +44,10 @@ def warn_outside_training(model: Any, task: str | None = None, prompt: str | Non
     """
     import warnings
 
-    meta = model.config.metadata
-    tasks = list(meta.get("tasks") or [])
+    rec = model.config.training
+    tasks = list(rec.tasks)
     key = str(model.config.encoder_fingerprint) + ":" + ",".join(tasks)
-    known = {p for ps in (meta.get("prompts") or {}).values() for p in ps}
-    known |= {p for ps in (meta.get("held_out_prompts") or {}).values() for p in ps}
+    known = {p for ps in rec.prompts.values() for p in ps} | {p for ps in rec.held_out_prompts.values() for p in ps}
     problem = None
     if task is not None and tasks and task not in tasks:
         problem, what = f"task {task!r}", task
@@ -71,7 +70,7 @@ class ModelPotential:
         # Score exactly what the model was trained on; camera jitter was augmentation, so the nominal pose here.
         self.spec = model.config.render.nominal()
         self.renderer = MultiViewRenderer(self.spec)
-        norm = model.config.metadata.get("score_percentiles") if normalise else None
+        norm = model.config.training.score_percentiles if normalise else None
         self.offset, self.span = (float(norm[0]), float(norm[1] - norm[0]) or 1.0) if norm else (0.0, 1.0)
         self._goal = None
         self.prompt = ""

@@ -275,7 +275,8 @@ def setup(config: TrainConfig, dist: Any = None) -> Setup:
     device = ddp.device_for(dist, resolve_device(config.device))
     model = _build_model(config, cache, second, device)
     goals = torch.from_numpy(TextEncoder(model.config.text_encoder).embed([p for _, p in prompts])).to(device)
-    model.config.metadata.update(_provenance(config, ds, cache, tasks, second, int(val.sum())))
+    model.config.training, notes = _provenance(config, ds, cache, tasks, second, int(val.sum()))
+    model.config.metadata.update(notes)
     from .batches import TokenBatcher, compute_dtype
 
     dtype = compute_dtype(config.precision, device)
@@ -294,18 +295,23 @@ def setup(config: TrainConfig, dist: Any = None) -> Setup:
                  ddp.wrap(model.head, dist, device), projection)
 
 
-def _provenance(config: TrainConfig, ds: Any, cache: Any, tasks: list[str], second: list[str], n_val: int) -> dict:
+def _provenance(config: TrainConfig, ds: Any, cache: Any, tasks: list[str], second: list[str],
+                n_val: int) -> tuple[Any, dict[str, Any]]:
+    """The typed training record later stages read, and free-form notes for people."""
+    from dataclasses import fields
+
     from .dataset import run_relative
+    from .provenance import Recipe, TrainingRecord
     from .tasks import task_info
 
-    return {"tasks": tasks, "prompts": {t: list(task_info(t).prompts) for t in tasks},
-            "held_out_prompts": {t: list(task_info(t).held_out_prompts) for t in tasks},
-            "second_view_choices": second, "dataset": run_relative(ds.root, config.out),
-            "dataset_frames": ds.num_frames,
-            "training_rows": int(len(cache.rows)) - n_val, "supervision": config.supervision,
-            "recipe": {k: getattr(config, k) for k in ("epochs", "pairs_per_epoch", "batch_size", "lr", "lr_schedule",
-                                                       "weight_decay", "tau", "min_delta", "seed", "preset")},
-            "surrogate_encoder": bool(cache.meta["encoder"]["surrogate"])}
+    record = TrainingRecord(
+        tasks=list(tasks), prompts={t: list(task_info(t).prompts) for t in tasks},
+        held_out_prompts={t: list(task_info(t).held_out_prompts) for t in tasks}, second_view_choices=list(second),
+        recipe=Recipe(**{f.name: getattr(config, f.name) for f in fields(Recipe)}), supervision=config.supervision)
+    notes = {"dataset": run_relative(ds.root, config.out), "dataset_frames": ds.num_frames,
+             "training_rows": int(len(cache.rows)) - n_val,
+             "surrogate_encoder": bool(cache.meta["encoder"]["surrogate"])}
+    return record, notes
 
 
 # ------------------------------------------------------------------------------------------------- loop
@@ -341,7 +347,7 @@ def validate(s: Setup, batch_size: int = 512) -> float | None:
             a, b = _scores(s, part, s.val_batcher.gather(part), autocast=False)
             correct += int((a > b).sum())
             scores += [a.cpu().numpy(), b.cpu().numpy()]
-    s.model.config.metadata["score_percentiles"] = np.percentile(np.concatenate(scores), [5, 95]).tolist()
+    s.model.config.training.score_percentiles = np.percentile(np.concatenate(scores), [5, 95]).tolist()
     return correct / len(vb.better)
 
 
@@ -471,7 +477,7 @@ def _run_epochs(config: TrainConfig, s: Setup, progress: bool) -> TrainResult:
         acc = rec["val_accuracy"] = validate(s)
         is_best = acc is not None and acc > best
         best = max(best, acc if acc is not None else best)
-        s.model.config.metadata["val_accuracy"] = best if best >= 0 else None
+        s.model.config.training.val_accuracy = best if best >= 0 else None
         save_checkpoint(config, s, optimizer, history, is_best or (acc is None and epoch == config.epochs))
         writer.add_scalar("loss/train", rec["train_loss"], epoch)
         if acc is not None:

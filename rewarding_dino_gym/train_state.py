@@ -21,8 +21,8 @@ RESUME_KEYS = ("epochs", "pairs_per_epoch", "batch_size", "lr", "lr_schedule", "
 
 def resolved_recipe(config: Any, s: Any) -> dict[str, Any]:
     """What a resumed run must share with the run it continues (tasks and second views as resolved)."""
-    d = {**config.to_dict(), "tasks": s.model.config.metadata["tasks"],
-         "second_views": s.model.config.metadata["second_view_choices"]}
+    d = {**config.to_dict(), "tasks": s.model.config.training.tasks,
+         "second_views": s.model.config.training.second_view_choices}
     return {k: list(d[k]) if isinstance(d[k], (list, tuple)) else d[k] for k in RESUME_KEYS}
 
 

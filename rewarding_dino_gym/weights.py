@@ -102,7 +102,7 @@ def publish(model_dir: Path, report_dir: Path | None, root: Path, name: str, mak
         "encoder_fingerprint": cfg.encoder_fingerprint, "surrogate": bool(cfg.surrogate),
         "surrogate_recipe": recorded_recipe(cfg),
         "image_size": cfg.image_size, "cameras": list(cfg.render.cameras),
-        "tasks": cfg.metadata.get("tasks", []),
+        "tasks": list(cfg.training.tasks),
         "sha256": {p.name: sha256(p) for p in sorted(dest.iterdir()) if p.suffix in (".json", ".safetensors")},
     }
     reg["dinov3_hub_id"] = DINOV3_HUB_ID
@@ -130,11 +130,11 @@ def model_card(root: Path, name: str) -> str:
     from .surrogate import SURROGATE_RECIPE
 
     entry = json.loads((root / REGISTRY).read_text())["models"][name]
-    cfg = json.loads((root / entry["path"] / "config.json").read_text())
-    meta, rep_path = cfg["metadata"], root / entry["path"] / "report.json"
+    typed = RewardModelConfig.from_dict(json.loads((root / entry["path"] / "config.json").read_text()))
+    cfg, train, rep_path = typed.to_dict(), typed.training, root / entry["path"] / "report.json"
+    meta, rec = cfg["metadata"], cfg["training"]["recipe"]
     rep = json.loads(rep_path.read_text()) if rep_path.is_file() else None
-    rec = meta.get("recipe", {})
-    recipe = recorded_recipe(RewardModelConfig.from_dict(cfg))
+    recipe = recorded_recipe(typed)
     kind = "portable recipe" if recipe == SURROGATE_RECIPE else "withdrawn CPU-dependent recipe"
     enc = (f"**SURROGATE**: seeded random-init (seed {cfg['seed']}, {kind} v{recipe}), not pretrained DINOv3"
            if cfg["surrogate"] else f"pretrained ({cfg['encoder_weights']})")
@@ -142,18 +142,18 @@ def model_card(root: Path, name: str) -> str:
              f"- encoder: `{cfg['encoder_name']}`, {enc}; fingerprint `{cfg['encoder_fingerprint']}`",
              f"- text encoder: `{cfg['text_encoder']}`",
              f"- resolution {cfg['image_size']} px; views {cfg['render']['cameras']} (second view trained on "
-             f"{meta.get('second_view_choices')}); fast render {cfg['render']['fast']}; corner cameras rotated 180°; "
+             f"{train.second_view_choices}); fast render {cfg['render']['fast']}; corner cameras rotated 180°; "
              f"gripper-camera jitter during collection ±{cfg['render']['jitter_pos']} m / "
              f"±{cfg['render']['jitter_rot_deg']}°",
-             f"- tasks: {', '.join(meta.get('tasks', []))}",
+             f"- tasks: {', '.join(train.tasks)}",
              "- training prompts: " + "; ".join(f"{t}: {', '.join(repr(p) for p in ps)}"
-                                               for t, ps in meta.get("prompts", {}).items()),
+                                               for t, ps in train.prompts.items()),
              f"- data: {meta.get('dataset_frames')} frames collected, {meta.get('training_rows')} training frames "
              "after dedup and the validation split",
-             f"- recipe: {meta.get('supervision')} supervision, RankNet tau {rec.get('tau')}, AdamW lr {rec.get('lr')} "
+             f"- recipe: {train.supervision} supervision, RankNet tau {rec.get('tau')}, AdamW lr {rec.get('lr')} "
              f"({rec.get('lr_schedule')}), weight decay {rec.get('weight_decay')}, batch {rec.get('batch_size')}, "
              f"{rec.get('epochs')} epochs x {rec.get('pairs_per_epoch')} pairs (preset {rec.get('preset')})",
-             f"- validation pairwise accuracy (held-out trajectories): {meta.get('val_accuracy'):.3f}",
+             f"- validation pairwise accuracy (held-out trajectories): {train.val_accuracy:.3f}",
              f"- head: float16 safetensors, sha256 `{entry['sha256'].get('head.safetensors', '')[:16]}...`"]
     if rep and rep.get("overall"):
         o = rep["overall"]

@@ -96,7 +96,7 @@ def test_refuses_dataset_rendered_differently(trained, tmp_path, tiny_encoder, t
 def test_calibration_uses_the_models_training_temperature(trained, tmp_path, tiny_encoder, text_encoder):
     root, eval_ds, eval_cache = trained
     model = RewardModel.from_pretrained(root / "run" / "best", image_encoder=tiny_encoder, text_encoder=text_encoder)
-    model.config.metadata["recipe"]["tau"] = 0.5
+    model.config.training.recipe.tau = 0.5
     report = evaluate(EvalConfig(model=root / "run" / "best", dataset=eval_ds, out=tmp_path / "t", features=eval_cache,
                                  pairs_per_task=1000), model=model, progress=False)
     assert report["calibration"]["training_tau"] == 0.5 and report["calibration"]["training_tau_recorded"]

@@ -133,3 +133,31 @@ def test_same_recipe_other_fingerprint_says_surrogate_rebuilt_differently(tiny_m
     path.write_text(json.dumps(cfg))
     with pytest.raises(EncoderMismatchError, match=r"SURROGATE.*recipe v2 \(the same.*rebuilt differently"):
         RewardModel.from_pretrained(tmp_path / "m", image_encoder=tiny_model.image_encoder, text_encoder=text_encoder)
+
+
+def test_format_1_config_converts_to_typed_training_record_and_newer_refuses(tiny_model, text_encoder, tmp_path):
+    import json
+
+    from rewarding_dino_gym.model import CONFIG_NAME, FORMAT_VERSION
+
+    path = tiny_model.save_pretrained(tmp_path / "m")
+    d = json.loads((path / CONFIG_NAME).read_text())
+    assert d["format_version"] == FORMAT_VERSION == 2 and "training" in d
+    old = {k: v for k, v in d.items() if k != "training"}  # as 0.1 wrote it: everything in metadata
+    old.update(format_version=1, metadata={"tasks": ["drawer-open-v3"], "score_percentiles": [-1.0, 3.0],
+                                           "recipe": {"tau": 2.0, "lr": 1e-3, "removed_key": 1},
+                                           "second_view_choices": ["corner"], "dataset": "../data/train"})
+    (path / CONFIG_NAME).write_text(json.dumps(old))
+    cfg = RewardModel.load_config(path)
+    assert cfg.training.tasks == ["drawer-open-v3"] and cfg.training.score_percentiles == [-1.0, 3.0]
+    assert cfg.training.recipe.tau == 2.0 and cfg.training.second_view_choices == ["corner"]
+    assert cfg.metadata == {"dataset": "../data/train"}  # only the free-form notes stay
+    model = RewardModel.from_pretrained(path, text_encoder=text_encoder)
+    from rewarding_dino_gym.shaping import ModelPotential
+
+    assert (ModelPotential(model, "open the drawer").offset, ModelPotential(model, "x").span) == (-1.0, 4.0)
+    (path / CONFIG_NAME).write_text(json.dumps({**d, "format_version": 3}))
+    with pytest.raises(ValueError, match="format version 3, newer than this library's 2: upgrade"):
+        RewardModel.load_config(path)
+    with pytest.raises(ValueError, match="score_percentiles"):
+        RewardModelConfig.from_dict({**d, "training": {**d["training"], "score_percentiles": [2.0, 1.0]}})

@@ -15,8 +15,8 @@ def test_paper_preset_dry_run(tmp_path, capsys):
     summary = json.loads((tmp_path / "quickstart.json").read_text())
     assert summary["surrogate"] is True and 0 <= summary["eval_accuracy"] <= 1
     cfg = RewardModel.load_config(tmp_path / "run" / "best")
-    assert cfg.image_size == 512 and cfg.metadata["recipe"]["preset"] == "paper" and cfg.surrogate
-    assert cfg.metadata["tasks"] == ["assembly-v3", "disassemble-v3"]
+    assert cfg.image_size == 512 and cfg.training.recipe.preset == "paper" and cfg.surrogate
+    assert cfg.training.tasks == ["assembly-v3", "disassemble-v3"]
     report = (tmp_path / "report" / "report.md").read_text()
     assert "best camera configuration" in report and "SURROGATE" in report
     assert (tmp_path / "run" / "best" / "calibration.json").is_file()  # the quickstart owns its model dir

@@ -198,8 +198,9 @@ def test_warns_once_outside_the_models_training_tasks_and_prompts(tiny_encoder, 
     from rewarding_dino_gym.shaping import OutsideTrainingWarning, warn_outside_training
 
     m = RewardModel.from_config(tiny_config(), image_encoder=tiny_encoder, text_encoder=text_encoder)
-    m.config.metadata.update(tasks=["drawer-open-v3"], prompts={"drawer-open-v3": ["open the drawer"]},
-                             held_out_prompts={"drawer-open-v3": ["get the drawer open"]})
+    m.config.training.tasks = ["drawer-open-v3"]
+    m.config.training.prompts = {"drawer-open-v3": ["open the drawer"]}
+    m.config.training.held_out_prompts = {"drawer-open-v3": ["get the drawer open"]}
     with pytest.warns(OutsideTrainingWarning, match=r"trained on tasks \['drawer-open-v3'\], not on task 'door-open"):
         assert warn_outside_training(m, task="door-open-v3")
     with warnings.catch_warnings():

@@ -42,9 +42,11 @@ def test_learns_known_ranking_quickly(cache, tmp_path, text_encoder):
     assert [int(r["epoch"]) for r in rows] == [1, 2, 3, 4, 5, 6]
     assert list((tmp_path / "run" / "tb").glob("events.out.tfevents.*"))
     model = RewardModel.from_pretrained(tmp_path / "run" / "best", text_encoder=text_encoder)
-    meta = model.config.metadata
-    assert meta["surrogate_encoder"] is True and meta["tasks"] == ["drawer-open-v3", "door-open-v3"]
-    assert meta["second_view_choices"] == ["corner", "corner2"] and meta["val_accuracy"] > 0.95
+    meta, rec = model.config.metadata, model.config.training
+    assert meta["surrogate_encoder"] is True and rec.tasks == ["drawer-open-v3", "door-open-v3"]
+    assert rec.second_view_choices == ["corner", "corner2"] and rec.val_accuracy > 0.95
+    assert rec.recipe.lr == 1e-3 and rec.recipe.tau == 2.0 and len(rec.score_percentiles) == 2
+    assert not {"tasks", "prompts", "score_percentiles", "recipe"} & set(meta)  # typed fields, not free-form keys
     assert model.config.render.cameras == ("gripperPOV", "corner")
 
 
@@ -150,11 +152,11 @@ def test_held_out_task_is_never_trained_on_unless_named(tmp_path, tiny_encoder):
     ds = write_fake_dataset(tmp_path / "ds", tasks=("drawer-open-v3", "drawer-close-v3"), episodes=4, steps=10)
     feats = write_synthetic_cache(ds, tiny_encoder, tmp_path / "features")
     default = train(cfg(feats, tmp_path / "a", epochs=1, pairs_per_epoch=256), progress=False)
-    meta = RewardModel.load_config(default.out / "last").metadata
-    assert meta["tasks"] == ["drawer-open-v3"]
+    meta = RewardModel.load_config(default.out / "last").training
+    assert meta.tasks == ["drawer-open-v3"]
     named = train(cfg(feats, tmp_path / "b", epochs=1, pairs_per_epoch=256,
                       tasks=("drawer-open-v3", "drawer-close-v3")), progress=False)
-    assert RewardModel.load_config(named.out / "last").metadata["tasks"] == ["drawer-open-v3", "drawer-close-v3"]
+    assert RewardModel.load_config(named.out / "last").training.tasks == ["drawer-open-v3", "drawer-close-v3"]
     only_held = write_fake_dataset(tmp_path / "ho", tasks=("drawer-close-v3",), episodes=2, steps=5)
     with pytest.raises(ValueError, match="only held-out tasks.*name them in --tasks"):
         train(cfg(write_synthetic_cache(only_held, tiny_encoder, tmp_path / "hof"), tmp_path / "c"), progress=False)

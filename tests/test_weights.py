@@ -30,7 +30,7 @@ def test_shipped_registry_checksums_and_default_loads(text_encoder):
     assert model.config.encoder_fingerprint == entry["encoder_fingerprint"] == GOLDEN_S16_224
     assert entry["surrogate_recipe"] == model.config.surrogate_recipe == SURROGATE_RECIPE
     assert model.calibrator is not None
-    assert model.config.metadata["score_percentiles"][0] < model.config.metadata["score_percentiles"][1]
+    assert model.config.training.score_percentiles[0] < model.config.training.score_percentiles[1]
     assert (REPO_WEIGHTS / "README.md").read_text().count(reg["default"]) >= 1
 
 
