@@ -8,7 +8,7 @@ the paper's 809,886 images, at 224 and 512 px.
 Surrogate encoder: random-init ViT tokens may compress differently from DINOv3's; re-measure on real features.
 
 Usage: python benchmarks/bench_compress.py TRAIN_FEATURES EVAL_DATASET [--ks 16 32 64 0] [--epochs 8]
-       [--out runs/bench_compress]     (k = 0: the full cache)
+       [--preset cpu-small] [--out runs/bench_compress]     (k = 0: the full cache)
 """
 
 from __future__ import annotations
@@ -46,10 +46,10 @@ def run_k(k: int, args: argparse.Namespace) -> dict:
     cache = (compress(CompressConfig(features=args.features, k=k, out=out / "features")) if k
              else FeatureCache(args.features))
     t_compress = time.perf_counter() - t0
-    p = preset("cpu-small")
+    p = preset(args.preset)
     res = train(TrainConfig(features=cache.root, out=out / "run", epochs=args.epochs,
                             pairs_per_epoch=p.pairs_per_epoch, batch_size=p.batch_size, lr=p.lr,
-                            lr_schedule=p.lr_schedule, tasks=tuple(p.tasks), preset="cpu-small"))
+                            lr_schedule=p.lr_schedule, preset=args.preset))  # the dataset's training tasks
     rep = evaluate(EvalConfig(model=out / "run" / "best", dataset=args.eval_dataset, out=out / "report"))
     o = rep["overall"]
     result = {"k": k, "bytes_per_image": bytes_per_image(cache), "compress_s": t_compress,
@@ -68,12 +68,13 @@ def main() -> None:
     ap.add_argument("eval_dataset", type=Path)
     ap.add_argument("--ks", type=int, nargs="+", default=[16, 32, 64, 0])
     ap.add_argument("--epochs", type=int, default=8)
+    ap.add_argument("--preset", default="cpu-small", help="whose recipe (lr, schedule, pairs per epoch) to train with")
     ap.add_argument("--out", type=Path, default=Path("runs/bench_compress"))
     args = ap.parse_args()
     warnings.simplefilter("ignore")
     results = [run_k(k, args) for k in args.ks]
     full_dim = int(FeatureCache(args.features).meta["dim"])
-    print(f"# PCA-compressed caches (SURROGATE encoder, {args.features}; {args.epochs} epochs of the cpu-small "
+    print(f"# PCA-compressed caches (SURROGATE encoder, {args.features}; {args.epochs} epochs of the {args.preset} "
           f"recipe per k) — {machine()}\n")
     print(table(["k", "bytes/image", "explained variance (slots)", "val acc", "eval acc", "best baseline",
                  "tau random", "tau expert", "train pairs/s"],

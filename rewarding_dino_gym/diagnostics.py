@@ -61,6 +61,12 @@ class ShapingDiagnostics(BaseCallback):
 
     States that ended an episode by termination are skipped (their potential is 0 by the PBRS convention, not
     a score of the state).
+
+    Example:
+        >>> callback = ShapingDiagnostics("runs/ppo/diagnostics.csv")
+        >>> PPO("MlpPolicy", shaped_venv).learn(100_000, callback=callback)  # doctest: +SKIP
+        >>> callback.history[-1]["phi_spearman"]  # doctest: +SKIP
+        0.61
     """
 
     def __init__(self, csv_path: str | Path | None = None, analytic_key: str = "original_env_rew",

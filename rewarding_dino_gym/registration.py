@@ -90,10 +90,20 @@ class SparseSuccessReward(gym.Wrapper):
         return obs, float(info["success"]), terminated, truncated, info
 
 
+# The registered ids' shaping scale, from PPO on window-close-v3 (README, "A CPU result"): with the potential in
+# ~[0, 1] and a success reward of 1, scale 1 solved 0/3 seeds in 250k steps (analytic potential) while scale 10
+# solved 3/3 (analytic) and the learned potential solved at scale 10 too. PBRSRewardWrapper itself keeps 1.0.
+DEFAULT_SCALE = 10.0
+
+
 def make_shaped(task: str, weights: str | os.PathLike | None = None, prompt: str | None = None,
-                potential: str = "model", gamma: float = 0.99, scale: float = 1.0, base_reward: str = "success",
+                potential: str = "model", gamma: float = 0.99, scale: float = DEFAULT_SCALE,
+                base_reward: str = "success",
                 seed: int = 0, device: str = "cpu", **env_kwargs: Any) -> gym.Env:
-    """Meta-World ``task`` with success reward + PBRS; ``potential="analytic"`` uses the oracle potential."""
+    """Meta-World ``task`` with success reward + PBRS; ``potential="analytic"`` uses the oracle potential.
+
+    ``scale`` defaults to :data:`DEFAULT_SCALE` (10), the scale at which shaping solved window-close-v3 with PPO.
+    """
     from .envs import make_metaworld_env
     from .shaping import PBRSRewardWrapper
 

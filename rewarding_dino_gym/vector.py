@@ -58,6 +58,13 @@ class PBRSVectorWrapper(VectorWrapper[ObsType, ActType, ObsType, ActType], gym.u
         model: the ``RewardModel``; ``prompt``: the goal text.
         gamma: the learner's discount. ``scale``: multiplies the shaping term.
         base_reward: ``"success"`` (``info["success"]``), ``"env"`` or ``f(obs, reward, info)`` per sub-env.
+
+    Example:
+        >>> from gymnasium.vector import AsyncVectorEnv  # doctest: +SKIP
+        >>> spec = model.config.render.nominal()  # doctest: +SKIP
+        >>> envs = AsyncVectorEnv([lambda: RenderViews(make_env(), spec)] * 8)  # doctest: +SKIP
+        >>> envs = PBRSVectorWrapper(envs, model, "open the drawer", scale=10)  # doctest: +SKIP
+        >>> obs, info = envs.reset(seed=0)  # doctest: +SKIP
     """
 
     def __init__(self, env: VectorEnv, model: Any, prompt: str, gamma: float = 0.99, scale: float = 1.0,

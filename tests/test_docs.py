@@ -10,7 +10,8 @@ import pytest
 
 import rewarding_dino_gym
 
-DOCTEST_MODULES = ["head", "losses", "shaping", "model", "encoders", "render", "vec_shaping", "dataset", "embed"]
+DOCTEST_MODULES = ["head", "losses", "shaping", "model", "encoders", "render", "vec_shaping", "dataset", "embed",
+                   "vector", "diagnostics", "compress"]
 
 
 @pytest.mark.parametrize("name", DOCTEST_MODULES)
