@@ -44,3 +44,17 @@ def tiny_model(tiny_encoder, text_encoder):
     from rewarding_dino_gym.model import RewardModel
 
     return RewardModel.from_config(tiny_config(), image_encoder=tiny_encoder, text_encoder=text_encoder)
+
+
+@pytest.fixture()
+def noisy_model(tiny_encoder, text_encoder):
+    """A tiny model whose head weights are perturbed, so potentials differ visibly between states."""
+    import torch
+
+    from rewarding_dino_gym.model import RewardModel
+
+    m = RewardModel.from_config(tiny_config(), image_encoder=tiny_encoder, text_encoder=text_encoder)
+    with torch.no_grad():
+        for p in m.head.parameters():
+            p.add_(torch.randn_like(p) * 0.05)
+    return m

@@ -5,25 +5,17 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rewarding_dino_gym.model import RewardModel
 from rewarding_dino_gym.shaping import PBRSRewardWrapper
 from rewarding_dino_gym.vec_shaping import make_shaped_vec_env
 
-from .conftest import tiny_config
 from .fake_envs import PointMassEnv
 
 N, STEPS, MAX = 3, 11, 4
 
 
 @pytest.fixture()
-def model(tiny_encoder, text_encoder):
-    import torch
-
-    m = RewardModel.from_config(tiny_config(), image_encoder=tiny_encoder, text_encoder=text_encoder)
-    with torch.no_grad():
-        for p in m.head.parameters():
-            p.add_(torch.randn_like(p) * 0.05)
-    return m
+def model(noisy_model):
+    return noisy_model
 
 
 def test_batched_equals_single_env_wrappers(model):

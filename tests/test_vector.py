@@ -6,11 +6,9 @@ import numpy as np
 import pytest
 from gymnasium.vector import AutoresetMode
 
-from rewarding_dino_gym.model import RewardModel
 from rewarding_dino_gym.shaping import PBRSRewardWrapper
 from rewarding_dino_gym.vector import PBRSVectorWrapper, make_shaped_vector_env
 
-from .conftest import tiny_config
 from .fake_envs import PointMassEnv
 
 N, STEPS, MAX, PROMPT = 3, 11, 4, "reach the green ball"
@@ -21,14 +19,8 @@ def point_mass():
 
 
 @pytest.fixture()
-def model(tiny_encoder, text_encoder):
-    import torch
-
-    m = RewardModel.from_config(tiny_config(), image_encoder=tiny_encoder, text_encoder=text_encoder)
-    with torch.no_grad():
-        for p in m.head.parameters():
-            p.add_(torch.randn_like(p) * 0.05)
-    return m
+def model(noisy_model):
+    return noisy_model
 
 
 @pytest.mark.parametrize("vectorization", ["sync", "async"])
