@@ -174,11 +174,8 @@ def embed(config: EmbedConfig, encoder: Any | None = None, progress: bool = True
     the cache's bytes are the same as a local run's.
     """
 
-    from .encoders import ImageEncoder
-
     ds = Dataset(config.dataset)
-    enc = encoder or ImageEncoder(config.encoder_name, config.encoder_weights, ds.render.width, seed=config.seed,
-                                  device=config.device, bf16=config.bf16, model_kwargs=config.encoder_kwargs)
+    enc = encoder or build_encoder(config, ds)
     meta, rows, done = _prepare(config, ds, enc)
     was_bf16, enc.bf16 = enc.bf16, config.bf16  # the cache records config.bf16: a given encoder must match it
     try:
@@ -195,9 +192,9 @@ class CacheWriter:
     actors (:mod:`.distributed`) use this same writer, and any process may write any shard.
     """
 
-    def __init__(self, config: EmbedConfig, encoder: Any) -> None:
+    def __init__(self, config: EmbedConfig, encoder: Any, ds: Dataset | None = None) -> None:
         self.config, self.encoder = config, encoder
-        self.ds = Dataset(config.dataset)
+        self.ds = ds or Dataset(config.dataset)
         self.meta = meta = json.loads((config.out / CACHE_NAME).read_text())
         self.rows = np.load(config.out / "rows.npy")
         shape = (len(self.rows), meta["tokens"], meta["dim"])
@@ -224,14 +221,18 @@ class CacheWriter:
         return n
 
 
-def open_cache_writer(config: EmbedConfig) -> CacheWriter:
-    """A :class:`CacheWriter` with its own encoder built from the config (what each Ray actor holds)."""
+def build_encoder(config: EmbedConfig, ds: Dataset) -> Any:
+    """The image encoder the config names, at the dataset's render size."""
     from .encoders import ImageEncoder
 
+    return ImageEncoder(config.encoder_name, config.encoder_weights, ds.render.width, seed=config.seed,
+                        device=config.device, bf16=config.bf16, model_kwargs=config.encoder_kwargs)
+
+
+def open_cache_writer(config: EmbedConfig) -> CacheWriter:
+    """A :class:`CacheWriter` with its own encoder built from the config (what each Ray actor holds)."""
     ds = Dataset(config.dataset)
-    enc = ImageEncoder(config.encoder_name, config.encoder_weights, ds.render.width, seed=config.seed,
-                       device=config.device, bf16=config.bf16, model_kwargs=config.encoder_kwargs)
-    return CacheWriter(config, enc)
+    return CacheWriter(config, build_encoder(config, ds), ds)
 
 
 def cache_bytes(shape: tuple[int, ...], cameras: int) -> int:
@@ -269,7 +270,7 @@ def _embed_shards(config: EmbedConfig, ds: Dataset, enc: Any, meta: dict[str, An
     check_disk(config.out, [config.out / f"tokens_{c}.npy" for c in meta["cameras"]], shape, progress)
     for c in meta["cameras"]:
         _open_tokens(config.out / f"tokens_{c}.npy", shape)  # created here, before any worker opens them
-    writer = CacheWriter(config, enc)
+    writer = CacheWriter(config, enc, ds)
     todo = [s for s in range(len(ds.shards)) if not done[s]]
     bar = tqdm(total=writer.images_in(todo), unit="img", desc="embed", disable=not progress)
     t0, n_img = time.perf_counter(), 0
