@@ -1,10 +1,11 @@
-"""Train SB3 PPO (default hyperparameters) on a Meta-World task with one of four reward modes.
+"""Train SB3 PPO (default hyperparameters) on a Meta-World task (or pick-cube) with one of four reward modes.
 
-Reward modes:
-  sparse           Meta-World's binary success                      RewardingDINO/<task>-sparse-v3
-  dense            Meta-World's analytic dense reward               Meta-World/MT1
+Reward modes (ids for Meta-World tasks; pick-cube's are RewardingDINO/pick-cube-sparse-v0, FrankaPickCube-v0, ...):
+  sparse           the binary success                               RewardingDINO/<task>-sparse-v3
+  dense            the env's analytic dense reward                  Meta-World/MT1, RewardingDINO/FrankaPickCube-v0
   shaped           success + PBRS with the learned reward model     RewardingDINO/<task>-v3 (weights=...)
-  shaped-analytic  success + PBRS with phi = analytic reward / 10   RewardingDINO/<task>-v3 (potential="analytic")
+  shaped-analytic  success + PBRS with phi = the analytic reward,   RewardingDINO/<task>-v3 (potential="analytic")
+                   normalised to [0, 1]
 
 Every --eval-freq steps: --eval-episodes deterministic rollouts on a separate env; a rollout counts as solved if
 `success` occurs at any step. Training stops once all evaluation rollouts are solved. Logs: TensorBoard (SB3), a
@@ -78,14 +79,16 @@ class Args:
 
 
 def make_env(a: Args, seed: int) -> gym.Env:
-    if a.mode == "sparse":
-        return gym.make(f"RewardingDINO/{a.task.removesuffix('-v3')}-sparse-v3", seed=seed)
-    if a.mode == "dense":
-        from rewarding_dino_gym.envs import make_metaworld_env
+    from rewarding_dino_gym.registration import env_id
 
-        return make_metaworld_env(a.task, seed=seed)
+    if a.mode == "sparse":
+        return gym.make(env_id(a.task, sparse=True), seed=seed)
+    if a.mode == "dense":
+        from rewarding_dino_gym.envs import make_task_env
+
+        return make_task_env(a.task, seed=seed)
     kwargs = {"potential": "analytic"} if a.mode == "shaped-analytic" else {"weights": a.weights, "prompt": a.prompt}
-    return gym.make(f"RewardingDINO/{a.task.removesuffix('-v3')}-v3", seed=seed, scale=a.scale, **kwargs)
+    return gym.make(env_id(a.task), seed=seed, scale=a.scale, **kwargs)
 
 
 def make_vec_env(a: Args) -> Any:
@@ -97,14 +100,14 @@ def make_vec_env(a: Args) -> Any:
     seeds = [a.seed + 1000 * i for i in range(a.n_envs)]  # env i of seed s; n_envs=1 is the single-env run
     if a.mode != "shaped" or a.n_envs == 1:
         return cls([lambda s=s: Monitor(make_env(a, s)) for s in seeds])
-    from rewarding_dino_gym.envs import make_metaworld_env
+    from rewarding_dino_gym.envs import make_task_env
     from rewarding_dino_gym.registration import default_prompt, default_weights, load_model
     from rewarding_dino_gym.shaping import warn_outside_training
     from rewarding_dino_gym.vec_shaping import make_shaped_vec_env
 
     model = load_model(a.weights or str(default_weights()))
     warn_outside_training(model, task=a.task)
-    fns = [lambda s=s: make_metaworld_env(a.task, seed=s) for s in seeds]
+    fns = [lambda s=s: make_task_env(a.task, seed=s) for s in seeds]
     venv = make_shaped_vec_env(fns, a.n_envs, model, a.prompt or default_prompt(a.task), scale=a.scale,
                                vec_env_cls=cls)
     return VecMonitor(venv)  # outside the shaping: episode returns of the reward the agent gets
@@ -150,6 +153,7 @@ def train(a: Args) -> list[dict]:
     from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 
     from rewarding_dino_gym.diagnostics import ShapingDiagnostics
+    from rewarding_dino_gym.registration import env_id
 
     if a.mode != "shaped":
         torch.set_num_threads(1)  # a 64-unit MLP runs fastest on one thread; leaves the other core free
@@ -161,7 +165,7 @@ def train(a: Args) -> list[dict]:
         print(f"[{run}] already finished at {rows[-1]['steps']} steps", flush=True)
         return rows
     env = make_vec_env(a)
-    eval_env = gym.make(f"RewardingDINO/{a.task.removesuffix('-v3')}-sparse-v3", seed=10_000 + a.seed)
+    eval_env = gym.make(env_id(a.task, sparse=True), seed=10_000 + a.seed)
     if rows:
         model = PPO.load(ckpt, env=env, tensorboard_log=str(a.out / "tb"), device="cpu")
         print(f"[{run}] resuming from {ckpt} at {model.num_timesteps} steps", flush=True)

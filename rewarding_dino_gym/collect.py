@@ -1,4 +1,4 @@
-"""``rdino collect``: Meta-World trajectories from random and expert policies, rendered from several cameras.
+"""``rdino collect``: Meta-World and pick-cube trajectories from random and expert policies, rendered from cameras.
 
 Collection is split into chunks of episodes, one shard each. A chunk's content depends only on (seed, task,
 chunk number): its env, policy and camera-jitter RNGs are seeded from those, so a killed run resumes by redoing
@@ -89,7 +89,7 @@ class CollectConfig:
 
     Attributes:
         out: dataset directory.
-        tasks: Meta-World v3 task names.
+        tasks: Meta-World v3 task names and/or ``pick-cube``.
         random_episodes / expert_episodes: per task.
         max_steps: episode length cap (Meta-World truncates at 500).
         render: cameras, resolution, fast mode and gripper-camera jitter bounds.
@@ -179,11 +179,11 @@ def run_episode(env: Any, policy: Callable, renderer: MultiViewRenderer, max_ste
 
 def collect_chunk(config: CollectConfig, task: str, chunk: int) -> int:
     """Collect one chunk of episodes and write its shard; returns the number of frames."""
-    from .envs import expert_policy, make_metaworld_env, tcp_position
+    from .envs import expert_policy, make_task_env, tcp_position
 
     c = config
     rng = np.random.default_rng(chunk_seed(c.seed, task, chunk))
-    env = make_metaworld_env(task, seed=int(rng.integers(2**31)))
+    env = make_task_env(task, seed=int(rng.integers(2**31)))
     try:
         renderer = MultiViewRenderer(c.render)
         renderer.check_cameras(env)
@@ -286,7 +286,8 @@ def collect(config: CollectConfig, progress: bool = True) -> dict[str, Any]:
 # ------------------------------------------------------------------------------------------------- CLI
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", required=True, type=Path, help="dataset directory (re-run the same command to resume)")
-    p.add_argument("--tasks", nargs="+", default=["drawer-open-v3"], help="Meta-World v3 tasks, or 'paper'")
+    p.add_argument("--tasks", nargs="+", default=["drawer-open-v3"], help="Meta-World v3 tasks, pick-cube, or 'paper' "
+                   "(the paper's 25 training tasks and the held-out drawer-close)")
     p.add_argument("--random-episodes", type=int, default=2)
     p.add_argument("--expert-episodes", type=int, default=2)
     p.add_argument("--max-steps", type=int, default=500)
@@ -319,12 +320,13 @@ def config_from_args(args: argparse.Namespace) -> CollectConfig:
 
 
 def run(args: argparse.Namespace) -> int:
-    from .envs import metaworld_task_names
+    from .envs import task_names
 
     config = config_from_args(args)
-    unknown = [t for t in config.tasks if t not in metaworld_task_names()]
+    unknown = [t for t in config.tasks if t not in task_names()]
     if unknown:
-        raise ValueError(f"unknown Meta-World task(s) {unknown}")
+        raise ValueError(f"unknown task(s) {unknown}: give Meta-World v3 tasks (e.g. drawer-open-v3), pick-cube, "
+                         "or 'paper'")
     stats = collect(config)
     print(summary_text(config.out))
     print(f"collected {stats['collected_frames']} new frames in {stats['seconds']:.0f} s")

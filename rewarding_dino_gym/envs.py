@@ -1,4 +1,8 @@
-"""Meta-World helpers: making MT1 envs, the TCP position, experts."""
+"""Task envs: Meta-World MT1 envs and the pick-cube Franka env, their TCP positions and scripted experts.
+
+:func:`make_task_env` and :func:`expert_policy` dispatch on the catalogue's ``suite`` of a task, so collection,
+shaping and registration treat both suites alike.
+"""
 
 from __future__ import annotations
 
@@ -49,6 +53,43 @@ def without_episode_statistics(env: Any) -> Any:
     return env
 
 
+PICK_CUBE_ENV_ID = "RewardingDINO/FrankaPickCube-v0"  # the plain env (its own dense reward); see registration
+
+
+def suite_of(task: str) -> str:
+    """``"pick_cube"`` for the catalogue's pick-cube task, else ``"metaworld"``."""
+    from .tasks import catalogue
+
+    info = catalogue().get(task)
+    return info.suite if info else "metaworld"
+
+
+def task_names() -> list[str]:
+    """Every task an env can be made for: Meta-World v3's and the catalogue's own (pick-cube)."""
+    from .tasks import catalogue
+
+    return metaworld_task_names() + sorted(t for t, i in catalogue().items() if i.suite != "metaworld")
+
+
+def make_task_env(task: str, seed: int = 0, max_episode_steps: int | None = None, **kwargs: Any) -> Any:
+    """The env of any catalogue or Meta-World task, its randomness fixed by ``seed``.
+
+    Meta-World tasks: :func:`make_metaworld_env`. ``pick-cube``: ``gym.make(PICK_CUBE_ENV_ID)`` (500 steps unless
+    ``max_episode_steps``), reset once with ``seed`` so later unseeded resets continue one seeded stream, as a
+    Meta-World env's do.
+    """
+    if suite_of(task) == "metaworld":
+        return make_metaworld_env(task, seed=seed, max_episode_steps=max_episode_steps, **kwargs)
+    import gymnasium as gym
+
+    from . import registration  # noqa: F401  (registers PICK_CUBE_ENV_ID)
+
+    kwargs.pop("record_episode_statistics", None)  # the pick-cube env never adds one
+    env = gym.make(PICK_CUBE_ENV_ID, max_episode_steps=max_episode_steps, **kwargs)
+    env.reset(seed=int(seed))
+    return env
+
+
 def metaworld_task_names() -> list[str]:
     import metaworld
 
@@ -57,11 +98,16 @@ def metaworld_task_names() -> list[str]:
 
 
 def tcp_position(env: Any) -> np.ndarray:
-    """Tool-centre point (between the fingers), metres."""
+    """Tool-centre point (between the fingers), metres (``tcp_center`` of Meta-World's and the pick-cube env)."""
     return np.asarray(env.unwrapped.tcp_center, dtype=np.float64).copy()
 
 
 def expert_policy(task: str) -> Any:
+    """The task's scripted expert: an object with ``get_action(obs)`` (Meta-World's policies' interface)."""
+    if suite_of(task) == "pick_cube":
+        from .pick_cube import PickCubeExpert
+
+        return PickCubeExpert()
     from metaworld.policies import ENV_POLICY_MAP
 
     if task not in ENV_POLICY_MAP:

@@ -17,7 +17,7 @@ class Preset:
 
     Attributes:
         image_size: render resolution (square). ``cameras``: gripper camera first, then the second-view choices.
-        tasks: training tasks (empty: the catalogue's 24 paper tasks).
+        tasks: training tasks (empty: the catalogue's 25 paper training tasks, pick-cube included).
         epochs / pairs_per_epoch / batch_size / lr / lr_schedule: the training recipe.
         random_episodes / expert_episodes / max_steps: training collection per task.
         eval_episodes: random and expert episodes per task of the separately seeded evaluation set.
@@ -44,6 +44,17 @@ class Preset:
     rl_envs: int = 1
 
 
+# The paper's 24 Meta-World training tasks (tasks.json, split "train"), written out so that a preset's task list
+# does not change when the catalogue grows (pick-cube is the paper's 25th, non-Meta-World task).
+METAWORLD_PAPER_TASKS: tuple[str, ...] = (
+    "assembly-v3", "disassemble-v3", "button-press-topdown-v3", "door-open-v3", "door-close-v3", "window-close-v3",
+    "window-open-v3", "drawer-open-v3", "faucet-open-v3", "faucet-close-v3", "handle-press-v3", "handle-pull-v3",
+    "handle-press-side-v3", "handle-pull-side-v3", "door-lock-v3", "door-unlock-v3", "stick-pull-v3", "stick-push-v3",
+    "plate-slide-v3", "plate-slide-side-v3", "plate-slide-back-v3", "plate-slide-back-side-v3", "coffee-pull-v3",
+    "coffee-push-v3",
+)
+
+
 def _paper_tasks() -> tuple[str, ...]:
     from .tasks import training_tasks
 
@@ -51,10 +62,11 @@ def _paper_tasks() -> tuple[str, ...]:
 
 
 PRESETS: dict[str, Preset] = {
-    # The paper's recipe: 24 tasks, 512 px, second view drawn from several scene cameras, constant lr 3e-4.
+    # The paper's recipe: 25 tasks (24 Meta-World + pick-cube), 512 px, second view drawn from several scene
+    # cameras, constant lr 3e-4.
     "paper": Preset(image_size=512, tasks=(), epochs=3000, pairs_per_epoch=100_000, batch_size=512,
                     random_episodes=16, expert_episodes=16, max_steps=500, eval_episodes=10, lr_schedule="constant",
-                    note="paper scale: 24 tasks at 512 px, 3000 epochs of 100k pairs; for a GPU machine"),
+                    note="paper scale: 25 tasks at 512 px, 3000 epochs of 100k pairs; for a GPU machine"),
     # ~23 minutes on 2 CPU cores. Embedding is the costly stage, so one scene camera (not two) and the time goes to
     # more, more varied episodes (16 + 16 per task: more object placements); with 2000x fewer pairs than the paper,
     # lr 1e-3 with a cosine decay converges where 3e-4 does not (see README, "What the quickstart trades").
@@ -70,6 +82,19 @@ PRESETS: dict[str, Preset] = {
                      random_episodes=16, expert_episodes=16, max_steps=150, eval_episodes=3, lr_schedule="cosine",
                      cameras=(GRIPPER_CAMERA, "corner"), lr=1e-3, encoder_kwargs={"depth": 4}, rl_envs=8,
                      note="learned-potential PPO on 2 CPU cores: window-close at 64 px, 4-block surrogate, 8 envs"),
+    # The default shipped head (issue 15): every paper Meta-World training task, so no registered training task's
+    # default potential is untrained. 64 px and 2 cameras keep 24 tasks at ~40 minutes on 2 cores; the full-depth
+    # ViT-S/16 (not cpu-rl's 4 blocks), so the same preset is meaningful with pretrained DINOv3 weights.
+    "cpu-24task": Preset(image_size=64, tasks=METAWORLD_PAPER_TASKS, epochs=24, pairs_per_epoch=65536,
+                         batch_size=512, random_episodes=16, expert_episodes=16, max_steps=150, eval_episodes=3,
+                         lr_schedule="cosine", cameras=(GRIPPER_CAMERA, "corner"), lr=1e-3, rl_envs=8,
+                         note="the shipped default head: all 24 paper Meta-World tasks at 64 px, 2 cameras, ~40 min"),
+    # Issue 14's check that the pipeline runs unchanged on a non-Meta-World env: pick-cube beside one Meta-World
+    # task, at the cpu-24task scale (64 px, the two cameras both suites name alike).
+    "cpu-pick-cube": Preset(image_size=64, tasks=("pick-cube", "drawer-open-v3"), epochs=16, pairs_per_epoch=32768,
+                            batch_size=512, random_episodes=16, expert_episodes=16, max_steps=150, eval_episodes=3,
+                            lr_schedule="cosine", cameras=(GRIPPER_CAMERA, "corner"), lr=1e-3, rl_envs=8,
+                            note="pick-cube (Franka) + drawer-open at 64 px, 2 cameras: ~8 min on 2 CPU cores"),
 }
 
 

@@ -1,5 +1,10 @@
 """Gymnasium ids: ``RewardingDINO/<task>-v3`` (success + learned-potential shaping) and
-``RewardingDINO/<task>-sparse-v3`` (success only, the sparse baseline) for every Meta-World v3 task.
+``RewardingDINO/<task>-sparse-v3`` (success only, the sparse baseline) for every Meta-World v3 task; for the
+pick-cube Franka task ``RewardingDINO/pick-cube-v0`` / ``RewardingDINO/pick-cube-sparse-v0`` and the plain env
+``RewardingDINO/FrankaPickCube-v0`` (its own dense reward, like a Meta-World env's).
+
+Each shaped id's entry point carries a docstring saying which shipped head covers its task
+(``gym.spec(id).entry_point.__doc__``); ids no shipped head covers also warn when made with the default head.
 
 ``import rewarding_dino_gym`` registers them (cheaply: no Meta-World or torch import until ``gym.make``);
 ``gym.make("rewarding_dino_gym:RewardingDINO/drawer-open-v3")`` works without the import.
@@ -67,6 +72,23 @@ def load_model(weights: str, device: str = "cpu") -> Any:
         return RewardModel.from_pretrained(path, device=device)
 
 
+def shipped_coverage() -> dict[str, list[str]]:
+    """Training tasks of each shipped head (from the registry; {} when none is shipped)."""
+    registry = PACKAGE_WEIGHTS / "registry.json"
+    if not registry.is_file():
+        return {}
+    return {name: list(e["tasks"]) for name, e in json.loads(registry.read_text())["models"].items()}
+
+
+def coverage_note(task: str) -> str:
+    """One sentence: which shipped heads were trained on ``task``, or that none was."""
+    heads = [name for name, tasks in shipped_coverage().items() if task in tasks]
+    if heads:
+        return f"Shipped heads trained on {task}: {', '.join(heads)}."
+    return (f"NO shipped head was trained on {task}: with the default head its potential is untrained noise; pass "
+            "weights=DIR (a head trained on this task: rdino collect/embed/train) or potential='analytic'.")
+
+
 def default_prompt(task: str) -> str:
     from .tasks import catalogue
 
@@ -104,10 +126,10 @@ def make_shaped(task: str, weights: str | os.PathLike | None = None, prompt: str
 
     ``scale`` defaults to :data:`DEFAULT_SCALE` (10), the scale at which shaping solved window-close-v3 with PPO.
     """
-    from .envs import make_metaworld_env
+    from .envs import make_task_env
     from .shaping import PBRSRewardWrapper
 
-    env = make_metaworld_env(task, seed=seed, **env_kwargs)
+    env = make_task_env(task, seed=seed, **env_kwargs)
     if potential == "analytic":
         return PBRSRewardWrapper(env, "analytic", gamma=gamma, scale=scale, base_reward=base_reward)
     if potential != "model":
@@ -115,23 +137,58 @@ def make_shaped(task: str, weights: str | os.PathLike | None = None, prompt: str
     from .shaping import warn_outside_training
 
     model = load_model(str(weights or default_weights()), device)
-    warn_outside_training(model, task=task)
+    uncovered = weights is None and not os.environ.get(WEIGHTS_ENV_VAR) and not any(
+        task in tasks for tasks in shipped_coverage().values())
+    warn_outside_training(model, task=task, note=coverage_note(task) if uncovered else None)
     return PBRSRewardWrapper(env, model, prompt=prompt or default_prompt(task), gamma=gamma, scale=scale,
                              base_reward=base_reward)
 
 
 def make_sparse(task: str, seed: int = 0, **env_kwargs: Any) -> gym.Env:
-    from .envs import make_metaworld_env
+    from .envs import make_task_env
 
-    return SparseSuccessReward(make_metaworld_env(task, seed=seed, **env_kwargs))
+    return SparseSuccessReward(make_task_env(task, seed=seed, **env_kwargs))
+
+
+class ShapedEntryPoint:
+    """``gym.make`` entry point of one shaped id: :func:`make_shaped`, documented with the task's head coverage."""
+
+    def __init__(self, task: str) -> None:
+        self.task = task
+
+    @property
+    def __doc__(self) -> str:  # type: ignore[override]  # per id, read when asked (no registry read at import)
+        return (f"{self.task}: sparse success reward + potential-based shaping with a learned potential "
+                f"(default: the shipped default head, scale {DEFAULT_SCALE:g}). {coverage_note(self.task)}\n\n"
+                + (make_shaped.__doc__ or ""))
+
+    def __call__(self, **kwargs: Any) -> gym.Env:
+        return make_shaped(**{"task": self.task, **kwargs})
+
+    def __repr__(self) -> str:
+        return f"ShapedEntryPoint({self.task!r})"
+
+
+# pick-cube's ids (the task is not a Meta-World v3 task, so it carries its own version)
+PICK_CUBE_TASK = "pick-cube"
+
+
+def env_id(task: str, sparse: bool = False) -> str:
+    """The registered id of ``task``: ``RewardingDINO/drawer-open-v3`` / ``-sparse-v3``, ``.../pick-cube-v0``."""
+    name, version = (PICK_CUBE_TASK, "v0") if task == PICK_CUBE_TASK else (task.removesuffix("-v3"), "v3")
+    return f"{NAMESPACE}/{name}-{'sparse-' if sparse else ''}{version}"
 
 
 def register_envs() -> None:
-    for task in metaworld_v3_tasks():
-        name = task.removesuffix("-v3")
-        if f"{NAMESPACE}/{name}-v3" in gym.registry:
+    from .envs import PICK_CUBE_ENV_ID
+
+    for task in [*metaworld_v3_tasks(), PICK_CUBE_TASK]:
+        if env_id(task) in gym.registry:
             continue
-        gym.register(f"{NAMESPACE}/{name}-v3", entry_point="rewarding_dino_gym.registration:make_shaped",
-                     kwargs={"task": task}, disable_env_checker=True)
-        gym.register(f"{NAMESPACE}/{name}-sparse-v3", entry_point="rewarding_dino_gym.registration:make_sparse",
-                     kwargs={"task": task}, disable_env_checker=True)
+        gym.register(env_id(task), entry_point=ShapedEntryPoint(task), disable_env_checker=True)
+        gym.register(env_id(task, sparse=True),
+                     entry_point="rewarding_dino_gym.registration:make_sparse", kwargs={"task": task},
+                     disable_env_checker=True)
+    if PICK_CUBE_ENV_ID not in gym.registry:
+        gym.register(PICK_CUBE_ENV_ID, entry_point="rewarding_dino_gym.pick_cube.env:PickCubeEnv",
+                     max_episode_steps=500)

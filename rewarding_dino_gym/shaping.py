@@ -11,7 +11,7 @@ Potentials:
   data was rendered (its ``RenderSpec``, jitter off), one encoder pass per step; the tokens of the current
   frame are kept, so a prompt change costs one head pass and no encoder pass. Raw scores have an arbitrary
   scale: they are mapped to ~[0, 1] with the 5th/95th score percentiles stored at training time.
-* :class:`AnalyticPotential`: Meta-World's dense reward / 10 (an oracle, for baselines and CPU tests).
+* :class:`AnalyticPotential`: the env's analytic dense reward normalised to [0, 1] (Meta-World: / 10; an oracle).
 * any callable ``phi(env, obs, info) -> float``.
 """
 
@@ -36,10 +36,12 @@ class OutsideTrainingWarning(UserWarning):
 _WARNED: set[tuple[str, str]] = set()
 
 
-def warn_outside_training(model: Any, task: str | None = None, prompt: str | None = None) -> bool:
+def warn_outside_training(model: Any, task: str | None = None, prompt: str | None = None,
+                          note: str | None = None) -> bool:
     """Warn once per (model, task or prompt) when a model potential is used outside its training tasks/prompts.
 
     A head trained on a few tasks gives untrained noise elsewhere, silently; this says so, naming its tasks.
+    ``note``: a sentence appended to the warning (the registered ids say whether any shipped head covers the task).
     Returns whether it warned.
     """
     import warnings
@@ -58,7 +60,8 @@ def warn_outside_training(model: Any, task: str | None = None, prompt: str | Non
     _WARNED.add((key, what))
     warnings.warn(f"the reward model was trained on tasks {tasks}, not on {problem}: its potential there is "
                   "untested and may be noise; train a head on this task (rdino collect/embed/train) or pass "
-                  "potential='analytic' for an oracle", OutsideTrainingWarning, stacklevel=3)
+                  "potential='analytic' for an oracle" + (f". {note}" if note else ""), OutsideTrainingWarning,
+                  stacklevel=3)
     return True
 
 
@@ -115,22 +118,27 @@ class ModelPotential:
 
 
 class AnalyticPotential:
-    """Meta-World's analytic dense reward of the current state, divided by ``reward_max`` (10).
+    """The env's analytic dense reward of the current state, divided by ``reward_max``.
 
-    Evaluated with a zero action: Meta-World's step reward also depends on the action taken, and a potential
-    must be a function of the state alone.
+    Works on any env with Meta-World's ``evaluate_state(obs, action) -> (reward, info)`` (Meta-World's and the
+    pick-cube env). ``reward_max`` None: the env's ``reward_max`` attribute if it has one (pick-cube: 1), else
+    Meta-World's 10. Evaluated with a zero action: Meta-World's step reward also depends on the action taken, and
+    a potential must be a function of the state alone.
     """
 
-    def __init__(self, reward_max: float = 10.0) -> None:
+    METAWORLD_REWARD_MAX = 10.0
+
+    def __init__(self, reward_max: float | None = None) -> None:
         self.reward_max = reward_max
 
     def __call__(self, env: gym.Env, obs: Any, info: dict) -> float:
         base = env.unwrapped
         if not hasattr(base, "evaluate_state"):
             raise TypeError(f"{type(base).__name__} has no evaluate_state(obs, action): the analytic potential "
-                            "needs a Meta-World env; pass a callable potential for other envs")
+                            "needs a Meta-World or pick-cube env; pass a callable potential for other envs")
         reward, _ = base.evaluate_state(obs, np.zeros(env.action_space.shape, np.float32))
-        return float(reward) / self.reward_max
+        scale = self.reward_max or float(getattr(base, "reward_max", self.METAWORLD_REWARD_MAX))
+        return float(reward) / scale
 
 
 BaseReward = str | Callable[[Any, float, dict], float]

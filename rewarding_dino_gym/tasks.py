@@ -1,4 +1,4 @@
-"""The task catalogue: the paper's Meta-World tasks, their prompts, held-out paraphrases and action repeats."""
+"""The task catalogue: the paper's tasks (Meta-World and pick-cube), prompts, held-out paraphrases, action repeats."""
 
 from __future__ import annotations
 
@@ -15,13 +15,14 @@ class TaskInfo:
     prompts: tuple[str, ...]  # training prompts
     held_out_prompts: tuple[str, ...]  # paraphrases never used in training
     action_repeat: int
+    suite: str = "metaworld"  # which simulator makes the env: "metaworld" or "pick_cube" (envs.make_task_env)
 
 
 @lru_cache(maxsize=1)
 def catalogue() -> dict[str, TaskInfo]:
     doc = json.loads(resources.files("rewarding_dino_gym").joinpath("data/tasks.json").read_text())
     return {t["name"]: TaskInfo(t["name"], t["split"], tuple(t["prompts"]), tuple(t["held_out_prompts"]),
-                                int(t["action_repeat"])) for t in doc["tasks"]}
+                                int(t["action_repeat"]), t.get("suite", "metaworld")) for t in doc["tasks"]}
 
 
 def task_info(name: str) -> TaskInfo:

@@ -143,7 +143,9 @@ def test_val_split_by_trajectory_and_presets():
     assert len(np.unique(traj[val])) == 2 and set(policy[val]) == {0, 1}
     for t in np.unique(traj):
         assert len(set(val[traj == t])) == 1  # a trajectory is never split
-    assert preset("paper").image_size == 512 and len(preset("paper").tasks) == 24
+    paper = preset("paper")  # the paper's 25 training tasks: 24 Meta-World tasks and pick-cube
+    assert paper.image_size == 512 and len(paper.tasks) == 25 and "pick-cube" in paper.tasks
+    assert len(preset("cpu-24task").tasks) == 24 and "pick-cube" not in preset("cpu-24task").tasks
     with pytest.raises(ValueError, match="unknown preset"):
         preset("huge")
 
