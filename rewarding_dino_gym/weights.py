@@ -1,5 +1,9 @@
 """Shipping trained heads: copy a model into ``weights/<name>`` (float16 head), record checksums in
-``weights/registry.json``, and verify them."""
+``weights/registry.json``, verify them, and push a head to a Hugging Face Hub model repo.
+
+``weights/`` in the repository is the source of truth; the wheel carries it as package data
+(``rewarding_dino_gym/weights``), so an installed package has its default head offline.
+"""
 
 from __future__ import annotations
 
@@ -153,7 +157,8 @@ def model_card(root: Path, name: str) -> str:
              f"- recipe: {train.supervision} supervision, RankNet tau {rec.get('tau')}, AdamW lr {rec.get('lr')} "
              f"({rec.get('lr_schedule')}), weight decay {rec.get('weight_decay')}, batch {rec.get('batch_size')}, "
              f"{rec.get('epochs')} epochs x {rec.get('pairs_per_epoch')} pairs (preset {rec.get('preset')})",
-             f"- validation pairwise accuracy (held-out trajectories): {train.val_accuracy:.3f}",
+             "- validation pairwise accuracy (held-out trajectories): "
+             + (f"{train.val_accuracy:.3f}" if train.val_accuracy is not None else "not validated"),
              f"- head: float16 safetensors, sha256 `{entry['sha256'].get('head.safetensors', '')[:16]}...`"]
     if rep and rep.get("overall"):
         o = rep["overall"]
@@ -163,18 +168,71 @@ def model_card(root: Path, name: str) -> str:
                      f"expert {o['tau_mean']['expert']:.3f}; ECE isotonic {rep['calibration']['isotonic']['ece']:.4f}")
         if rep.get("held_out"):
             lines.append(f"- held-out tasks {rep['held_out_tasks']}: accuracy {rep['held_out']['accuracy']:.3f}")
-        lines.append("- full report: `report.md` beside the weights")
+        lines += ["", "| task | accuracy | best baseline | Kendall tau random | Kendall tau expert |",
+                  "|---|---|---|---|---|"]
+        held = set(rep.get("held_out_tasks") or [])
+        lines += [f"| {t['task']}{' (held out)' if t['task'] in held else ''} | {t['accuracy']:.3f} | {max(t['baselines'].values()):.3f} | "
+                  f"{t['tau_mean']['random']:.3f} | {t['tau_mean']['expert']:.3f} |" for t in rep.get("tasks", [])]
+        lines += ["", "- full report: `report.md` beside the weights"]
     lines += ["- limitations: " + ("trained on the random-init surrogate encoder, so it says nothing about DINOv3 "
                                    "features; " if cfg["surrogate"] else "")
               + "small CPU-scale dataset; image-based, so partially observable; not a success detector.", ""]
     return "\n".join(lines)
 
 
+def push(root: Path, name: str, repo_id: str, token: str | None = None, private: bool = False,
+         api: Any = None) -> str:
+    """Upload a registered head (its files, checksums verified, and its model card as README.md) to a Hub repo.
+
+    ``token`` None: the login of ``hf auth login`` / ``$HF_TOKEN``. ``api``: an ``huggingface_hub.HfApi``
+    (tests pass a stand-in). Returns the commit URL. Nothing is uploaded when a checksum does not match.
+    """
+    import os
+    import tempfile
+
+    reg = json.loads((root / REGISTRY).read_text())
+    if name not in reg["models"]:
+        raise ValueError(f"no registered head {name!r}; registered: {sorted(reg['models'])}")
+    bad = [b for b in verify(root) if b.startswith(f"{name}/")]
+    if bad:
+        raise ValueError(f"checksum mismatch in {bad}: refusing to push; restore the files or republish the head")
+    if os.environ.get("HF_HUB_OFFLINE", "0") not in ("0", "", "false", "False"):
+        raise RuntimeError("HF_HUB_OFFLINE is set: unset it to push to the Hub")
+    if api is None:
+        import huggingface_hub
+
+        if token is None and huggingface_hub.get_token() is None:
+            raise RuntimeError("no Hugging Face credentials: run `hf auth login`, set $HF_TOKEN, or pass --token")
+        api = huggingface_hub.HfApi(token=token)
+    entry = reg["models"][name]
+    with tempfile.TemporaryDirectory() as tmp:
+        stage = Path(tmp) / name
+        shutil.copytree(root / entry["path"], stage)
+        (stage / "README.md").write_text(_hub_card(root, name, entry))
+        (stage / "registry_entry.json").write_text(json.dumps({name: entry}, indent=1) + "\n")
+        api.create_repo(repo_id, repo_type="model", private=private, exist_ok=True)
+        info = api.upload_folder(repo_id=repo_id, repo_type="model", folder_path=str(stage),
+                                 commit_message=f"rewarding_dino_gym head {name}")
+    return str(getattr(info, "commit_url", info))
+
+
+def _hub_card(root: Path, name: str, entry: dict[str, Any]) -> str:
+    tags = ["reward-model", "robotics", "gymnasium", "rewarding-dino"] + (["surrogate-encoder"] if entry["surrogate"]
+                                                                          else ["dinov3"])
+    front = "---\nlicense: mit\nlibrary_name: rewarding_dino_gym\ntags:\n" + "".join(f"- {t}\n" for t in tags)
+    usage = (f"\nLoad it with `RewardModel.from_pretrained(DIR)` after `huggingface_hub.snapshot_download"
+             f"(REPO_ID)`; checksums of the files are in `registry_entry.json` (`rdino weights verify`).\n")
+    return front + "---\n\n" + model_card(root, name) + usage
+
+
 # ------------------------------------------------------------------------------------------------- CLI
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("action", choices=["list", "verify", "path"], help="list shipped heads, verify their "
-                   "checksums, or print a head's folder")
-    p.add_argument("name", nargs="?", default=None, help="checkpoint name for `path` (default: the default head)")
+    p.add_argument("action", choices=["list", "verify", "path", "push", "card"], help="list shipped heads, "
+                   "verify their checksums, print a head's folder or model card, or push a head to the Hub")
+    p.add_argument("name", nargs="?", default=None, help="checkpoint name (default: the default head)")
+    p.add_argument("--repo-id", default=None, help="push: the Hub model repo, e.g. USER/rdino-head")
+    p.add_argument("--token", default=None, help="push: a Hub token (default: your `hf auth login`)")
+    p.add_argument("--private", action="store_true", help="push: create the repo private")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -182,6 +240,15 @@ def run(args: argparse.Namespace) -> int:
 
     if args.action == "path":
         print(shipped_weights(args.name))
+        return 0
+    name = args.name or json.loads((PACKAGE_WEIGHTS / REGISTRY).read_text())["default"]
+    if args.action == "card":
+        print(model_card(PACKAGE_WEIGHTS, name))
+        return 0
+    if args.action == "push":
+        if not args.repo_id:
+            raise SystemExit("rdino weights push NAME --repo-id USER/REPO: --repo-id is required")
+        print(push(PACKAGE_WEIGHTS, name, args.repo_id, token=args.token, private=args.private))
         return 0
     if args.action == "verify":
         bad = verify(PACKAGE_WEIGHTS)

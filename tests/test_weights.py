@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 import warnings
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from rewarding_dino_gym.model import RewardModel
 from rewarding_dino_gym.registration import REPO_WEIGHTS, default_weights
@@ -59,6 +61,69 @@ def test_publish_round_trip(tmp_path, tiny_encoder, text_encoder):
     (dest / "config.json").write_text((dest / "config.json").read_text() + " ")
     assert verify(tmp_path / "weights") == ["tiny/config.json"]
     assert Path(json.loads((tmp_path / "weights" / "registry.json").read_text())["default"]) == Path("tiny")
+
+
+class FakeHubApi:
+    """Records what push would send to the Hub (create_repo/upload_folder are huggingface_hub.HfApi's names)."""
+
+    def __init__(self) -> None:
+        self.repos: list[tuple[str, bool]] = []
+        self.uploaded: dict[str, bytes] = {}
+
+    def create_repo(self, repo_id, repo_type="model", private=False, exist_ok=False):
+        assert repo_type == "model" and exist_ok
+        self.repos.append((repo_id, private))
+
+    def upload_folder(self, repo_id, repo_type, folder_path, commit_message):
+        self.uploaded = {p.name: p.read_bytes() for p in Path(folder_path).iterdir()}
+        return type("CommitInfo", (), {"commit_url": f"https://huggingface.co/{repo_id}/commit/0"})()
+
+
+def test_push_uploads_the_verified_files_and_a_model_card(tmp_path, tiny_encoder, text_encoder, monkeypatch):
+    from rewarding_dino_gym.weights import push, sha256
+
+    monkeypatch.delenv("HF_HUB_OFFLINE", raising=False)
+    model = RewardModel.from_config(tiny_config(), image_encoder=tiny_encoder, text_encoder=text_encoder)
+    model.save_pretrained(tmp_path / "m")
+    root = tmp_path / "weights"
+    publish(tmp_path / "m", None, root, "tiny")
+    api = FakeHubApi()
+    url = push(root, "tiny", "someone/rdino-tiny", private=True, api=api)
+    assert url.endswith("/commit/0") and api.repos == [("someone/rdino-tiny", True)]
+    entry = json.loads((root / "registry.json").read_text())["models"]["tiny"]
+    for fname, digest in entry["sha256"].items():  # the bytes that left are the registered ones
+        assert hashlib.sha256(api.uploaded[fname]).hexdigest() == digest == sha256(root / "tiny" / fname)
+    card = api.uploaded["README.md"].decode()
+    assert card.startswith("---\nlicense: mit") and "surrogate-encoder" in card and "SURROGATE" in card
+    assert json.loads(api.uploaded["registry_entry.json"])["tiny"] == entry
+    (root / "tiny" / "config.json").write_text((root / "tiny" / "config.json").read_text() + " ")
+    with pytest.raises(ValueError, match="checksum mismatch"):
+        push(root, "tiny", "someone/rdino-tiny", api=FakeHubApi())
+    with pytest.raises(ValueError, match="no registered head"):
+        push(root, "nope", "someone/rdino-tiny", api=FakeHubApi())
+
+
+def test_push_without_credentials_says_how_to_log_in(monkeypatch, tmp_path):
+    import huggingface_hub
+
+    from rewarding_dino_gym.weights import push
+
+    monkeypatch.delenv("HF_HUB_OFFLINE", raising=False)
+    monkeypatch.setattr(huggingface_hub, "get_token", lambda: None)
+    with pytest.raises(RuntimeError, match="hf auth login"):
+        push(REPO_WEIGHTS, json.loads((REPO_WEIGHTS / "registry.json").read_text())["default"], "someone/x")
+    monkeypatch.setenv("HF_HUB_OFFLINE", "1")
+    with pytest.raises(RuntimeError, match="HF_HUB_OFFLINE"):
+        push(REPO_WEIGHTS, json.loads((REPO_WEIGHTS / "registry.json").read_text())["default"], "someone/x")
+
+
+def test_model_card_lists_per_task_accuracy():
+    from rewarding_dino_gym.weights import model_card
+
+    reg = json.loads((REPO_WEIGHTS / "registry.json").read_text())
+    card = model_card(REPO_WEIGHTS, reg["default"])
+    for task in reg["models"][reg["default"]]["tasks"]:
+        assert f"| {task} | " in card
 
 
 def test_shipped_head_loads_and_scores_under_other_cpu_kernels():

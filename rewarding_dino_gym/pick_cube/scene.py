@@ -93,7 +93,8 @@ def scene_xml(assets: Path | None = None) -> str:
     anchor = re.search(r"<site name=.end_effector.[^>]*/>", chain)
     if anchor is None:
         raise ValueError(f"{assets / 'chain.xml'} has no end_effector site to attach the TCP and hand camera to")
-    chain = chain[:anchor.end()] + "\n" + _hand_extras() + chain[anchor.end():]
+    site = anchor.group(0).replace("<site ", "<site group='5' ")  # a reference site: not in any camera's frames
+    chain = chain[:anchor.start()] + site + "\n" + _hand_extras() + chain[anchor.end():]
     h = CUBE_HALF
     return f"""<mujoco model="rdino_pick_cube">
   {asset_xml}
