@@ -70,10 +70,25 @@ def _copy_report(report_dir: Path, dest: Path) -> None:
             shutil.copy(report_dir / f, dest / f)
 
 
+def _check_beats_baselines(report_dir: Path | None) -> None:
+    """Refuse to ship a head whose own evaluation report says it does not beat the trivial baselines."""
+    if report_dir is None or not (report_dir / "report.json").is_file():
+        return
+    from .evaluate import verdict
+
+    report = json.loads((report_dir / "report.json").read_text())
+    v = report.get("verdict") or (verdict(report["overall"]) if report.get("overall") else None)
+    if v is not None and not v["beats_baselines"]:
+        failed = sorted(k for k, ok in v["checks"].items() if not ok)
+        raise ValueError(f"{report_dir / 'report.json'}: the model does not beat the trivial baselines (failed "
+                         f"checks {failed}; see report.md's verdict), so it is not shipped; train it further")
+
+
 def publish(model_dir: Path, report_dir: Path | None, root: Path, name: str, make_default: bool = True) -> Path:
     """Write ``root/name`` (config, float16 head, calibration, report) and register it with checksums.
 
     Calibration comes from ``report_dir`` (where ``rdino evaluate`` writes it), else from the model directory.
+    A head whose report's verdict says it does not beat the trivial baselines is refused.
     Paths recorded by training and evaluation are made relative, and the result is checked to name no absolute
     path of this machine.
     """
@@ -82,6 +97,7 @@ def publish(model_dir: Path, report_dir: Path | None, root: Path, name: str, mak
     from .metrics import Calibrator
     from .model import CALIBRATION_NAME, RewardModel, recorded_recipe
 
+    _check_beats_baselines(report_dir)
     model = RewardModel.from_pretrained(model_dir)
     if report_dir is not None and (report_dir / CALIBRATION_NAME).is_file():
         model.calibrator = Calibrator.from_dict(json.loads((report_dir / CALIBRATION_NAME).read_text()))
@@ -171,8 +187,9 @@ def model_card(root: Path, name: str) -> str:
         lines += ["", "| task | accuracy | best baseline | Kendall tau random | Kendall tau expert |",
                   "|---|---|---|---|---|"]
         held = set(rep.get("held_out_tasks") or [])
-        lines += [f"| {t['task']}{' (held out)' if t['task'] in held else ''} | {t['accuracy']:.3f} | {max(t['baselines'].values()):.3f} | "
-                  f"{t['tau_mean']['random']:.3f} | {t['tau_mean']['expert']:.3f} |" for t in rep.get("tasks", [])]
+        lines += [f"| {t['task']}{' (held out)' if t['task'] in held else ''} | {t['accuracy']:.3f} | "
+                  f"{max(t['baselines'].values()):.3f} | {t['tau_mean']['random']:.3f} | "
+                  f"{t['tau_mean']['expert']:.3f} |" for t in rep.get("tasks", [])]
         lines += ["", "- full report: `report.md` beside the weights"]
     lines += ["- limitations: " + ("trained on the random-init surrogate encoder, so it says nothing about DINOv3 "
                                    "features; " if cfg["surrogate"] else "")
@@ -220,8 +237,8 @@ def _hub_card(root: Path, name: str, entry: dict[str, Any]) -> str:
     tags = ["reward-model", "robotics", "gymnasium", "rewarding-dino"] + (["surrogate-encoder"] if entry["surrogate"]
                                                                           else ["dinov3"])
     front = "---\nlicense: mit\nlibrary_name: rewarding_dino_gym\ntags:\n" + "".join(f"- {t}\n" for t in tags)
-    usage = (f"\nLoad it with `RewardModel.from_pretrained(DIR)` after `huggingface_hub.snapshot_download"
-             f"(REPO_ID)`; checksums of the files are in `registry_entry.json` (`rdino weights verify`).\n")
+    usage = ("\nLoad it with `RewardModel.from_pretrained(DIR)` after `huggingface_hub.snapshot_download"
+             "(REPO_ID)`; checksums of the files are in `registry_entry.json` (`rdino weights verify`).\n")
     return front + "---\n\n" + model_card(root, name) + usage
 
 

@@ -38,10 +38,12 @@ def tiny_weights(tmp_path_factory):
     return path
 
 
-@pytest.mark.parametrize("mode", ["sparse", "dense", "shaped", "shaped-analytic"])
-def test_train_ppo_every_mode(mode, tmp_path, tiny_weights):
+@pytest.mark.parametrize("task, mode", [("window-close-v3", m) for m in ("sparse", "dense", "shaped",
+                                                                        "shaped-analytic")]
+                         + [("pick-cube", "dense"), ("pick-cube", "shaped-analytic")])
+def test_train_ppo_every_mode(task, mode, tmp_path, tiny_weights):
     ppo = load_example("train_ppo")
-    args = ppo.Args(task="window-close-v3", mode=mode, steps=128, eval_freq=64, eval_episodes=1, n_steps=64,
+    args = ppo.Args(task=task, mode=mode, steps=128, eval_freq=64, eval_episodes=1, n_steps=64,
                     batch_size=32, out=tmp_path, weights=str(tiny_weights) if mode == "shaped" else None)
     rows = ppo.train(args)
     assert [r["steps"] for r in rows] == [64, 128]

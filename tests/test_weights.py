@@ -117,6 +117,25 @@ def test_push_without_credentials_says_how_to_log_in(monkeypatch, tmp_path):
         push(REPO_WEIGHTS, json.loads((REPO_WEIGHTS / "registry.json").read_text())["default"], "someone/x")
 
 
+def test_every_shipped_head_beats_the_baselines_on_its_own_report():
+    reg = json.loads((REPO_WEIGHTS / "registry.json").read_text())
+    for name, entry in reg["models"].items():
+        report = json.loads((REPO_WEIGHTS / entry["path"] / "report.json").read_text())
+        assert report["verdict"]["beats_baselines"], (name, report["verdict"])
+        assert sorted(report["trained_tasks"]) == sorted(entry["tasks"])
+
+
+def test_publish_refuses_a_head_that_does_not_beat_the_baselines(tmp_path, tiny_encoder, text_encoder):
+    model = RewardModel.from_config(tiny_config(), image_encoder=tiny_encoder, text_encoder=text_encoder)
+    model.save_pretrained(tmp_path / "m")
+    (tmp_path / "rep").mkdir()
+    (tmp_path / "rep" / "report.json").write_text(json.dumps({"verdict": {
+        "beats_baselines": False, "checks": {"overall_margin": False, "small_bins": True}}}))
+    with pytest.raises(ValueError, match=r"does not beat the trivial baselines.*overall_margin"):
+        publish(tmp_path / "m", tmp_path / "rep", tmp_path / "weights", "tiny")
+    assert not (tmp_path / "weights").exists()  # nothing half-written
+
+
 def test_model_card_lists_per_task_accuracy():
     from rewarding_dino_gym.weights import model_card
 
