@@ -181,3 +181,17 @@ def test_collect_embed_train_evaluate_on_pick_cube(tmp_path):
                  "--pairs-per-task", "500"]) == 0
     report = json.loads((tmp_path / "report" / "report.json").read_text())
     assert report["trained_tasks"] == ["pick-cube"] and 0.0 <= report["overall"]["accuracy"] <= 1.0
+    # offline scoring of a recorded expert episode (the sim-to-real path), rendered at another resolution
+    env, expert = PickCubeEnv(), PickCubeExpert()
+    renderer = MultiViewRenderer(RenderSpec(cameras=("gripperPOV", "corner"), width=48, height=48))
+    obs, _ = env.reset(seed=7)
+    frames = []
+    for _ in range(10):
+        obs, *_ = env.step(expert.get_action(obs))
+        frames.append(renderer.render(env))
+    np.savez(tmp_path / "episode.npz", gripperPOV=np.stack([f[0] for f in frames]),
+             corner=np.stack([f[1] for f in frames]))
+    assert main(["score", str(run / "best"), str(tmp_path / "episode.npz"), "--prompt", "lift the cube to the goal",
+                 "--out", str(tmp_path / "scored.csv")]) == 0
+    rows = (tmp_path / "scored.csv").read_text().strip().splitlines()
+    assert len(rows) == 1 + 10 and (tmp_path / "scored.png").is_file()
