@@ -1,4 +1,4 @@
-"""``rdino smoke``: render one Meta-World state from two cameras and score it with a reward model."""
+"""``rdino smoke``: render one task state (Meta-World or pick-cube) from two cameras and score it with a model."""
 
 from __future__ import annotations
 
@@ -17,7 +17,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from .encoders import SurrogateEncoderWarning
-    from .envs import make_metaworld_env
+    from .envs import make_task_env
     from .model import RewardModel, RewardModelConfig
     from .render import MultiViewRenderer, RenderSpec
 
@@ -32,7 +32,7 @@ def run(args: argparse.Namespace) -> int:
             model = RewardModel.from_config(cfg)
     if model.surrogate:
         print("NOTE: surrogate encoder (seeded random-init ViT-S/16, not pretrained DINOv3)")
-    env = make_metaworld_env(args.task, seed=args.seed)
+    env = make_task_env(args.task, seed=args.seed)
     try:
         env.reset(seed=args.seed)
         frames = MultiViewRenderer(model.config.render).render(env)
