@@ -16,20 +16,20 @@ from rewarding_dino_gym.surrogate import SURROGATE_RECIPE
 from rewarding_dino_gym.weights import absolute_paths, publish, verify
 
 from .conftest import tiny_config
-from .test_surrogate import GOLDEN_S16_224
+from .test_surrogate import GOLDEN_S16
 
 
 def test_shipped_registry_checksums_and_default_loads(text_encoder):
     assert verify(REPO_WEIGHTS) == []
     reg = json.loads((REPO_WEIGHTS / "registry.json").read_text())
     entry = reg["models"][reg["default"]]
-    assert entry["surrogate"] is True and entry["image_size"] == 224 and len(entry["tasks"]) >= 3
+    assert entry["surrogate"] is True and entry["image_size"] in GOLDEN_S16 and len(entry["tasks"]) >= 3
     assert (REPO_WEIGHTS / entry["path"] / "head.safetensors").stat().st_size < 21e6
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         # rebuilding the seeded surrogate must give the fingerprint the head was trained on
         model = RewardModel.from_pretrained(default_weights(), text_encoder=text_encoder)
-    assert model.config.encoder_fingerprint == entry["encoder_fingerprint"] == GOLDEN_S16_224
+    assert model.config.encoder_fingerprint == entry["encoder_fingerprint"] == GOLDEN_S16[entry["image_size"]]
     assert entry["surrogate_recipe"] == model.config.surrogate_recipe == SURROGATE_RECIPE
     assert model.calibrator is not None
     assert model.config.training.score_percentiles[0] < model.config.training.score_percentiles[1]
@@ -157,7 +157,8 @@ def test_shipped_head_loads_and_scores_under_other_cpu_kernels():
         "from rewarding_dino_gym.model import RewardModel\n"
         "from rewarding_dino_gym.registration import default_weights\n"
         "m = RewardModel.from_pretrained(default_weights())\n"
-        "v = [np.random.default_rng(0).integers(0, 256, (2, 224, 224, 3), dtype=np.uint8)] * 2\n"
+        "n = m.config.image_size\n"
+        "v = [np.random.default_rng(0).integers(0, 256, (2, n, n, 3), dtype=np.uint8)] * 2\n"
         "s = m.score(v, 'open the drawer')\n"
         "assert s.shape == (2,) and np.isfinite(s).all(), s\n"
         "print('OK', m.config.encoder_fingerprint)\n"
@@ -165,4 +166,5 @@ def test_shipped_head_loads_and_scores_under_other_cpu_kernels():
     env = {**os.environ, "ATEN_CPU_CAPABILITY": "default", "OMP_NUM_THREADS": "1"}
     res = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stderr[-3000:]
-    assert f"OK {GOLDEN_S16_224}" in res.stdout
+    reg = json.loads((REPO_WEIGHTS / "registry.json").read_text())
+    assert f"OK {GOLDEN_S16[reg['models'][reg['default']]['image_size']]}" in res.stdout
