@@ -32,6 +32,8 @@ _LAZY = {
     "PBRSVectorWrapper": ("rewarding_dino_gym.vector", "PBRSVectorWrapper"),
     "make_shaped_vector_env": ("rewarding_dino_gym.vector", "make_shaped_vector_env"),
     "ShapingDiagnostics": ("rewarding_dino_gym.diagnostics", "ShapingDiagnostics"),
+    "PickCubeEnv": ("rewarding_dino_gym.pick_cube.env", "PickCubeEnv"),
+    "PickCubeExpert": ("rewarding_dino_gym.pick_cube.expert", "PickCubeExpert"),
 }
 
 __all__ = sorted(_LAZY)

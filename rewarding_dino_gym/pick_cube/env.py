@@ -13,7 +13,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from .scene import CUBE_HALF, TABLE_TOP, scene_xml
+from .scene import CUBE_HALF, TABLE_TOP, TCP_IN_HAND, scene_xml
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
@@ -139,8 +139,6 @@ class PickCubeEnv(gym.Env[np.ndarray, np.ndarray]):
 
     def _tcp_offset(self) -> np.ndarray:
         """Hand-link origin minus TCP, in the world, with the hand pointing down (the weld's target)."""
-        from .scene import TCP_IN_HAND
-
         return -HAND_DOWN @ np.array([0.0, 0.0, TCP_IN_HAND])
 
     def _set_mocap(self, tcp_target: np.ndarray) -> None:
