@@ -90,11 +90,16 @@ def coverage_note(task: str) -> str:
 
 
 def default_prompt(task: str) -> str:
+    """The task's first catalogue prompt; for a task outside the catalogue, its name in words ("bin picking").
+
+    No head knows a task outside the catalogue, so that prompt only lets the id be made; it warns when used
+    (:func:`~rewarding_dino_gym.shaping.warn_outside_training`).
+    """
     from .tasks import catalogue
 
     info = catalogue().get(task)
     if info is None:
-        raise ValueError(f"task {task!r} has no catalogue prompt; pass prompt='...' to gym.make")
+        return task.removesuffix("-v3").replace("-", " ")
     return info.prompts[0]
 
 

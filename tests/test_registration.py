@@ -99,3 +99,26 @@ def test_registered_env_carries_no_inner_episode_statistics():
         assert not isinstance(e, gym.wrappers.RecordEpisodeStatistics)
         e = e.env
     env.close()
+
+
+def test_shaped_ids_document_and_warn_about_their_head_coverage():
+    import json
+
+    from rewarding_dino_gym.registration import PACKAGE_WEIGHTS, shipped_coverage
+    from rewarding_dino_gym.shaping import OutsideTrainingWarning
+
+    reg = json.loads((PACKAGE_WEIGHTS / "registry.json").read_text())
+    default_tasks = reg["models"][reg["default"]]["tasks"]
+    covered = sorted({t for tasks in shipped_coverage().values() for t in tasks})
+    assert len(default_tasks) == 24 and set(default_tasks) <= set(covered)  # the paper's Meta-World tasks
+    doc = gym.spec("RewardingDINO/drawer-open-v3").entry_point.__doc__
+    assert "drawer-open-v3" in doc and reg["default"] in doc and "NO shipped head" not in doc
+    uncovered = gym.spec("RewardingDINO/bin-picking-v3").entry_point.__doc__
+    assert "NO shipped head was trained on bin-picking-v3" in uncovered
+    with pytest.warns(OutsideTrainingWarning, match="NO shipped head was trained on bin-picking-v3"):
+        gym.make("RewardingDINO/bin-picking-v3")
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", OutsideTrainingWarning)
+        gym.make("RewardingDINO/coffee-push-v3").reset(seed=0)  # a task the default head knows: no warning
