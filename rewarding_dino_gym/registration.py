@@ -72,8 +72,9 @@ def load_model(weights: str, device: str = "cpu") -> Any:
         return RewardModel.from_pretrained(path, device=device)
 
 
+@lru_cache(maxsize=1)
 def shipped_coverage() -> dict[str, list[str]]:
-    """Training tasks of each shipped head (from the registry; {} when none is shipped)."""
+    """Training tasks of each shipped head (from the registry, read once; {} when none is shipped)."""
     registry = PACKAGE_WEIGHTS / "registry.json"
     if not registry.is_file():
         return {}
@@ -156,16 +157,20 @@ def make_sparse(task: str, seed: int = 0, **env_kwargs: Any) -> gym.Env:
 
 
 class ShapedEntryPoint:
-    """``gym.make`` entry point of one shaped id: :func:`make_shaped`, documented with the task's head coverage."""
+    """``gym.make`` entry point of one shaped id: :func:`make_shaped`, documented with the task's head coverage.
+
+    Example:
+        >>> import gymnasium as gym, rewarding_dino_gym
+        >>> print(gym.spec("RewardingDINO/bin-picking-v3").entry_point.__doc__.splitlines()[0])  # doctest: +ELLIPSIS
+        bin-picking-v3: ... NO shipped head was trained on bin-picking-v3: ...
+    """
 
     def __init__(self, task: str) -> None:
         self.task = task
-
-    @property
-    def __doc__(self) -> str:  # type: ignore[override]  # per id, read when asked (no registry read at import)
-        return (f"{self.task}: sparse success reward + potential-based shaping with a learned potential "
-                f"(default: the shipped default head, scale {DEFAULT_SCALE:g}). {coverage_note(self.task)}\n\n"
-                + (make_shaped.__doc__ or ""))
+        # the instance's own docstring (read by help() and gym.spec(id).entry_point.__doc__)
+        self.__doc__ = (f"{task}: sparse success reward + potential-based shaping with a learned potential "
+                        f"(default: the shipped default head, scale {DEFAULT_SCALE:g}). {coverage_note(task)}\n\n"
+                        + (make_shaped.__doc__ or ""))
 
     def __call__(self, **kwargs: Any) -> gym.Env:
         return make_shaped(**{"task": self.task, **kwargs})

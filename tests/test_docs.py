@@ -11,7 +11,7 @@ import pytest
 import rewarding_dino_gym
 
 DOCTEST_MODULES = ["head", "losses", "shaping", "model", "encoders", "render", "vec_shaping", "dataset", "embed",
-                   "vector", "diagnostics", "compress", "pick_cube.env", "pick_cube.expert"]
+                   "vector", "diagnostics", "compress", "pick_cube.env", "pick_cube.expert", "registration"]
 
 
 @pytest.mark.parametrize("name", DOCTEST_MODULES)
