@@ -173,7 +173,7 @@ def test_cli_preset_applies_its_tasks():
     assert with_preset.tasks == preset("cpu-small").tasks and with_preset.preset == "cpu-small"
     assert train_mod.config_from_args(p.parse_args(["f", "--out", "o"])).tasks is None
     paper = train_mod.config_from_args(p.parse_args(["f", "--out", "o", "--preset", "paper"]))
-    assert "drawer-close-v3" not in paper.tasks and len(paper.tasks) == 24
+    assert "drawer-close-v3" not in paper.tasks and len(paper.tasks) == 25 and "pick-cube" in paper.tasks
 
 
 def test_resume_with_another_recipe_is_refused(cache, tmp_path):
