@@ -25,6 +25,7 @@ HOME_TCP = np.array([0.45, 0.0, 0.30])
 # Hand pointing down, fingers closing along world x (columns: the last link's x, y, z axes in the world); this
 # keeps joint 7 mid-range at the home pose.
 HAND_DOWN = np.array([[np.sqrt(0.5), np.sqrt(0.5), 0.0], [np.sqrt(0.5), -np.sqrt(0.5), 0.0], [0.0, 0.0, -1.0]]).T
+HAND_FROM_TCP = -HAND_DOWN @ np.array([0.0, 0.0, TCP_IN_HAND])  # the welded link's origin relative to the TCP
 TCP_LOW = np.array([0.2, -0.4, TABLE_TOP + 0.005])  # the TCP target's workspace box
 TCP_HIGH = np.array([0.8, 0.4, 0.5])
 CUBE_XY_LOW, CUBE_XY_HIGH = np.array([0.38, -0.15]), np.array([0.58, 0.15])
@@ -127,22 +128,14 @@ class PickCubeEnv(gym.Env[np.ndarray, np.ndarray]):
         d.qpos[self._arm_qpos] = READY_QPOS
         d.qpos[self._finger_qpos] = 0.04
         d.ctrl[:] = 0.04
-        self._park_cube_away()
+        # the cube parked out of reach while the arm settles
+        d.qpos[self._cube_qpos:self._cube_qpos + 7] = [0.5, 0.5, CUBE_HALF, 1, 0, 0, 0]
         self._set_mocap(HOME_TCP)
-        for _ in range(6):
-            mujoco.mj_step(self.model, d, nstep=300)
-            self._set_mocap(HOME_TCP)  # the TCP offset is re-read as the hand turns into place
+        mujoco.mj_step(self.model, d, nstep=1800)  # 3 s: the weld pulls the arm from READY_QPOS into place
         return d.qpos[self._arm_qpos].copy()
 
-    def _park_cube_away(self) -> None:
-        self.data.qpos[self._cube_qpos:self._cube_qpos + 7] = [0.5, 0.5, CUBE_HALF, 1, 0, 0, 0]
-
-    def _tcp_offset(self) -> np.ndarray:
-        """Hand-link origin minus TCP, in the world, with the hand pointing down (the weld's target)."""
-        return -HAND_DOWN @ np.array([0.0, 0.0, TCP_IN_HAND])
-
     def _set_mocap(self, tcp_target: np.ndarray) -> None:
-        self.data.mocap_pos[0] = tcp_target + self._tcp_offset()
+        self.data.mocap_pos[0] = tcp_target + HAND_FROM_TCP
         self.data.mocap_quat[0] = self._hand_quat
 
     # ------------------------------------------------------------------------------------------ state
