@@ -105,7 +105,7 @@ def default_prompt(task: str) -> str:
 
 
 class SparseSuccessReward(gym.Wrapper):
-    """Reward = Meta-World's binary success; the env's own reward stays in ``info["original_env_rew"]``.
+    """Reward = the binary success (Meta-World or pick-cube); the env's reward stays in ``info["original_env_rew"]``.
 
     Example:
         >>> import gymnasium as gym, rewarding_dino_gym  # doctest: +SKIP
@@ -128,7 +128,7 @@ def make_shaped(task: str, weights: str | os.PathLike | None = None, prompt: str
                 potential: str = "model", gamma: float = 0.99, scale: float = DEFAULT_SCALE,
                 base_reward: str = "success",
                 seed: int = 0, device: str = "cpu", **env_kwargs: Any) -> gym.Env:
-    """Meta-World ``task`` with success reward + PBRS; ``potential="analytic"`` uses the oracle potential.
+    """``task`` (Meta-World or pick-cube) with success reward + PBRS; ``potential="analytic"``: the oracle potential.
 
     ``scale`` defaults to :data:`DEFAULT_SCALE` (10), the scale at which shaping solved window-close-v3 with PPO.
     """
