@@ -143,9 +143,8 @@ def make_shaped(task: str, weights: str | os.PathLike | None = None, prompt: str
     from .shaping import warn_outside_training
 
     model = load_model(str(weights or default_weights()), device)
-    uncovered = weights is None and not os.environ.get(WEIGHTS_ENV_VAR) and not any(
-        task in tasks for tasks in shipped_coverage().values())
-    warn_outside_training(model, task=task, note=coverage_note(task) if uncovered else None)
+    default_head = weights is None and not os.environ.get(WEIGHTS_ENV_VAR)
+    warn_outside_training(model, task=task, note=coverage_note(task) if default_head else None)
     return PBRSRewardWrapper(env, model, prompt=prompt or default_prompt(task), gamma=gamma, scale=scale,
                              base_reward=base_reward)
 

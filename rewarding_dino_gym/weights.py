@@ -56,11 +56,9 @@ def _copy_report(report_dir: Path, dest: Path) -> None:
     rep_path = report_dir / "report.json"
     if not rep_path.is_file():
         return
-    from .evaluate import verdict
-
     report = json.loads(rep_path.read_text())
     if report.get("overall") and not report.get("verdict"):
-        report["verdict"] = verdict(report["overall"])  # reports written before the verdict existed
+        report["verdict"] = _report_verdict(report)  # reports written before the verdict existed
     report["dataset"] = _portable(report["dataset"], report_dir)  # relative to the run that made the report
     report["model"] = "."  # the published folder is the model
     (dest / "report.json").write_text(json.dumps(report, indent=1) + "\n")
@@ -70,14 +68,18 @@ def _copy_report(report_dir: Path, dest: Path) -> None:
             shutil.copy(report_dir / f, dest / f)
 
 
+def _report_verdict(report: dict[str, Any]) -> dict[str, Any] | None:
+    """The report's verdict; computed from its overall numbers for reports written before verdicts existed."""
+    from .evaluate import verdict
+
+    return report.get("verdict") or (verdict(report["overall"]) if report.get("overall") else None)
+
+
 def _check_beats_baselines(report_dir: Path | None) -> None:
     """Refuse to ship a head whose own evaluation report says it does not beat the trivial baselines."""
     if report_dir is None or not (report_dir / "report.json").is_file():
         return
-    from .evaluate import verdict
-
-    report = json.loads((report_dir / "report.json").read_text())
-    v = report.get("verdict") or (verdict(report["overall"]) if report.get("overall") else None)
+    v = _report_verdict(json.loads((report_dir / "report.json").read_text()))
     if v is not None and not v["beats_baselines"]:
         failed = sorted(k for k, ok in v["checks"].items() if not ok)
         raise ValueError(f"{report_dir / 'report.json'}: the model does not beat the trivial baselines (failed "
