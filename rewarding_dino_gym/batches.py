@@ -20,6 +20,8 @@ from __future__ import annotations
 
 import logging
 import os
+import queue
+import threading
 from functools import cache
 from typing import Any
 
@@ -169,3 +171,22 @@ class TokenBatcher:
         with torch.cuda.stream(self._stream):  # the copy overlaps the training step running on the main stream
             out.copy_(host, non_blocking=True)
         self._stream.synchronize()  # this copy only; the pinned buffer may then be refilled
+
+
+def prefetch(make: Any, n: int, depth: int = 2) -> Any:
+    """Yield ``make(i)`` for i < n, computed one or two steps ahead on a thread (I/O overlaps compute)."""
+    q: queue.Queue = queue.Queue(maxsize=depth)
+
+    def work() -> None:
+        try:
+            for i in range(n):
+                q.put(make(i))
+        except BaseException as e:  # surface loader errors in the training loop
+            q.put(e)
+
+    threading.Thread(target=work, daemon=True).start()
+    for _ in range(n):
+        item = q.get()
+        if isinstance(item, BaseException):
+            raise item
+        yield item

@@ -191,3 +191,23 @@ class PairSampler:
             prompt[sel] = np.asarray(options)[rng.integers(0, len(options), len(sel))]
         second = rng.integers(0, len(self.second_views), n)
         return PairBatch(better, worse, tasks, prompt, second)
+
+
+def split_trajectories(traj: np.ndarray, task: np.ndarray, policy: np.ndarray, fraction: float,
+                       seed: int) -> np.ndarray:
+    """Boolean per-row mask of validation rows: ~fraction of each task's trajectories, per policy kind."""
+    rng = np.random.default_rng([seed, 7])
+    val_traj: set[int] = set()
+    for t in np.unique(task):
+        for p in np.unique(policy[task == t]):
+            trajs = np.unique(traj[(task == t) & (policy == p)])
+            k = int(round(fraction * len(trajs)))
+            if len(trajs) >= 2:
+                val_traj.update(rng.choice(trajs, max(k, 1), replace=False).tolist())
+    return np.isin(traj, list(val_traj))
+
+
+def concat_batches(parts: list[PairBatch]) -> PairBatch:
+    if len(parts) == 1:
+        return parts[0]
+    return PairBatch(*(np.concatenate([getattr(b, f) for b in parts]) for f in PairBatch.__dataclass_fields__))

@@ -15,8 +15,6 @@ from __future__ import annotations
 import argparse
 import json
 import logging
-import queue
-import threading
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -24,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from .batches import prefetch
 from .pairs import (
     AnalyticRewardSource,
     DemoOrderSource,
@@ -32,6 +31,8 @@ from .pairs import (
     PairSource,
     PreferenceFileSource,
     SparseSuccessSource,
+    concat_batches,
+    split_trajectories,
 )
 from .presets import PRESETS, Preset, preset  # noqa: F401  (re-exported: train.preset is the public name)
 from .render import GRIPPER_CAMERA
@@ -98,20 +99,6 @@ class TrainConfig:
         return d
 
 
-def split_trajectories(traj: np.ndarray, task: np.ndarray, policy: np.ndarray, fraction: float,
-                       seed: int) -> np.ndarray:
-    """Boolean per-row mask of validation rows: ~fraction of each task's trajectories, per policy kind."""
-    rng = np.random.default_rng([seed, 7])
-    val_traj: set[int] = set()
-    for t in np.unique(task):
-        for p in np.unique(policy[task == t]):
-            trajs = np.unique(traj[(task == t) & (policy == p)])
-            k = int(round(fraction * len(trajs)))
-            if len(trajs) >= 2:
-                val_traj.update(rng.choice(trajs, max(k, 1), replace=False).tolist())
-    return np.isin(traj, list(val_traj))
-
-
 def make_source(config: TrainConfig, index: dict[str, np.ndarray]) -> PairSource:
     kind = config.supervision
     if kind == "analytic":
@@ -121,25 +108,6 @@ def make_source(config: TrainConfig, index: dict[str, np.ndarray]) -> PairSource
     if kind == "demo":
         return DemoOrderSource(index["traj"], index["step"], index["policy"], index["success"].astype(bool))
     return PreferenceFileSource(config.preference_file, index["shard"], index["frame"])
-
-
-def prefetch(make: Any, n: int, depth: int = 2) -> Any:
-    """Yield ``make(i)`` for i < n, computed one or two steps ahead on a thread (I/O overlaps compute)."""
-    q: queue.Queue = queue.Queue(maxsize=depth)
-
-    def work() -> None:
-        try:
-            for i in range(n):
-                q.put(make(i))
-        except BaseException as e:  # surface loader errors in the training loop
-            q.put(e)
-
-    threading.Thread(target=work, daemon=True).start()
-    for _ in range(n):
-        item = q.get()
-        if isinstance(item, BaseException):
-            raise item
-        yield item
 
 
 # ------------------------------------------------------------------------------------------------- setup
@@ -356,12 +324,6 @@ def learning_rate(config: TrainConfig, step: int, total: int) -> float:
     if config.lr_schedule == "constant":
         return config.lr
     return float(config.lr * (0.05 + 0.95 * 0.5 * (1 + np.cos(np.pi * min(step / max(total, 1), 1.0)))))
-
-
-def concat_batches(parts: list[PairBatch]) -> PairBatch:
-    if len(parts) == 1:
-        return parts[0]
-    return PairBatch(*(np.concatenate([getattr(b, f) for b in parts]) for f in PairBatch.__dataclass_fields__))
 
 
 def train_epoch(s: Setup, config: TrainConfig, optimizer: Any, epoch: int) -> list[float]:

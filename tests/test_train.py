@@ -10,7 +10,8 @@ import pytest
 
 from rewarding_dino_gym import train as train_mod
 from rewarding_dino_gym.model import RewardModel
-from rewarding_dino_gym.train import TrainConfig, preset, split_trajectories, train
+from rewarding_dino_gym.pairs import split_trajectories
+from rewarding_dino_gym.train import TrainConfig, preset, train
 
 from .synthetic import write_fake_dataset, write_synthetic_cache
 
