@@ -26,6 +26,19 @@ def sha256(path: Path) -> str:
     return h.hexdigest()
 
 
+def read_registry(root: Path) -> dict[str, Any]:
+    """``root/registry.json``: the default head's name and each registered head's entry."""
+    return json.loads((root / REGISTRY).read_text())
+
+
+def registry_entry(root: Path, name: str) -> dict[str, Any]:
+    """The registry entry of head ``name``, or a ValueError naming the registered heads."""
+    models = read_registry(root)["models"]
+    if name not in models:
+        raise ValueError(f"no registered head {name!r}; registered: {sorted(models)}")
+    return models[name]
+
+
 PLOTS = ("reward_curves.png", "stratified_accuracy.png", "reliability.png", "tau_distributions.png")
 
 
@@ -136,7 +149,7 @@ def publish(model_dir: Path, report_dir: Path | None, root: Path, name: str, mak
 
 def verify(root: Path) -> list[str]:
     """Names of registered files whose checksum does not match (empty when all match)."""
-    reg = json.loads((root / REGISTRY).read_text())
+    reg = read_registry(root)
     bad = []
     for name, entry in reg["models"].items():
         for fname, digest in entry["sha256"].items():
@@ -151,7 +164,7 @@ def model_card(root: Path, name: str) -> str:
     from .model import RewardModelConfig, recorded_recipe
     from .surrogate import SURROGATE_RECIPE
 
-    entry = json.loads((root / REGISTRY).read_text())["models"][name]
+    entry = registry_entry(root, name)
     typed = RewardModelConfig.from_dict(json.loads((root / entry["path"] / "config.json").read_text()))
     cfg, train, rep_path = typed.to_dict(), typed.training, root / entry["path"] / "report.json"
     meta, rec = cfg["metadata"], cfg["training"]["recipe"]
@@ -209,9 +222,7 @@ def push(root: Path, name: str, repo_id: str, token: str | None = None, private:
     import os
     import tempfile
 
-    reg = json.loads((root / REGISTRY).read_text())
-    if name not in reg["models"]:
-        raise ValueError(f"no registered head {name!r}; registered: {sorted(reg['models'])}")
+    entry = registry_entry(root, name)
     bad = [b for b in verify(root) if b.startswith(f"{name}/")]
     if bad:
         raise ValueError(f"checksum mismatch in {bad}: refusing to push; restore the files or republish the head")
@@ -223,7 +234,6 @@ def push(root: Path, name: str, repo_id: str, token: str | None = None, private:
         if token is None and huggingface_hub.get_token() is None:
             raise RuntimeError("no Hugging Face credentials: run `hf auth login`, set $HF_TOKEN, or pass --token")
         api = huggingface_hub.HfApi(token=token)
-    entry = reg["models"][name]
     with tempfile.TemporaryDirectory() as tmp:
         stage = Path(tmp) / name
         shutil.copytree(root / entry["path"], stage)
@@ -260,7 +270,8 @@ def run(args: argparse.Namespace) -> int:
     if args.action == "path":
         print(shipped_weights(args.name))
         return 0
-    name = args.name or json.loads((PACKAGE_WEIGHTS / REGISTRY).read_text())["default"]
+    reg = read_registry(PACKAGE_WEIGHTS)
+    name = args.name or reg["default"]
     if args.action == "card":
         print(model_card(PACKAGE_WEIGHTS, name))
         return 0
@@ -273,7 +284,6 @@ def run(args: argparse.Namespace) -> int:
         bad = verify(PACKAGE_WEIGHTS)
         print("all checksums match" if not bad else "checksum MISMATCH: " + ", ".join(bad))
         return 0 if not bad else 1
-    reg = json.loads((PACKAGE_WEIGHTS / REGISTRY).read_text())
     for name, e in reg["models"].items():
         enc = (f"SURROGATE (recipe v{e.get('surrogate_recipe') or 1})" if e["surrogate"]
                else e["encoder_weights"])

@@ -146,6 +146,8 @@ def test_val_split_by_trajectory_and_presets():
         assert len(set(val[traj == t])) == 1  # a trajectory is never split
     paper = preset("paper")  # the paper's 25 training tasks: 24 Meta-World tasks and pick-cube
     assert paper.image_size == 512 and len(paper.tasks) == 25 and "pick-cube" in paper.tasks
+    # the written-out 24 (so the shipped head's preset never changes with the catalogue) are the catalogue's
+    assert preset("cpu-24task").tasks == tuple(t for t in paper.tasks if t != "pick-cube")
     assert len(preset("cpu-24task").tasks) == 24 and "pick-cube" not in preset("cpu-24task").tasks
     with pytest.raises(ValueError, match="unknown preset"):
         preset("huge")

@@ -143,6 +143,8 @@ def test_model_card_lists_per_task_accuracy():
     card = model_card(REPO_WEIGHTS, reg["default"])
     for task in reg["models"][reg["default"]]["tasks"]:
         assert f"| {task} | " in card
+    with pytest.raises(ValueError, match="no registered head 'nope'"):
+        model_card(REPO_WEIGHTS, "nope")
 
 
 def test_shipped_head_loads_and_scores_under_other_cpu_kernels():
