@@ -50,12 +50,10 @@ class Args:
 
 def make_envs(a: Args) -> gym.vector.VectorEnv:
     from rewarding_dino_gym.envs import make_task_env
-    from rewarding_dino_gym.registration import default_prompt, default_weights, load_model
-    from rewarding_dino_gym.shaping import warn_outside_training
+    from rewarding_dino_gym.registration import default_prompt, model_for_task
     from rewarding_dino_gym.vector import make_shaped_vector_env
 
-    model = load_model(a.weights or str(default_weights()))
-    warn_outside_training(model, task=a.task)
+    model = model_for_task(a.task, a.weights)
     # partials of a library function pickle by reference: AsyncVectorEnv's spawned workers can rebuild them
     fns = [partial(make_task_env, a.task, seed=a.seed + i, max_episode_steps=a.max_episode_steps)
            for i in range(a.num_envs)]

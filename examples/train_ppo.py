@@ -101,12 +101,10 @@ def make_vec_env(a: Args) -> Any:
     if a.mode != "shaped" or a.n_envs == 1:
         return cls([lambda s=s: Monitor(make_env(a, s)) for s in seeds])
     from rewarding_dino_gym.envs import make_task_env
-    from rewarding_dino_gym.registration import default_prompt, default_weights, load_model
-    from rewarding_dino_gym.shaping import warn_outside_training
+    from rewarding_dino_gym.registration import default_prompt, model_for_task
     from rewarding_dino_gym.vec_shaping import make_shaped_vec_env
 
-    model = load_model(a.weights or str(default_weights()))
-    warn_outside_training(model, task=a.task)
+    model = model_for_task(a.task, a.weights)
     fns = [lambda s=s: make_task_env(a.task, seed=s) for s in seeds]
     venv = make_shaped_vec_env(fns, a.n_envs, model, a.prompt or default_prompt(a.task), scale=a.scale,
                                vec_env_cls=cls)

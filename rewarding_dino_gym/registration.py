@@ -118,6 +118,21 @@ class SparseSuccessReward(gym.Wrapper):
         return obs, float(info["success"]), terminated, truncated, info
 
 
+def model_for_task(task: str, weights: str | os.PathLike | None = None, device: str = "cpu") -> Any:
+    """The reward model to shape ``task`` with (``weights``, else :func:`default_weights`), loaded once per process.
+
+    Warns once when ``task`` is outside the model's training tasks; with the default head the warning also says
+    whether any shipped head covers the task (:func:`coverage_note`). The single-env ids, the vector examples and
+    any user script that picks a head for a task share this.
+    """
+    from .shaping import warn_outside_training
+
+    model = load_model(str(weights or default_weights()), device)
+    default_head = weights is None and not os.environ.get(WEIGHTS_ENV_VAR)
+    warn_outside_training(model, task=task, note=coverage_note(task) if default_head else None)
+    return model
+
+
 # The registered ids' shaping scale, from PPO on window-close-v3 (README, "A CPU result"): with the potential in
 # ~[0, 1] and a success reward of 1, scale 1 solved 0/3 seeds in 250k steps (analytic potential) while scale 10
 # solved 3/3 (analytic) and the learned potential solved at scale 10 too. PBRSRewardWrapper itself keeps 1.0.
@@ -140,11 +155,7 @@ def make_shaped(task: str, weights: str | os.PathLike | None = None, prompt: str
         return PBRSRewardWrapper(env, "analytic", gamma=gamma, scale=scale, base_reward=base_reward)
     if potential != "model":
         raise ValueError(f"potential must be 'model' or 'analytic', got {potential!r}")
-    from .shaping import warn_outside_training
-
-    model = load_model(str(weights or default_weights()), device)
-    default_head = weights is None and not os.environ.get(WEIGHTS_ENV_VAR)
-    warn_outside_training(model, task=task, note=coverage_note(task) if default_head else None)
+    model = model_for_task(task, weights, device)
     return PBRSRewardWrapper(env, model, prompt=prompt or default_prompt(task), gamma=gamma, scale=scale,
                              base_reward=base_reward)
 
