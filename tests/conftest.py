@@ -54,7 +54,8 @@ def noisy_model(tiny_encoder, text_encoder):
     from rewarding_dino_gym.model import RewardModel
 
     m = RewardModel.from_config(tiny_config(), image_encoder=tiny_encoder, text_encoder=text_encoder)
+    g = torch.Generator().manual_seed(0)  # the same perturbation in every run, whatever ran before
     with torch.no_grad():
         for p in m.head.parameters():
-            p.add_(torch.randn_like(p) * 0.05)
+            p.add_(torch.randn(p.shape, generator=g, dtype=p.dtype) * 0.05)
     return m
