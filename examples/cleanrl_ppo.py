@@ -8,7 +8,10 @@ observation wrappers require) spends one step resetting a finished sub-env; that
 masked out of GAE and the losses, and a truncated episode bootstraps from its real last observation (CleanRL
 counts both as ordinary steps). Episode statistics are of the shaped reward, the reward the agent learns from.
 
-  python examples/cleanrl_ppo.py --task window-close-v3 --weights runs/cpu-rl/run/best --num-envs 8 --scale 10
+  python examples/cleanrl_ppo.py --task window-close-v3 --weights runs/cpu-rl/run/best --num-envs 8
+
+The envs are ``gym.make_vec`` of the registered shaped id, the drop-in path: one encoder pass per vector step,
+sub-env i of ``reset(seed=s)`` seeded ``s + i``; shaping defaults (scale, gamma) are the library's.
 """
 
 from __future__ import annotations
@@ -17,12 +20,14 @@ import argparse
 import os
 import time
 from dataclasses import asdict, dataclass
-from functools import partial
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 import gymnasium as gym  # noqa: E402
 import numpy as np  # noqa: E402
+
+import rewarding_dino_gym  # noqa: E402,F401  (registers RewardingDINO/*)
+from rewarding_dino_gym.defaults import DEFAULT_GAMMA, DEFAULT_SCALE  # noqa: E402
 
 
 @dataclass
@@ -30,7 +35,7 @@ class Args:
     task: str = "window-close-v3"
     weights: str | None = None  # reward model directory; default: the shipped head
     prompt: str | None = None
-    scale: float = 1.0
+    scale: float = DEFAULT_SCALE
     seed: int = 1
     total_timesteps: int = 100_000
     num_envs: int = 4
@@ -38,7 +43,7 @@ class Args:
     vectorization: str = "sync"  # sync | async (renders in worker processes)
     max_episode_steps: int = 500  # Meta-World's
     learning_rate: float = 3e-4
-    gamma: float = 0.99
+    gamma: float = DEFAULT_GAMMA  # the learner's discount, and so the shaping's
     gae_lambda: float = 0.95
     num_minibatches: int = 32
     update_epochs: int = 10
@@ -49,16 +54,10 @@ class Args:
 
 
 def make_envs(a: Args) -> gym.vector.VectorEnv:
-    from rewarding_dino_gym.envs import make_task_env
-    from rewarding_dino_gym.registration import default_prompt, model_for_task
-    from rewarding_dino_gym.vector import make_shaped_vector_env
+    from rewarding_dino_gym.registration import env_id
 
-    model = model_for_task(a.task, a.weights)
-    # partials of a library function pickle by reference: AsyncVectorEnv's spawned workers can rebuild them
-    fns = [partial(make_task_env, a.task, seed=a.seed + i, max_episode_steps=a.max_episode_steps)
-           for i in range(a.num_envs)]
-    envs = make_shaped_vector_env(fns, model, a.prompt or default_prompt(a.task), gamma=a.gamma, scale=a.scale,
-                                  vectorization=a.vectorization)
+    envs = gym.make_vec(env_id(a.task), num_envs=a.num_envs, weights=a.weights, prompt=a.prompt, gamma=a.gamma,
+                        scale=a.scale, vector_strategy=a.vectorization, max_episode_steps=a.max_episode_steps)
     V = gym.wrappers.vector  # noqa: N806  (CleanRL's stack, vectorised)
     envs = V.RecordEpisodeStatistics(envs)  # of the shaped reward: what the agent gets
     envs = V.ClipAction(envs)

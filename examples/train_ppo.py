@@ -12,16 +12,19 @@ Every --eval-freq steps: --eval-episodes deterministic rollouts on a separate en
 CSV of evaluations in --out and, for the shaped modes, a CSV of on-policy shaping diagnostics per rollout
 (rdino/phi_mean, phi_std, phi_spearman against the analytic reward; see rewarding_dino_gym.diagnostics).
 
-With --n-envs N > 1 the run steps N envs (--vec-env subproc renders them in parallel processes; the learned
-potential scores all N in one encoder pass) and PPO's rollout is --n-steps // N steps per env, so each update
-sees the same number of samples as the single-env run.
+With --n-envs N the run steps N envs and PPO's rollout is --n-steps // N steps per env, so each update sees the
+same number of samples as the single-env run. --vec-env make_vec (default) is the drop-in path a user takes:
+`gym.make_vec` of the registered id (the learned potential scores all N sub-envs in one encoder pass;
+--vector-strategy async steps and renders them in worker processes), seen by SB3 through
+`rewarding_dino_gym.sb3.SB3VecEnv`; sub-env i of seed s follows seed s + i. --vec-env dummy|subproc build SB3's
+own VecEnvs of single envs (the earlier runs in examples/results used them).
 
 Runs resume: a checkpoint (SB3 zip) is written at every evaluation; the same command continues from the last
 one, appending to the CSVs (the rollout in progress when it stopped is redone; env seeds restart).
 
   python examples/train_ppo.py --task window-close-v3 --mode dense --seed 0 --steps 1000000
   # learned-potential PPO on a 2-core CPU (the cpu-rl preset's head, 8 parallel envs):
-  python examples/train_ppo.py --mode shaped --scale 10 --weights runs/cpu-rl/run/best --n-envs 8 --vec-env subproc
+  python examples/train_ppo.py --mode shaped --weights runs/cpu-rl/run/best --n-envs 8 --vector-strategy async
 """
 
 from __future__ import annotations
@@ -40,9 +43,11 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import gymnasium as gym  # noqa: E402
 
 import rewarding_dino_gym  # noqa: E402,F401  (registers RewardingDINO/*)
+from rewarding_dino_gym.defaults import DEFAULT_SCALE  # noqa: E402
 
 MODES = ("sparse", "dense", "shaped", "shaped-analytic")
-VEC_ENVS = ("dummy", "subproc")
+VEC_ENVS = ("make_vec", "dummy", "subproc")
+VECTOR_STRATEGIES = ("sync", "async")
 # Settings that may change between a run and its resumption (everything else must match the checkpoint's run).
 RESUMABLE = ("steps", "out")
 
@@ -55,13 +60,14 @@ class Args:
     steps: int = 1_000_000
     eval_freq: int = 50_000
     eval_episodes: int = 10
-    scale: float = 1.0  # shaping scale (shaped modes)
+    scale: float = DEFAULT_SCALE  # shaping scale (shaped modes); the library's default
     weights: str | None = None  # reward model directory (shaped mode); default: the shipped one
     prompt: str | None = None
     n_steps: int = 2048  # PPO samples per rollout, over all envs (SB3 default for one env); tiny for smoke tests
     batch_size: int = 64
     n_envs: int = 1
-    vec_env: str = "dummy"
+    vec_env: str = "make_vec"
+    vector_strategy: str = "sync"  # make_vec with the learned potential: sub-envs in-process or in workers
     resume: bool = True
     out: Path = Path("runs/ppo")
 
@@ -70,6 +76,8 @@ class Args:
             raise ValueError(f"unknown mode {self.mode!r}; choose from {MODES}")
         if self.vec_env not in VEC_ENVS:
             raise ValueError(f"unknown --vec-env {self.vec_env!r}; choose from {VEC_ENVS}")
+        if self.vector_strategy not in VECTOR_STRATEGIES:
+            raise ValueError(f"unknown --vector-strategy {self.vector_strategy!r}; choose from {VECTOR_STRATEGIES}")
         if self.n_envs < 1 or self.n_steps % self.n_envs:
             raise ValueError(f"--n-steps {self.n_steps} must be a positive multiple of --n-envs {self.n_envs}")
 
@@ -91,11 +99,34 @@ def make_env(a: Args, seed: int) -> gym.Env:
     return gym.make(env_id(a.task), seed=seed, scale=a.scale, **kwargs)
 
 
+def make_drop_in_vec_env(a: Args) -> Any:
+    """``gym.make_vec`` of the mode's registered id, as SB3 sees it (SAME_STEP autoreset, episode returns of the
+    reward the agent gets). The sub-envs' layouts follow the seeds SB3 passes at reset (PPO's seed + i)."""
+    from gymnasium.vector import AutoresetMode
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    from rewarding_dino_gym.registration import env_id
+    from rewarding_dino_gym.sb3 import SB3VecEnv
+
+    same_step = AutoresetMode.SAME_STEP
+    if a.mode in ("sparse", "dense"):
+        envs = gym.make_vec(env_id(a.task, reward=a.mode), num_envs=a.n_envs, vectorization_mode="sync",
+                            vector_kwargs={"autoreset_mode": same_step})
+    else:
+        kwargs = {"potential": "analytic"} if a.mode == "shaped-analytic" else {"weights": a.weights,
+                                                                                "prompt": a.prompt}
+        envs = gym.make_vec(env_id(a.task), num_envs=a.n_envs, scale=a.scale, autoreset_mode=same_step,
+                            vector_strategy=a.vector_strategy, **kwargs)
+    return VecMonitor(SB3VecEnv(envs))
+
+
 def make_vec_env(a: Args) -> Any:
     """``a.n_envs`` training envs as an SB3 VecEnv; the learned potential batches them (one encoder pass)."""
     from stable_baselines3.common.monitor import Monitor
-    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
+    if a.vec_env == "make_vec":
+        return make_drop_in_vec_env(a)
     cls = SubprocVecEnv if a.vec_env == "subproc" else DummyVecEnv
     seeds = [a.seed + 1000 * i for i in range(a.n_envs)]  # env i of seed s; n_envs=1 is the single-env run
     if a.mode != "shaped" or a.n_envs == 1:
@@ -106,9 +137,9 @@ def make_vec_env(a: Args) -> Any:
 
     model = model_for_task(a.task, a.weights)
     fns = [lambda s=s: make_task_env(a.task, seed=s) for s in seeds]
-    venv = make_shaped_vec_env(fns, a.n_envs, model, a.prompt or default_prompt(a.task), scale=a.scale,
-                               vec_env_cls=cls)
-    return VecMonitor(venv)  # outside the shaping: episode returns of the reward the agent gets
+    # VecMonitor outside the shaping: episode returns of the reward the agent gets
+    return make_shaped_vec_env(fns, a.n_envs, model, a.prompt or default_prompt(a.task), scale=a.scale,
+                               vec_env_cls=cls, monitor=True)
 
 
 def evaluate(model, env: gym.Env, episodes: int) -> float:

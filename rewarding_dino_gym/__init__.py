@@ -31,6 +31,7 @@ _LAZY = {
     "RenderViews": ("rewarding_dino_gym.shaping", "RenderViews"),
     "PBRSVectorWrapper": ("rewarding_dino_gym.vector", "PBRSVectorWrapper"),
     "make_shaped_vector_env": ("rewarding_dino_gym.vector", "make_shaped_vector_env"),
+    "SB3VecEnv": ("rewarding_dino_gym.sb3", "SB3VecEnv"),
     "ShapingDiagnostics": ("rewarding_dino_gym.diagnostics", "ShapingDiagnostics"),
     "PickCubeEnv": ("rewarding_dino_gym.pick_cube.env", "PickCubeEnv"),
     "PickCubeExpert": ("rewarding_dino_gym.pick_cube.expert", "PickCubeExpert"),

@@ -6,7 +6,11 @@ env's own reward kept in ``info["original_env_rew"]``. At the rollout's end it l
 CSV, stdout, whatever the run configured) and appends one row to its own CSV:
 
 * ``rdino/phi_mean``, ``rdino/phi_std``: the learned potential's level and spread over the rollout's states;
-* ``rdino/phi_spearman``: Spearman correlation between the potential and the analytic reward over those states;
+* ``rdino/phi_spearman``: Spearman correlation between the potential and the analytic reward **within an episode**,
+  averaged over the episodes that ended in the rollout (``episodes`` of them; NaN when none did). Per episode,
+  because sub-envs and episodes have different goals: pooled over them, a potential that ranks every episode's
+  states right can still correlate poorly, and one that only tells layouts apart can correlate well;
+* ``rdino/phi_spearman_pooled``: the same over all the rollout's states pooled;
 * ``rdino/shaping_mean``, ``rdino/success_rate``, ``rdino/env_reward_mean``.
 
 When shaping does not help, a low ``phi_spearman`` says the potential is wrong on the visited states; a high one
@@ -30,26 +34,31 @@ from stable_baselines3.common.callbacks import BaseCallback
 from .shaping import NS
 
 FIELDS = ("steps", "states", "phi_mean", "phi_std", "phi_spearman", "shaping_mean", "env_reward_mean",
-          "success_rate")
+          "success_rate", "episodes", "phi_spearman_pooled")
 
 
 def rollout_statistics(potentials: np.ndarray, env_rewards: np.ndarray, shaping: np.ndarray,
                        success: np.ndarray) -> dict[str, float]:
     """The diagnostics of one rollout's states (1-d arrays of equal length; ``env_rewards`` may be all NaN)."""
-    from scipy.stats import spearmanr
-
     n = len(potentials)
     if not (len(env_rewards) == len(shaping) == len(success) == n):
         raise ValueError(f"arrays of unequal length: {n}, {len(env_rewards)}, {len(shaping)}, {len(success)}")
-    finite = np.isfinite(env_rewards)
-    rho = math.nan
-    if finite.sum() > 2 and np.ptp(potentials[finite]) > 0 and np.ptp(env_rewards[finite]) > 0:
-        rho = float(spearmanr(potentials[finite], env_rewards[finite]).statistic)
+    rho = spearman(potentials, env_rewards)
     return {"states": float(n), "phi_mean": float(potentials.mean()) if n else math.nan,
             "phi_std": float(potentials.std()) if n else math.nan, "phi_spearman": rho,
             "shaping_mean": float(shaping.mean()) if n else math.nan,
-            "env_reward_mean": float(np.nanmean(env_rewards)) if finite.any() else math.nan,
+            "env_reward_mean": float(np.nanmean(env_rewards)) if np.isfinite(env_rewards).any() else math.nan,
             "success_rate": float(success.mean()) if n else math.nan}
+
+
+def spearman(potentials: np.ndarray, env_rewards: np.ndarray) -> float:
+    """Spearman's rho over the states with a finite analytic reward; NaN with < 3 of them or a constant side."""
+    from scipy.stats import spearmanr
+
+    finite = np.isfinite(env_rewards)
+    if finite.sum() > 2 and np.ptp(potentials[finite]) > 0 and np.ptp(env_rewards[finite]) > 0:
+        return float(spearmanr(potentials[finite], env_rewards[finite]).statistic)
+    return math.nan
 
 
 class ShapingDiagnostics(BaseCallback):
@@ -75,18 +84,24 @@ class ShapingDiagnostics(BaseCallback):
         self.csv_path = Path(csv_path) if csv_path is not None else None
         self.analytic_key = analytic_key
         self._rows: list[tuple[float, float, float, int]] = []
+        self._episode: dict[int, list[tuple[float, float]]] = {}  # sub-env -> its running episode's (phi, r)
+        self._episode_rhos: list[float] = []  # episodes that ended in this rollout
         self.history: list[dict[str, float]] = []
 
     def _on_step(self) -> bool:
         infos: list[dict[str, Any]] = self.locals.get("infos", [])
         dones = self.locals.get("dones", np.zeros(len(infos), bool))
-        for info, done in zip(infos, dones):
+        for i, (info, done) in enumerate(zip(infos, dones)):
             if f"{NS}/potential" not in info:
                 continue
-            if done and not info.get("TimeLimit.truncated", False):
-                continue
-            self._rows.append((info[f"{NS}/potential"], float(info.get(self.analytic_key, math.nan)),
-                               info.get(f"{NS}/shaping", math.nan), int(bool(info.get("success", False)))))
+            if not done or info.get("TimeLimit.truncated", False):
+                phi, analytic = float(info[f"{NS}/potential"]), float(info.get(self.analytic_key, math.nan))
+                self._rows.append((phi, analytic, info.get(f"{NS}/shaping", math.nan),
+                                   int(bool(info.get("success", False)))))
+                self._episode.setdefault(i, []).append((phi, analytic))
+            if done:
+                states = np.asarray(self._episode.pop(i, []), np.float64).reshape(-1, 2)
+                self._episode_rhos.append(spearman(states[:, 0], states[:, 1]))
         return True
 
     def _on_rollout_end(self) -> None:
@@ -95,6 +110,11 @@ class ShapingDiagnostics(BaseCallback):
         phi, analytic, shaping, success = (np.asarray(c, np.float64) for c in zip(*self._rows))
         self._rows = []
         stats = {"steps": float(self.num_timesteps), **rollout_statistics(phi, analytic, shaping, success)}
+        rhos = np.asarray(self._episode_rhos, np.float64)
+        self._episode_rhos = []
+        stats["phi_spearman_pooled"] = stats["phi_spearman"]
+        stats["episodes"] = float(len(rhos))
+        stats["phi_spearman"] = float(np.nanmean(rhos)) if np.isfinite(rhos).any() else math.nan
         self.history.append(stats)
         for key, value in stats.items():
             if key != "steps":
@@ -109,13 +129,15 @@ class ShapingDiagnostics(BaseCallback):
             w = csv.DictWriter(f, fieldnames=list(FIELDS))
             if new:
                 w.writeheader()
-            w.writerow({k: (int(v) if k in ("steps", "states") else f"{v:.6g}") for k, v in stats.items()})
+            w.writerow({k: (int(v) if k in ("steps", "states", "episodes") else f"{v:.6g}")
+                        for k, v in stats.items()})
 
 
 def read_diagnostics(path: str | Path) -> dict[str, np.ndarray]:
-    """A diagnostics CSV as columns of floats."""
+    """A diagnostics CSV as columns of floats (the columns it has: older files lack the per-episode ones and
+    their ``phi_spearman`` is the pooled one)."""
     with open(path, newline="") as f:
         rows = list(csv.DictReader(f))
     if not rows:
         raise ValueError(f"{path} has no diagnostics rows")
-    return {k: np.array([float(r[k]) for r in rows]) for k in FIELDS}
+    return {k: np.array([float(r[k]) for r in rows]) for k in FIELDS if k in rows[0]}

@@ -9,21 +9,23 @@ from __future__ import annotations
 import os
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 
-def make_metaworld_env(task: str, seed: int = 0, max_episode_steps: int | None = None,
+def make_metaworld_env(task: str, seed: int | None = 0, max_episode_steps: int | None = None,
                        record_episode_statistics: bool = False, **kwargs: Any) -> Any:
     """One Meta-World v3 MT1 env without rendering (we render ourselves; see render.py).
 
-    ``seed`` fixes the env's randomness (Meta-World draws one of 50 object/goal variants per reset from it).
+    ``seed`` fixes the env's randomness: Meta-World builds 50 object/goal variants from it and draws one per reset
+    (None: seed 0's variants, drawn from fresh entropy);
+    ``reset(seed=s)`` reseeds it (:class:`MetaWorldSeeding`), so vector envs' ``seed + i`` give distinct layouts.
     Meta-World's ``gym.make`` wraps its env in ``RecordEpisodeStatistics``; that inner one records the *unshaped*
     return and makes a user's own ``RecordEpisodeStatistics`` (CleanRL's stack) assert at the first episode end,
     so it is taken out unless ``record_episode_statistics``.
     """
-    import gymnasium as gym
     import metaworld  # noqa: F401  (registers Meta-World/MT1)
 
     names = metaworld_task_names()
@@ -32,15 +34,42 @@ def make_metaworld_env(task: str, seed: int = 0, max_episode_steps: int | None =
     # Meta-World's goal dims violate its own observation space (see README); the passive checker would repeat
     # that warning from every env and worker without telling anything new.
     kwargs.setdefault("disable_env_checker", True)
-    env = gym.make("Meta-World/MT1", env_name=task, seed=int(seed), max_episode_steps=max_episode_steps,
-                   terminate_on_success=False, **kwargs)
-    return env if record_episode_statistics else without_episode_statistics(env)
+    env = gym.make("Meta-World/MT1", env_name=task, seed=CANONICAL_VARIANTS_SEED if seed is None else int(seed),
+                   max_episode_steps=max_episode_steps, terminate_on_success=False, **kwargs)
+    if seed is None:  # the canonical variants, drawn from fresh entropy until reset(seed=...)
+        env.unwrapped.seed(int(np.random.SeedSequence().generate_state(1)[0]))
+    return MetaWorldSeeding(env if record_episode_statistics else without_episode_statistics(env))
+
+
+# MT1's 50 object/goal variants depend on the seed given at make; an env made without one uses this seed's list,
+# so that reset(seed=s) gives the same layout in every process (gymnasium's promise), whatever else is random.
+CANONICAL_VARIANTS_SEED = 0
+
+
+class MetaWorldSeeding(gym.Wrapper):
+    """Makes ``reset(seed=s)`` of a Meta-World MT1 env pick its object/goal layout from ``s``, as gymnasium envs do.
+
+    Meta-World 3.1.1 ignores ``reset(seed=)`` (``SawyerXYZEnv.reset``): its layout is one of the benchmark's 50
+    variants, drawn at every reset by ``RandomTaskSelectWrapper`` from the base env's ``np_random``, seeded only at
+    ``gym.make``. So a vector env's ``reset(seed=s)`` (sub-env i: ``s + i``) left all sub-envs identical. Here a
+    seeded reset first reseeds the base env (``SawyerXYZEnv.seed``, Meta-World's own way), so the layout, and
+    everything after it, follows ``s``; unseeded resets continue that stream, as before.
+
+    Example:
+        >>> env = make_metaworld_env("window-close-v3")
+        >>> goal = lambda s: env.reset(seed=s)[0][36:39].round(3).tolist()
+        >>> goal(1) == goal(1), goal(1) != goal(2)
+        (True, True)
+    """
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[Any, dict]:
+        if seed is not None:
+            self.env.unwrapped.seed(int(seed))
+        return self.env.reset(seed=seed, options=options)
 
 
 def without_episode_statistics(env: Any) -> Any:
     """``env`` with every ``RecordEpisodeStatistics`` unlinked from its wrapper chain (for envs made here)."""
-    import gymnasium as gym
-
     outer = env
     while isinstance(outer, gym.Wrapper):
         inner = outer.env
@@ -71,7 +100,7 @@ def task_names() -> list[str]:
     return metaworld_task_names() + sorted(t for t, i in catalogue().items() if i.suite != "metaworld")
 
 
-def make_task_env(task: str, seed: int = 0, max_episode_steps: int | None = None, **kwargs: Any) -> Any:
+def make_task_env(task: str, seed: int | None = 0, max_episode_steps: int | None = None, **kwargs: Any) -> Any:
     """The env of any catalogue or Meta-World task, its randomness fixed by ``seed``.
 
     Meta-World tasks: :func:`make_metaworld_env`. ``pick-cube``: ``gym.make(PICK_CUBE_ENV_ID)`` (500 steps unless
@@ -80,13 +109,11 @@ def make_task_env(task: str, seed: int = 0, max_episode_steps: int | None = None
     """
     if suite_of(task) == "metaworld":
         return make_metaworld_env(task, seed=seed, max_episode_steps=max_episode_steps, **kwargs)
-    import gymnasium as gym
-
     from . import registration  # noqa: F401  (registers PICK_CUBE_ENV_ID)
 
     kwargs.pop("record_episode_statistics", None)  # the pick-cube env never adds one
     env = gym.make(PICK_CUBE_ENV_ID, max_episode_steps=max_episode_steps, **kwargs)
-    env.reset(seed=int(seed))
+    env.reset(seed=None if seed is None else int(seed))
     return env
 
 

@@ -14,12 +14,16 @@ from __future__ import annotations
 
 import json
 import os
-from functools import lru_cache
+from collections.abc import Callable, Sequence
+from functools import lru_cache, partial
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
+from gymnasium.vector import AutoresetMode
+
+from .defaults import DEFAULT_BASE_REWARD, DEFAULT_GAMMA, DEFAULT_SCALE, BaseReward
 
 NAMESPACE = "RewardingDINO"
 WEIGHTS_ENV_VAR = "RDINO_WEIGHTS"
@@ -133,19 +137,15 @@ def model_for_task(task: str, weights: str | os.PathLike | None = None, device: 
     return model
 
 
-# The registered ids' shaping scale, from PPO on window-close-v3 (README, "A CPU result"): with the potential in
-# ~[0, 1] and a success reward of 1, scale 1 solved 0/3 seeds in 250k steps (analytic potential) while scale 10
-# solved 3/3 (analytic) and the learned potential solved at scale 10 too. PBRSRewardWrapper itself keeps 1.0.
-DEFAULT_SCALE = 10.0
-
-
 def make_shaped(task: str, weights: str | os.PathLike | None = None, prompt: str | None = None,
-                potential: str = "model", gamma: float = 0.99, scale: float = DEFAULT_SCALE,
-                base_reward: str = "success",
-                seed: int = 0, device: str = "cpu", **env_kwargs: Any) -> gym.Env:
+                potential: str = "model", gamma: float = DEFAULT_GAMMA, scale: float = DEFAULT_SCALE,
+                base_reward: BaseReward = DEFAULT_BASE_REWARD, seed: int | None = None, device: str = "cpu",
+                **env_kwargs: Any) -> gym.Env:
     """``task`` (Meta-World or pick-cube) with success reward + PBRS; ``potential="analytic"``: the oracle potential.
 
-    ``scale`` defaults to :data:`DEFAULT_SCALE` (10), the scale at which shaping solved window-close-v3 with PPO.
+    Shaping defaults (``gamma``, ``scale``, ``base_reward``) are :mod:`.shaping`'s, shared by every wrapper; scale
+    10 is the one at which shaping solved window-close-v3 with PPO. ``seed`` fixes the env's randomness at make
+    (None: fresh entropy, as gymnasium's envs); ``reset(seed=s)`` reseeds it, so the layout follows ``s``.
     """
     from .envs import make_task_env
     from .shaping import PBRSRewardWrapper
@@ -153,17 +153,85 @@ def make_shaped(task: str, weights: str | os.PathLike | None = None, prompt: str
     env = make_task_env(task, seed=seed, **env_kwargs)
     if potential == "analytic":
         return PBRSRewardWrapper(env, "analytic", gamma=gamma, scale=scale, base_reward=base_reward)
-    if potential != "model":
-        raise ValueError(f"potential must be 'model' or 'analytic', got {potential!r}")
+    check_potential(potential)
     model = model_for_task(task, weights, device)
     return PBRSRewardWrapper(env, model, prompt=prompt or default_prompt(task), gamma=gamma, scale=scale,
                              base_reward=base_reward)
 
 
-def make_sparse(task: str, seed: int = 0, **env_kwargs: Any) -> gym.Env:
+def check_potential(potential: str) -> None:
+    if potential not in ("model", "analytic"):
+        raise ValueError(f"potential must be 'model' or 'analytic', got {potential!r}")
+
+
+def make_shaped_vector(task: str, num_envs: int = 1, weights: str | os.PathLike | None = None,
+                       prompt: str | None = None, potential: str = "model", gamma: float = DEFAULT_GAMMA,
+                       scale: float = DEFAULT_SCALE, base_reward: BaseReward = DEFAULT_BASE_REWARD,
+                       seed: int | None = None, device: str = "cpu", vector_strategy: str = "sync",
+                       autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+                       env_wrappers: Sequence[Callable[[gym.Env], gym.Env]] = (), context: str | None = "spawn",
+                       **env_kwargs: Any) -> gym.vector.VectorEnv:
+    """``gym.make_vec`` of a shaped id: ``num_envs`` sub-envs shaped in **one** encoder pass per vector step.
+
+    Sub-env i is the env ``gym.make(id, seed=seed + i)`` would wrap (``seed`` None: fresh entropy for each), and
+    ``reset(seed=s)`` gives sub-env i seed ``s + i``, as gymnasium's vector envs do, so sub-envs differ and a fresh
+    vector env reset with the same seed repeats them. Rewards equal ``num_envs`` single-env wrappers'.
+
+    ``vector_strategy``: ``"sync"`` (``SyncVectorEnv``) or ``"async"`` (``AsyncVectorEnv``: sub-envs step and
+    render in worker processes started with ``context``; the model stays in this process). ``autoreset_mode``:
+    gymnasium's ``NEXT_STEP`` (default) or ``SAME_STEP``. ``env_wrappers``: applied to each sub-env, innermost
+    first (gymnasium's ``make_vec(wrappers=...)`` and ``vector_kwargs`` only exist for ``vectorization_mode=
+    "sync"/"async"``, which vectorise single shaped envs: one encoder pass per sub-env). ``potential="analytic"``
+    has no encoder to batch; its sub-envs are single analytic wrappers.
+    """
+    from .vector import make_shaped_vector_env
+
+    check_potential(potential)
+    if int(num_envs) < 1:
+        raise ValueError(f"num_envs must be >= 1, got {num_envs}")
+    if vector_strategy not in ("sync", "async"):
+        raise ValueError(f"vector_strategy must be 'sync' or 'async', got {vector_strategy!r}")
+    seeds = [None if seed is None else int(seed) + i for i in range(int(num_envs))]
+    mode = AutoresetMode(autoreset_mode)
+    shaping = {"gamma": gamma, "scale": scale, "base_reward": base_reward}
+    if potential == "analytic":
+        fns = [partial(_sub_env, make_shaped, task, s, tuple(env_wrappers), {**env_kwargs, **shaping,
+                                                                              "potential": "analytic"})
+               for s in seeds]
+        cls = gym.vector.SyncVectorEnv if vector_strategy == "sync" else gym.vector.AsyncVectorEnv
+        return cls(fns, autoreset_mode=mode, **({} if vector_strategy == "sync" else {"context": context}))
+    from .envs import make_task_env
+
+    model = model_for_task(task, weights, device)
+    fns = [partial(_sub_env, make_task_env, task, s, tuple(env_wrappers), env_kwargs) for s in seeds]
+    return make_shaped_vector_env(fns, model, prompt or default_prompt(task), vectorization=vector_strategy,
+                                  autoreset_mode=mode, context=context, **shaping)
+
+
+def _sub_env(make: Callable[..., gym.Env], task: str, seed: int | None,
+             wrappers: tuple[Callable[[gym.Env], gym.Env], ...], kwargs: dict[str, Any]) -> gym.Env:
+    env = make(task, seed=seed, **kwargs)
+    for wrap in wrappers:
+        env = wrap(env)
+    return env
+
+
+def make_sparse(task: str, seed: int | None = None, **env_kwargs: Any) -> gym.Env:
+    """``task`` with the binary success as its reward (the sparse baseline); seeded as :func:`make_shaped`."""
     from .envs import make_task_env
 
     return SparseSuccessReward(make_task_env(task, seed=seed, **env_kwargs))
+
+
+def make_dense(task: str, seed: int | None = None, **env_kwargs: Any) -> gym.Env:
+    """``task`` with its analytic dense reward (the dense baseline), seeded as :func:`make_shaped`.
+
+    Unlike a raw ``gym.make("Meta-World/MT1")``, ``reset(seed=s)`` reseeds the layout and no inner
+    ``RecordEpisodeStatistics`` is left (a user's own one records this env's return).
+    """
+    from .envs import make_task_env
+
+    return make_task_env(task, seed=seed, **env_kwargs)
 
 
 class ShapedEntryPoint:
@@ -189,14 +257,51 @@ class ShapedEntryPoint:
         return f"ShapedEntryPoint({self.task!r})"
 
 
+class ShapedVectorEntryPoint(ShapedEntryPoint):
+    """``gym.make_vec`` entry point of one shaped id: :func:`make_shaped_vector` (one encoder pass per step).
+
+    Example:
+        >>> import gymnasium as gym, rewarding_dino_gym
+        >>> envs = gym.make_vec("RewardingDINO/window-close-v3", num_envs=2, potential="analytic", seed=0)
+        >>> obs, info = envs.reset(seed=0)
+        >>> bool((obs[0, 36:39] != obs[1, 36:39]).any())  # sub-envs seeded apart: two goals
+        True
+        >>> envs.close()
+    """
+
+    def __init__(self, task: str) -> None:
+        self.task = task
+        self.__doc__ = (f"{task}, vectorised: {coverage_note(task)}\n\n" + (make_shaped_vector.__doc__ or ""))
+
+    def __call__(self, **kwargs: Any) -> gym.vector.VectorEnv:
+        return make_shaped_vector(**{"task": self.task, **kwargs})
+
+    def __repr__(self) -> str:
+        return f"ShapedVectorEntryPoint({self.task!r})"
+
+
 # pick-cube's ids (the task is not a Meta-World v3 task, so it carries its own version)
 PICK_CUBE_TASK = "pick-cube"
 
 
-def env_id(task: str, sparse: bool = False) -> str:
-    """The registered id of ``task``: ``RewardingDINO/drawer-open-v3`` / ``-sparse-v3``, ``.../pick-cube-v0``."""
+REWARDS = ("shaped", "sparse", "dense")
+
+
+def env_id(task: str, sparse: bool = False, reward: str | None = None) -> str:
+    """The registered id of ``task``: ``RewardingDINO/drawer-open-v3`` / ``-sparse-v3`` / ``-dense-v3``, and
+    pick-cube's ``-v0`` ids (its dense env is ``RewardingDINO/FrankaPickCube-v0``).
+
+    ``reward``: ``"shaped"`` (default), ``"sparse"`` (same as ``sparse=True``) or ``"dense"``.
+    """
+    from .envs import PICK_CUBE_ENV_ID
+
+    reward = reward or ("sparse" if sparse else "shaped")
+    if reward not in REWARDS:
+        raise ValueError(f"reward must be one of {REWARDS}, got {reward!r}")
+    if task == PICK_CUBE_TASK and reward == "dense":
+        return PICK_CUBE_ENV_ID
     name, version = (PICK_CUBE_TASK, "v0") if task == PICK_CUBE_TASK else (task.removesuffix("-v3"), "v3")
-    return f"{NAMESPACE}/{name}-{'sparse-' if sparse else ''}{version}"
+    return f"{NAMESPACE}/{name}-{'' if reward == 'shaped' else reward + '-'}{version}"
 
 
 def register_envs() -> None:
@@ -205,10 +310,15 @@ def register_envs() -> None:
     for task in [*metaworld_v3_tasks(), PICK_CUBE_TASK]:
         if env_id(task) in gym.registry:
             continue
-        gym.register(env_id(task), entry_point=ShapedEntryPoint(task), disable_env_checker=True)
+        gym.register(env_id(task), entry_point=ShapedEntryPoint(task),
+                     vector_entry_point=ShapedVectorEntryPoint(task), disable_env_checker=True)
         gym.register(env_id(task, sparse=True),
                      entry_point="rewarding_dino_gym.registration:make_sparse", kwargs={"task": task},
                      disable_env_checker=True)
+        if task != PICK_CUBE_TASK:
+            gym.register(env_id(task, reward="dense"),
+                         entry_point="rewarding_dino_gym.registration:make_dense", kwargs={"task": task},
+                         disable_env_checker=True)
     if PICK_CUBE_ENV_ID not in gym.registry:
         gym.register(PICK_CUBE_ENV_ID, entry_point="rewarding_dino_gym.pick_cube.env:PickCubeEnv",
                      max_episode_steps=500)

@@ -24,6 +24,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.core import ActType, ObsType
 
+# The one set of shaping defaults (gamma, scale, base reward) lives in .defaults; re-exported here.
+from .defaults import DEFAULT_BASE_REWARD, DEFAULT_GAMMA, DEFAULT_SCALE, BaseReward  # noqa: F401
 from .render import MultiViewRenderer, RenderSpec, mujoco_handles
 
 NS = "rdino"  # info keys live under this namespace: rdino/potential, rdino/shaping, ...
@@ -141,13 +143,10 @@ class AnalyticPotential:
         return float(reward) / scale
 
 
-BaseReward = str | Callable[[Any, float, dict], float]
-
-
 def check_gamma(gamma: float) -> float:
     """The learner's discount, validated: shaping is potential-based only with the learner's own gamma."""
     if not 0.0 < float(gamma) <= 1.0:
-        raise ValueError(f"gamma must be in (0, 1] (the learner's discount, SB3 PPO: 0.99), got {gamma}")
+        raise ValueError(f"gamma must be in (0, 1] (the learner's discount, SB3 PPO: {DEFAULT_GAMMA}), got {gamma}")
     return float(gamma)
 
 
@@ -207,8 +206,8 @@ class PBRSRewardWrapper(gym.Wrapper[ObsType, ActType, ObsType, ActType], gym.uti
             ``phi(env, obs, info) -> float``.
         prompt: goal text for a model potential; change it with ``set_prompt`` or ``prompt_schedule``.
         gamma: the learner's discount (SB3 PPO: 0.99). Shaping is only potential-based with the same gamma.
-        scale: multiplies the shaping term. The default 1.0 suits the normalised learned potential and the
-            analytic one (both ~[0, 1]); the base success reward is 1.
+        scale: multiplies the shaping term (default :data:`DEFAULT_SCALE`, 10: the measured scale at which PPO
+            solved window-close-v3; both potentials are ~[0, 1] and the base success reward is 1).
         base_reward: ``"success"`` (default, Meta-World's binary success), ``"env"`` or ``f(obs, r, info)``.
         prompt_schedule: ``f(step, info) -> prompt`` called after every step; chains reward functions.
 
@@ -225,8 +224,8 @@ class PBRSRewardWrapper(gym.Wrapper[ObsType, ActType, ObsType, ActType], gym.uti
         ['rdino/base_reward', 'rdino/potential', 'rdino/prompt', 'rdino/shaping']
     """
 
-    def __init__(self, env: gym.Env, potential: Any = None, prompt: str | None = None, gamma: float = 0.99,
-                 scale: float = 1.0, base_reward: BaseReward = "success",
+    def __init__(self, env: gym.Env, potential: Any = None, prompt: str | None = None, gamma: float = DEFAULT_GAMMA,
+                 scale: float = DEFAULT_SCALE, base_reward: BaseReward = DEFAULT_BASE_REWARD,
                  prompt_schedule: Callable[[int, dict], str] | None = None) -> None:
         gym.utils.RecordConstructorArgs.__init__(self, potential=potential, prompt=prompt, gamma=gamma, scale=scale,
                                                  base_reward=base_reward, prompt_schedule=prompt_schedule)

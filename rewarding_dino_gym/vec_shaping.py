@@ -19,6 +19,9 @@ import numpy as np
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecEnvWrapper
 
 from .shaping import (  # noqa: F401  (RenderViews, FRAMES_KEY: re-exported, their historical home)
+    DEFAULT_BASE_REWARD,
+    DEFAULT_GAMMA,
+    DEFAULT_SCALE,
     FRAMES_KEY,
     ModelPotential,
     RenderViews,
@@ -42,8 +45,8 @@ class PBRSVecEnvWrapper(VecEnvWrapper):
         >>> obs = venv.reset()  # doctest: +SKIP
     """
 
-    def __init__(self, venv: VecEnv, model: Any, prompt: str, gamma: float = 0.99, scale: float = 1.0,
-                 base_reward: Any = "success") -> None:
+    def __init__(self, venv: VecEnv, model: Any, prompt: str, gamma: float = DEFAULT_GAMMA,
+                 scale: float = DEFAULT_SCALE, base_reward: Any = DEFAULT_BASE_REWARD) -> None:
         super().__init__(venv)
         self.potential = ModelPotential(model, prompt)
         self.gamma, self.scale, self.base_reward = check_gamma(gamma), float(scale), base_reward
@@ -99,12 +102,22 @@ def _step_obs(obs: Any, i: int, done: bool, info: dict) -> Any:
 
 
 def make_shaped_vec_env(env_fn: Callable[[], gym.Env] | list[Callable[[], gym.Env]], n_envs: int, model: Any,
-                        prompt: str, gamma: float = 0.99, scale: float = 1.0, base_reward: Any = "success",
-                        vec_env_cls: type[VecEnv] = DummyVecEnv, seed: int | None = None) -> PBRSVecEnvWrapper:
-    """``n_envs`` copies of ``env_fn`` (or the given list), each rendering the model's views, shaped in batch."""
+                        prompt: str, gamma: float = DEFAULT_GAMMA, scale: float = DEFAULT_SCALE,
+                        base_reward: Any = DEFAULT_BASE_REWARD, vec_env_cls: type[VecEnv] = DummyVecEnv,
+                        seed: int | None = None, monitor: bool = True) -> VecEnv:
+    """``n_envs`` copies of ``env_fn`` (or the given list), each rendering the model's views, shaped in batch.
+
+    ``seed``: sub-env i's first reset gets ``seed + i`` (SB3's ``VecEnv.seed``; Meta-World envs from
+    :func:`~.envs.make_task_env` follow it). ``monitor``: wrap the result in SB3's ``VecMonitor``, so the episode
+    returns SB3 logs (``ep_rew_mean``) are of the shaped reward the agent learns from, as ``make_vec_env``'s
+    ``Monitor`` would; attribute access (``set_prompt``, ``potential``) reaches the :class:`PBRSVecEnvWrapper`.
+    """
+    from stable_baselines3.common.vec_env import VecMonitor
+
     fns = env_fn if isinstance(env_fn, list) else [env_fn] * n_envs
     nominal = model.config.render.nominal()
     venv = vec_env_cls([(lambda f=f: RenderViews(f(), nominal)) for f in fns])
     if seed is not None:
         venv.seed(seed)
-    return PBRSVecEnvWrapper(venv, model, prompt, gamma, scale, base_reward)
+    shaped = PBRSVecEnvWrapper(venv, model, prompt, gamma, scale, base_reward)
+    return VecMonitor(shaped) if monitor else shaped

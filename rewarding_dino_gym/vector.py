@@ -35,6 +35,9 @@ from gymnasium.core import ActType, ObsType
 from gymnasium.vector import AutoresetMode, VectorEnv, VectorWrapper
 
 from .shaping import (
+    DEFAULT_BASE_REWARD,
+    DEFAULT_GAMMA,
+    DEFAULT_SCALE,
     FRAMES_KEY,
     NS,
     BaseReward,
@@ -56,7 +59,7 @@ class PBRSVectorWrapper(VectorWrapper[ObsType, ActType, ObsType, ActType], gym.u
         env: a vector env whose sub-envs are wrapped in ``RenderViews(env, model.config.render.nominal())``
             (:func:`make_shaped_vector_env` builds one).
         model: the ``RewardModel``; ``prompt``: the goal text.
-        gamma: the learner's discount. ``scale``: multiplies the shaping term.
+        gamma: the learner's discount. ``scale``: multiplies the shaping term (defaults: :mod:`.shaping`'s).
         base_reward: ``"success"`` (``info["success"]``), ``"env"`` or ``f(obs, reward, info)`` per sub-env.
 
     Example:
@@ -67,8 +70,8 @@ class PBRSVectorWrapper(VectorWrapper[ObsType, ActType, ObsType, ActType], gym.u
         >>> obs, info = envs.reset(seed=0)  # doctest: +SKIP
     """
 
-    def __init__(self, env: VectorEnv, model: Any, prompt: str, gamma: float = 0.99, scale: float = 1.0,
-                 base_reward: BaseReward = "success") -> None:
+    def __init__(self, env: VectorEnv, model: Any, prompt: str, gamma: float = DEFAULT_GAMMA,
+                 scale: float = DEFAULT_SCALE, base_reward: BaseReward = DEFAULT_BASE_REWARD) -> None:
         gym.utils.RecordConstructorArgs.__init__(self, model=model, prompt=prompt, gamma=gamma, scale=scale,
                                                  base_reward=base_reward)
         VectorWrapper.__init__(self, env)
@@ -179,8 +182,9 @@ def _record(info: dict, env_rewards: np.ndarray, potential: np.ndarray, shaping:
     info[f"_{NS}/prompt"] = np.ones(n, bool)
 
 
-def make_shaped_vector_env(env_fns: Sequence[Callable[[], gym.Env]], model: Any, prompt: str, gamma: float = 0.99,
-                           scale: float = 1.0, base_reward: BaseReward = "success", vectorization: str = "sync",
+def make_shaped_vector_env(env_fns: Sequence[Callable[[], gym.Env]], model: Any, prompt: str,
+                           gamma: float = DEFAULT_GAMMA, scale: float = DEFAULT_SCALE,
+                           base_reward: BaseReward = DEFAULT_BASE_REWARD, vectorization: str = "sync",
                            autoreset_mode: AutoresetMode = AutoresetMode.NEXT_STEP,
                            context: str | None = "spawn") -> PBRSVectorWrapper:
     """A gymnasium ``SyncVectorEnv``/``AsyncVectorEnv`` of ``env_fns``, each rendering the model's views, shaped in

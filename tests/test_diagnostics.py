@@ -57,3 +57,24 @@ def test_callback_logs_every_rollout_and_skips_terminal_states(tmp_path):
     diag2 = ShapingDiagnostics(tmp_path / "diag.csv")
     model.learn(64, callback=diag2, reset_num_timesteps=False)
     assert list(read_diagnostics(tmp_path / "diag.csv")["steps"]) == [64, 128, 192, 256]
+
+
+def test_spearman_is_per_episode_not_pooled_over_sub_envs_goals(tmp_path):
+    """Sub-env 1's potential is offset by +5 (another goal, another level): each episode is ranked perfectly
+    (per-episode Spearman 1), while pooled over both sub-envs the offset hides it."""
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from rewarding_dino_gym.shaping import PBRSRewardWrapper
+
+    def make(offset):
+        return lambda: PBRSRewardWrapper(PointMassEnv(max_steps=20),
+                                         lambda e, obs, info: e.unwrapped.dense_reward() + offset, base_reward="env")
+
+    venv = DummyVecEnv([make(0.0), make(5.0)])
+    diag = ShapingDiagnostics(tmp_path / "diag.csv")
+    PPO("MlpPolicy", venv, n_steps=32, batch_size=32, n_epochs=1, seed=0, device="cpu").learn(2 * 64, callback=diag)
+    cols = read_diagnostics(tmp_path / "diag.csv")
+    assert (cols["episodes"] >= 2).all()  # 2 envs x 32 steps, episodes of 20
+    np.testing.assert_allclose(cols["phi_spearman"], 1.0)
+    assert (cols["phi_spearman_pooled"] < 0.95).all()

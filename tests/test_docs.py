@@ -11,7 +11,8 @@ import pytest
 import rewarding_dino_gym
 
 DOCTEST_MODULES = ["head", "losses", "shaping", "model", "encoders", "render", "vec_shaping", "dataset", "embed",
-                   "vector", "diagnostics", "compress", "pick_cube.env", "pick_cube.expert", "registration"]
+                   "vector", "diagnostics", "compress", "pick_cube.env", "pick_cube.expert", "registration", "envs",
+                   "sb3"]
 
 
 @pytest.mark.parametrize("name", DOCTEST_MODULES)

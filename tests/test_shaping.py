@@ -63,7 +63,7 @@ def test_terminal_state_has_zero_potential():
     env = PBRSRewardWrapper(TerminateAt(PointMassEnv(max_steps=50), 7), phi, gamma=0.95)
     phis, shaping, _, term, _, _ = rollout(env, 50)
     assert term and phis[-1] == 0.0
-    assert sum(0.95**t * f for t, f in enumerate(shaping)) == pytest.approx(-phis[0])
+    assert sum(0.95**t * f for t, f in enumerate(shaping)) == pytest.approx(-env.scale * phis[0])
 
 
 def test_base_reward_modes():

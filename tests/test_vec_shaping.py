@@ -110,7 +110,7 @@ def test_subproc_shaping_equals_dummy_and_sends_each_frame_once(model):
             venv.step_async(actions[t])
             _, r, dones, _ = venv.step_wait()
             rewards.append(r)
-            resent += sum(FRAMES_KEY in venv.venv.reset_infos[i] for i in np.flatnonzero(~dones))
+            resent += sum(FRAMES_KEY in venv.unwrapped.reset_infos[i] for i in np.flatnonzero(~dones))
         venv.close()
         runs[cls] = (np.array(rewards), resent)
     np.testing.assert_allclose(runs["subproc"][0], runs["dummy"][0], atol=1e-5)  # across auto-resets (MAX = 4)

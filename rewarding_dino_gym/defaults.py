@@ -1,0 +1,22 @@
+"""The one set of shaping defaults, used by every wrapper, registered id, vector helper and example.
+
+A stdlib-only leaf, so the registry (imported by ``import rewarding_dino_gym``) can read it without loading
+MuJoCo or torch.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+#: SB3 PPO's default discount: shaping is potential-based only with the learner's own gamma.
+DEFAULT_GAMMA = 0.99
+#: Multiplies ``gamma * phi(s') - phi(s)``. Measured with SB3 default PPO on window-close-v3 (README, "A CPU
+#: result"): with phi in ~[0, 1] and a success reward of 1, scale 1 solved 0/3 seeds in 250k steps (analytic phi)
+#: while scale 10 solved 3/3 (analytic) and 3/3 with the learned phi.
+DEFAULT_SCALE = 10.0
+#: The sparse base reward the shaping is added to: the env's binary ``info["success"]`` (the paper's setting).
+DEFAULT_BASE_REWARD = "success"
+
+#: ``"success"``, ``"env"`` or ``f(obs, env_reward, info) -> float``.
+BaseReward = str | Callable[[Any, float, dict], float]
