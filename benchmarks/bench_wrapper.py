@@ -7,8 +7,12 @@
    the single-env wrapper; goal at the CPU-RL configuration (64 px, 4-block surrogate, the ``cpu-rl`` preset):
    8 envs <= 0.55 of the single wrapper. At 224 px (the product's resolution) it is reported.
 
-Usage: python benchmarks/bench_wrapper.py [--configs 224:12 64:4] [--steps 20] [--envs 2 4 8] [--fp32]
-       [--device cpu|cuda]   (SIZE:DEPTH, depth 12 = the full ViT-S/16)
+3. The same at simplified visual meshes (``RenderSpec.mesh_keep``, a third field: ``64:4:0.2``), beside the full
+   meshes in the same run; goal: 8 Subproc envs at the RL configuration <= 0.5 of the full-mesh per-env step.
+   ``async`` rows are gymnasium's AsyncVectorEnv under the batched PBRSVectorWrapper (``gym.make_vec``'s path).
+
+Usage: python benchmarks/bench_wrapper.py [--configs 224:12 64:4 64:4:0.2] [--steps 20] [--envs 2 4 8] [--fp32]
+       [--device cpu|cuda]   (SIZE:DEPTH[:MESH_KEEP], depth 12 = the full ViT-S/16)
 """
 
 from __future__ import annotations
@@ -64,6 +68,8 @@ def single_and_floor(model: RewardModel, steps: int, rng: np.random.Generator) -
 def batched(model: RewardModel, n: int, vec: str, steps: int, rng: np.random.Generator) -> float:
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
+    if vec == "async":
+        return batched_gymnasium(model, n, steps, rng)
     cls = SubprocVecEnv if vec == "subproc" else DummyVecEnv
     venv = make_shaped_vec_env([lambda i=i: make_metaworld_env(TASK, seed=20 + i) for i in range(n)], n, model,
                                PROMPT, vec_env_cls=cls)
@@ -74,17 +80,34 @@ def batched(model: RewardModel, n: int, vec: str, steps: int, rng: np.random.Gen
     return t / n
 
 
-def rows_for(size: int, depth: int, args: argparse.Namespace) -> list[list[str]]:
+def batched_gymnasium(model: RewardModel, n: int, steps: int, rng: np.random.Generator) -> float:
+    from functools import partial
+
+    from gymnasium.vector import AutoresetMode
+
+    from rewarding_dino_gym.vector import make_shaped_vector_env
+
+    envs = make_shaped_vector_env([partial(make_metaworld_env, TASK, seed=20 + i) for i in range(n)], model, PROMPT,
+                                  vectorization="async", autoreset_mode=AutoresetMode.SAME_STEP)
+    envs.reset(seed=0)
+    actions = rng.uniform(-1, 1, (n, 4)).astype(np.float32)
+    t = per_step(lambda: envs.step(actions), steps)
+    envs.close()
+    return t / n
+
+
+def rows_for(size: int, depth: int, keep: float, args: argparse.Namespace) -> list[list[str]]:
     kwargs = {} if depth == FULL_DEPTH else {"depth": depth}
-    cfg = RewardModelConfig(image_size=size, render=RenderSpec(width=size, height=size), encoder_kwargs=kwargs)
+    cfg = RewardModelConfig(image_size=size, render=RenderSpec(width=size, height=size, mesh_keep=keep),
+                            encoder_kwargs=kwargs)
     model = RewardModel.from_config(cfg, device=args.device, bf16=not args.fp32)
     rng = np.random.default_rng(0)
     t_single, t_floor = single_and_floor(model, args.steps, rng)
-    label = f"{size} px, {depth} blocks"
-    goal = "<= 0.55" if (size, depth) == (64, 4) else "report"
+    label = f"{size} px, {depth} blocks" + ("" if keep == 1.0 else f", mesh_keep {keep:g}")
+    goal = "<= 0.55" if (size, depth, keep) == (64, 4, 1.0) else "report"
     rows = [[label, "PBRSRewardWrapper (1 env)", f"{1e3 * t_single:.1f}", f"{1e3 * t_floor:.1f} (floor)",
              f"{t_single / t_floor:.2f}", "<= 1.10"]]
-    for vec in ("dummy", "subproc"):
+    for vec in ("dummy", "subproc", "async"):
         for n in args.envs:
             t = batched(model, n, vec, max(3, args.steps // 2), rng)
             rows.append([label, f"{n} envs, {vec.capitalize()}VecEnv, batched", f"{1e3 * t:.1f}",
@@ -94,20 +117,30 @@ def rows_for(size: int, depth: int, args: argparse.Namespace) -> list[list[str]]
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--configs", nargs="+", default=["224:12", "64:4"], help="SIZE:DEPTH pairs")
+    ap.add_argument("--configs", nargs="+", default=["224:12", "64:4", "64:4:0.2"], help="SIZE:DEPTH[:MESH_KEEP]")
     ap.add_argument("--steps", type=int, default=20)
     ap.add_argument("--envs", type=int, nargs="+", default=[2, 4, 8])
     ap.add_argument("--fp32", action="store_true")
     ap.add_argument("--device", default="cpu")
     args = ap.parse_args()
     warnings.simplefilter("ignore")
-    rows = []
+    rows, per_env = [], {}
     for c in args.configs:
-        size, depth = (int(x) for x in c.split(":"))
-        rows += rows_for(size, depth, args)
+        size, depth, *keep = c.split(":")
+        rows += rows_for(int(size), int(depth), float(keep[0]) if keep else 1.0, args)
+    for label, _, ms, *_ in rows:
+        per_env.setdefault(label, []).append(float(ms))
+    for label, ms in per_env.items():  # simplified meshes vs the same config with full meshes, row by row
+        base = label.split(", mesh_keep")[0]
+        if base != label and base in per_env:
+            for r, (t, t0) in zip([r for r in rows if r[0] == label], zip(ms, per_env[base])):
+                r.append(f"{t / t0:.2f} of full meshes")
     prec = "fp32" if args.fp32 else "bf16"
     print(f"# Shaping wrapper, 2 views, {prec}, {args.device} ({TASK}) — {machine()}\n")
-    print(table(["config", "measure", "ms per env step", "reference (ms)", "ratio", "goal"], rows))
+    width = max(len(r) for r in rows)
+    rows = [r + [""] * (width - len(r)) for r in rows]
+    headers = ["config", "measure", "ms per env step", "reference (ms)", "ratio", "goal", "vs full meshes"]
+    print(table(headers[:width], rows))
 
 
 if __name__ == "__main__":

@@ -294,6 +294,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--cameras", nargs="+", default=[GRIPPER_CAMERA, "corner", "corner2"])
     p.add_argument("--size", type=int, default=224, help="square render resolution")
     p.add_argument("--no-fast", action="store_true", help="render with shadows, reflections and MSAA (slow)")
+    p.add_argument("--mesh-keep", type=float, default=RenderSpec.mesh_keep, help="fraction of each visual mesh's "
+                   "triangles rendered (decimated meshes render faster on CPUs; 1: full meshes)")
     p.add_argument("--jitter-pos", type=float, default=0.01, help="gripper-camera position jitter bound (m)")
     p.add_argument("--jitter-rot", type=float, default=3.0, help="gripper-camera rotation jitter bound (deg)")
     p.add_argument("--action-repeat", type=int, default=None, help="default: per task from the catalogue")
@@ -311,7 +313,7 @@ def config_from_args(args: argparse.Namespace) -> CollectConfig:
     tasks = training_tasks() + [t for t in catalogue() if t not in training_tasks()] if args.tasks == ["paper"] \
         else list(args.tasks)
     render = RenderSpec(cameras=tuple(args.cameras), width=args.size, height=args.size, fast=not args.no_fast,
-                        jitter_pos=args.jitter_pos, jitter_rot_deg=args.jitter_rot)
+                        jitter_pos=args.jitter_pos, jitter_rot_deg=args.jitter_rot, mesh_keep=args.mesh_keep)
     return CollectConfig(out=args.out, tasks=tasks, random_episodes=args.random_episodes,
                          expert_episodes=args.expert_episodes, max_steps=args.max_steps, render=render,
                          action_repeat=args.action_repeat, episodes_per_chunk=args.episodes_per_chunk,

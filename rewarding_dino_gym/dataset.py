@@ -222,7 +222,8 @@ def summary_text(root: str | Path) -> str:
     r = ds.render
     lines = [f"dataset {ds.root}: {stats['frames']} frames, {stats['kept']} kept after dedup "
              f"({stats['kept'] / max(stats['frames'], 1):.1%}), cameras {list(r.cameras)} at {r.width}x{r.height}"
-             f"{' fast' if r.fast else ''}, gripper jitter +-{r.jitter_pos} m / +-{r.jitter_rot_deg} deg",
+             f"{' fast' if r.fast else ''}{'' if r.mesh_keep == 1 else f', meshes at {r.mesh_keep:g}'}, "
+             f"gripper jitter +-{r.jitter_pos} m / +-{r.jitter_rot_deg} deg",
              f"{'task':28s} {'frames':>7s} {'kept':>6s} {'kept%':>6s} {'rand':>5s} {'exp':>4s} {'exp succ':>8s} "
              f"{'r min':>6s} {'r max':>6s}"]
     for task, s in stats["tasks"].items():

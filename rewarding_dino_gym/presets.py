@@ -25,6 +25,7 @@ class Preset:
         encoder_kwargs: timm build arguments of the encoder (``{"depth": 4}``: a reduced-depth surrogate for CPU RL;
             empty: the full ViT-S/16).
         rl_envs: vector envs the preset's PPO runs use (``examples/train_ppo.py --preset``).
+        mesh_keep: fraction of each visual mesh's triangles rendered (``RenderSpec.mesh_keep``; 1: full meshes).
     """
 
     image_size: int
@@ -42,6 +43,7 @@ class Preset:
     lr: float = 3e-4
     encoder_kwargs: dict[str, Any] = field(default_factory=dict)
     rl_envs: int = 1
+    mesh_keep: float = 1.0
 
 
 # The paper's 24 Meta-World training tasks (tasks.json, split "train"), written out so that a preset's task list
@@ -89,6 +91,14 @@ PRESETS: dict[str, Preset] = {
                          batch_size=512, random_episodes=16, expert_episodes=16, max_steps=150, eval_episodes=3,
                          lr_schedule="cosine", cameras=(GRIPPER_CAMERA, "corner"), lr=1e-3, rl_envs=8,
                          note="the shipped default head: all 24 paper Meta-World tasks at 64 px, 2 cameras, ~40 min"),
+    # The head of the CPU RL grid (issue 20): cpu-rl's encoder (4 blocks) and cpu-24task's data over all 24 paper
+    # Meta-World tasks, rendered with simplified meshes (mesh_keep 0.2: a 64 px view 0.44x the cost, mean pixel
+    # difference 2.5/255; benchmarks/bench_render.py), so PPO's learned-potential runs cost ~8 ms per env step.
+    "cpu-rl-24task": Preset(image_size=64, tasks=METAWORLD_PAPER_TASKS, epochs=24, pairs_per_epoch=65536,
+                            batch_size=512, random_episodes=16, expert_episodes=16, max_steps=150, eval_episodes=3,
+                            lr_schedule="cosine", cameras=(GRIPPER_CAMERA, "corner"), lr=1e-3,
+                            encoder_kwargs={"depth": 4}, rl_envs=8, mesh_keep=0.2,
+                            note="the CPU RL grid's head: 24 tasks, 64 px, 4-block surrogate, simplified meshes"),
     # Issue 14's check that the pipeline runs unchanged on a non-Meta-World env: pick-cube beside one Meta-World
     # task, at the cpu-24task scale (64 px, the two cameras both suites name alike).
     "cpu-pick-cube": Preset(image_size=64, tasks=("pick-cube", "drawer-open-v3"), epochs=16, pairs_per_epoch=32768,

@@ -94,7 +94,8 @@ def run_quickstart(out: Path, preset_name: str = "cpu-small", weights: str | Non
               "its numbers check the pipeline, not DINO features.", flush=True)
     else:
         print(f"encoder weights: {enc_weights}", flush=True)
-    spec = RenderSpec(cameras=p.cameras, width=p.image_size, height=p.image_size, jitter_pos=0.01, jitter_rot_deg=3.0)
+    spec = RenderSpec(cameras=p.cameras, width=p.image_size, height=p.image_size, jitter_pos=0.01, jitter_rot_deg=3.0,
+                      mesh_keep=p.mesh_keep)
     stage("collect", f"collect training set: {', '.join(p.tasks)}")
     train_ds = out / "data" / "train"
     collect(CollectConfig(out=train_ds, tasks=list(p.tasks), random_episodes=p.random_episodes,

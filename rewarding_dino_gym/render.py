@@ -47,6 +47,9 @@ class RenderSpec:
         gripper_camera: the camera whose pose is jittered per episode during collection.
         jitter_pos: per-axis uniform position offset bound in metres (0 = off).
         jitter_rot_deg: per-axis uniform rotation offset bound in degrees (0 = off).
+        mesh_keep: fraction of each visual mesh's triangles kept (1 = the full meshes, the paper's look; e.g. 0.2:
+            quadric-decimated meshes, see :mod:`.meshes`). Rendering only: physics keeps the full meshes.
+            Records written before this field existed have 1 (``to_dict`` leaves 1 out, so they stay equal).
 
     Example:
         >>> spec = RenderSpec(cameras=("gripperPOV", "corner2"), width=512, height=512)
@@ -62,6 +65,7 @@ class RenderSpec:
     gripper_camera: str = GRIPPER_CAMERA
     jitter_pos: float = 0.0
     jitter_rot_deg: float = 0.0
+    mesh_keep: float = 1.0
 
     def __post_init__(self) -> None:
         self.cameras = tuple(self.cameras)
@@ -74,15 +78,20 @@ class RenderSpec:
             raise ValueError(f"render size must be positive, got {self.width}x{self.height}")
         if self.jitter_pos < 0 or self.jitter_rot_deg < 0:
             raise ValueError("jitter bounds must be >= 0")
+        from .meshes import check_keep
+
+        self.mesh_keep = check_keep(self.mesh_keep)
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
         d["cameras"], d["rotate180"] = list(self.cameras), list(self.rotate180)
+        if d["mesh_keep"] == 1.0:  # the field's default: records from before it existed stay byte-equal
+            del d["mesh_keep"]
         return d
 
     def pixels_match(self, other: RenderSpec) -> list[str]:
         """Fields (other than camera choice and jitter bounds) whose values differ: [] if pixels agree."""
-        keys = ("width", "height", "fast", "rotate180")
+        keys = ("width", "height", "fast", "rotate180", "mesh_keep")
         return [k for k in keys if getattr(self, k) != getattr(other, k)]
 
     def with_cameras(self, cameras: tuple[str, ...] | list[str]) -> RenderSpec:
@@ -97,24 +106,47 @@ class RenderSpec:
 class _PoolEntry:
     renderer: Any
     model: Any
+    render_model: Any = None  # a simplified-mesh copy of ``model`` the renderer draws with (mesh_keep < 1)
+
+    def sync(self) -> None:
+        """Copy what envs change in their model at run time (goal markers' colours, object poses, sizes) into
+        the render copy, so it draws the same scene as the sim model would."""
+        if self.render_model is None:
+            return
+        for name in _MUTABLE_VISUALS:
+            np.copyto(getattr(self.render_model, name), getattr(self.model, name))
 
 
-_POOL: dict[tuple[int, int, int, bool], _PoolEntry] = {}
+# Model fields an env may change between resets that mjv_updateScene reads from the model (Meta-World moves
+# bodies and recolours sites and geoms at reset; camera jitter moves cam_pos).
+_MUTABLE_VISUALS = ("body_pos", "body_quat", "geom_pos", "geom_quat", "geom_size", "geom_rgba", "geom_matid",
+                    "geom_group", "site_pos", "site_quat", "site_size", "site_rgba", "site_group", "cam_pos",
+                    "cam_quat", "cam_fovy", "mat_rgba", "light_pos", "light_dir")
 
 
-def _get_renderer(model: Any, width: int, height: int, fast: bool) -> Any:
+_POOL: dict[tuple[int, int, int, bool, float], _PoolEntry] = {}
+
+
+def _get_renderer(model: Any, width: int, height: int, fast: bool, mesh_keep: float = 1.0) -> _PoolEntry:
     import mujoco
 
-    key = (id(model), width, height, fast)
+    key = (id(model), width, height, fast, mesh_keep)
     entry = _POOL.get(key)
     if entry is not None and entry.model is model:
-        return entry.renderer
+        return entry
     # Offscreen buffers above 640x480 need a larger framebuffer; MSAA samples are fixed at context creation.
     model.vis.global_.offwidth = max(int(model.vis.global_.offwidth), width)
     model.vis.global_.offheight = max(int(model.vis.global_.offheight), height)
     if fast:
         model.vis.quality.offsamples = 0
-    renderer = mujoco.Renderer(model, height=height, width=width)
+    # Simplified meshes: the renderer gets a copy of the model with decimated meshes and renders the sim's data
+    # (same bodies and geoms, so update_scene(data) reads it as is); meshes upload to the context at creation.
+    render_model = model
+    if mesh_keep < 1.0:
+        from .meshes import simplified_model
+
+        render_model = simplified_model(model, mesh_keep)
+    renderer = mujoco.Renderer(render_model, height=height, width=width)
     global _ATEXIT_REGISTERED
     if not _ATEXIT_REGISTERED:
         # Registered after mujoco's EGL backend registered its own teardown, so (LIFO) ours runs first and
@@ -122,8 +154,8 @@ def _get_renderer(model: Any, width: int, height: int, fast: bool) -> Any:
         atexit.register(release_renderers)
         _ATEXIT_REGISTERED = True
     # The pool keeps a reference to the model so its id cannot be reused by another model while we live.
-    _POOL[key] = _PoolEntry(renderer, model)
-    return renderer
+    _POOL[key] = _PoolEntry(renderer, model, None if render_model is model else render_model)
+    return _POOL[key]
 
 
 def release_renderers() -> None:
@@ -187,7 +219,9 @@ class MultiViewRenderer:
 
         model, data = mujoco_handles(env)
         s = self.spec
-        renderer = _get_renderer(model, s.width, s.height, s.fast)
+        entry = _get_renderer(model, s.width, s.height, s.fast, s.mesh_keep)
+        entry.sync()
+        renderer = entry.renderer
         frames = []
         for cam in s.cameras:
             try:
