@@ -60,3 +60,53 @@ def test_unknown_camera_and_non_mujoco_env():
 
     with pytest.raises(TypeError, match="not a MuJoCo env"):
         MultiViewRenderer(RenderSpec(width=32, height=32)).render(gym.make("CartPole-v1"))
+
+
+def test_mesh_keep_is_recorded_checked_and_back_compatible():
+    from rewarding_dino_gym.render import RenderSpec
+
+    assert "mesh_keep" not in RenderSpec().to_dict()  # records from before the field stay byte-equal
+    spec = RenderSpec(mesh_keep=0.2)
+    assert RenderSpec(**spec.to_dict()).mesh_keep == 0.2 and spec.nominal().mesh_keep == 0.2
+    assert RenderSpec().pixels_match(spec) == ["mesh_keep"]
+    for bad in (0.0, 1.5, -1):
+        with pytest.raises(ValueError, match="mesh_keep must be in"):
+            RenderSpec(mesh_keep=bad)
+
+
+DIGEST = ("from rewarding_dino_gym.envs import make_metaworld_env; from rewarding_dino_gym.meshes import "
+          "mesh_digest, simplified_model; print(mesh_digest(simplified_model(make_metaworld_env('window-close-v3')"
+          ".unwrapped.model, 0.2)))")
+
+
+def test_simplified_meshes_render_close_to_full_and_are_deterministic():
+    import subprocess
+    import sys
+
+    from rewarding_dino_gym.envs import make_metaworld_env
+    from rewarding_dino_gym.meshes import mesh_digest, simplified_model, triangle_count
+    from rewarding_dino_gym.render import MultiViewRenderer, RenderSpec
+
+    env = make_metaworld_env("window-close-v3", seed=0)
+    env.reset(seed=0)
+    model = env.unwrapped.model
+    light = simplified_model(model, 0.2)
+    assert triangle_count(light) < 0.25 * triangle_count(model)
+    assert (light.mesh_vertnum <= model.mesh_vertnum).all() and light.ngeom == model.ngeom
+    cams = ("gripperPOV", "corner")
+    full = MultiViewRenderer(RenderSpec(cameras=cams, width=64, height=64)).render(env)
+    simple = MultiViewRenderer(RenderSpec(cameras=cams, width=64, height=64, mesh_keep=0.2)).render(env)
+    diffs = [np.abs(a.astype(int) - b).mean() for a, b in zip(full, simple)]
+    assert max(diffs) > 0 and all(d < 8 for d in diffs), diffs  # other pixels (the arm), the same scene
+    # the render copy follows what the env changes in its model at run time (a recoloured geom)
+    geom = int(np.flatnonzero(model.geom_group == 1)[0])
+    before = model.geom_rgba[geom].copy()
+    model.geom_rgba[geom] = (0, 1, 0, 1)
+    recoloured = MultiViewRenderer(RenderSpec(cameras=cams, width=64, height=64, mesh_keep=0.2)).render(env)
+    model.geom_rgba[geom] = before
+    assert any((a != b).any() for a, b in zip(simple, recoloured))
+    # the same bytes in another process
+    out = subprocess.run([sys.executable, "-c", DIGEST], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.split()[-1] == mesh_digest(light)
+    env.close()
