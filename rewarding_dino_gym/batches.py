@@ -22,38 +22,21 @@ import logging
 import os
 import queue
 import threading
-from functools import cache
 from typing import Any
 
 import numpy as np
 import torch
+
+from .precision import cpu_has_fast_bf16, uses_bf16  # noqa: F401  (cpu_has_fast_bf16: its old home)
 
 log = logging.getLogger(__name__)
 
 STORAGES = ("auto", "resident", "memmap")
 
 
-@cache
-def cpu_has_fast_bf16() -> bool:
-    """Whether this CPU has native bfloat16 matrix instructions (AVX512-BF16 or AMX), probed once."""
-    try:
-        if torch.ops.mkldnn._is_mkldnn_bf16_supported():
-            flags = open("/proc/cpuinfo").read() if os.path.exists("/proc/cpuinfo") else ""
-            return not flags or any(f in flags for f in ("avx512_bf16", "amx_bf16"))
-    except (AttributeError, RuntimeError):
-        pass
-    return False
-
-
 def compute_dtype(precision: str, device: torch.device) -> torch.dtype:
-    """The head's autocast dtype: bfloat16 on CUDA and on CPUs with native bf16, float32 otherwise."""
-    if precision not in ("auto", "bf16", "fp32"):
-        raise ValueError(f"unknown precision {precision!r}; use auto, bf16 or fp32")
-    if precision == "fp32":
-        return torch.float32
-    if precision == "bf16" or device.type == "cuda" or cpu_has_fast_bf16():
-        return torch.bfloat16
-    return torch.float32
+    """The head's autocast dtype under the one precision rule (:mod:`.precision`)."""
+    return torch.bfloat16 if uses_bf16(precision, device) else torch.float32
 
 
 def _free_bytes(device: torch.device) -> int:

@@ -25,6 +25,7 @@ import numpy as np
 
 from .dataset import Dataset
 from .encoders import DEFAULT_ENCODER, default_weights_source
+from .precision import add_precision_argument, check_precision, resolve_precision, uses_bf16
 
 CACHE_NAME = "cache.json"
 
@@ -40,7 +41,8 @@ class EmbedConfig:
         cameras: cameras to embed (default: all the dataset has).
         kept_only: embed only frames kept by dedup (training sets); all frames for evaluation sets.
         batch_size: images per encoder pass.
-        bf16: bf16 autocast (1.3-1.5x faster on this CPU, relative error ~0.003).
+        precision: ``auto`` (bf16 autocast where the device runs it natively, else fp32; :mod:`.precision`),
+            ``bf16`` or ``fp32``; the cache records what ran (``precision``, and ``bf16`` as before).
         device: "auto" picks CUDA when present.
         ray / ray_address / ray_workers / ray_threads: embed shards on Ray actors (``ray_address`` None: a local
             cluster), ``ray_workers`` actors of ``ray_threads`` CPU threads each, one encoder per actor.
@@ -55,7 +57,7 @@ class EmbedConfig:
     cameras: tuple[str, ...] | None = None
     kept_only: bool = False
     batch_size: int = 16
-    bf16: bool = True
+    precision: str = "auto"
     device: str = "auto"
     ray: bool = False
     ray_address: str | None = None
@@ -67,6 +69,11 @@ class EmbedConfig:
         self.out = Path(self.out) if self.out else self.dataset / "features"
         if self.batch_size < 1:
             raise ValueError(f"batch_size must be >= 1, got {self.batch_size}")
+        check_precision(self.precision)
+
+    def bf16(self, device: Any) -> bool:
+        """Whether this config runs the encoder in bf16 autocast on ``device``."""
+        return uses_bf16(self.precision, device)
 
 
 class FeatureCache:
@@ -146,7 +153,8 @@ def _prepare(config: EmbedConfig, ds: Dataset, encoder: Any) -> tuple[dict[str, 
     meta = {"encoder": encoder.describe(), "dataset": str(ds.root.resolve()), "dataset_frames": ds.num_frames,
             "cameras": cameras, "kept_only": bool(config.kept_only), "num_rows": int(len(rows)),
             "tokens": grid[0] * grid[1], "grid": list(grid), "dim": encoder.embed_dim, "dtype": "float16",
-            "render": ds.render.to_dict(), "bf16": bool(config.bf16)}
+            "render": ds.render.to_dict(), "bf16": config.bf16(encoder.device),
+            "precision": resolve_precision(config.precision, encoder.device)}
     out.mkdir(parents=True, exist_ok=True)
     path = out / CACHE_NAME
     if path.is_file():
@@ -177,7 +185,8 @@ def embed(config: EmbedConfig, encoder: Any | None = None, progress: bool = True
     ds = Dataset(config.dataset)
     enc = encoder or build_encoder(config, ds)
     meta, rows, done = _prepare(config, ds, enc)
-    was_bf16, enc.bf16 = enc.bf16, config.bf16  # the cache records config.bf16: a given encoder must match it
+    # the cache records the config's precision: a given encoder runs in it here
+    was_bf16, enc.bf16 = enc.bf16, config.bf16(enc.device)
     try:
         _embed_shards(config, ds, enc, meta, rows, done, progress)
     finally:
@@ -223,10 +232,11 @@ class CacheWriter:
 
 def build_encoder(config: EmbedConfig, ds: Dataset) -> Any:
     """The image encoder the config names, at the dataset's render size."""
-    from .encoders import ImageEncoder
+    from .encoders import ImageEncoder, resolve_device
 
     return ImageEncoder(config.encoder_name, config.encoder_weights, ds.render.width, seed=config.seed,
-                        device=config.device, bf16=config.bf16, model_kwargs=config.encoder_kwargs)
+                        device=config.device, bf16=config.bf16(resolve_device(config.device)),
+                        model_kwargs=config.encoder_kwargs)
 
 
 def open_cache_writer(config: EmbedConfig) -> CacheWriter:
@@ -319,7 +329,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--cameras", nargs="+", default=None)
     p.add_argument("--kept-only", action="store_true", help="only frames kept by dedup (training sets)")
     p.add_argument("--batch-size", type=int, default=EmbedConfig.batch_size)
-    p.add_argument("--fp32", action="store_true", help="no bf16 autocast")
+    add_precision_argument(p)
     p.add_argument("--device", default=EmbedConfig.device)
     p.add_argument("--ray", action="store_true", help="embed shards on Ray actors (a local cluster unless "
                    "--ray-address); needs pip install -e '.[distributed]'")
@@ -332,7 +342,8 @@ def run(args: argparse.Namespace) -> int:
     cfg = EmbedConfig(dataset=args.dataset, out=args.out, encoder_name=args.encoder,
                       encoder_weights=args.weights or default_weights_source(), seed=args.seed,
                       encoder_kwargs=args.encoder_kwargs, cameras=tuple(args.cameras) if args.cameras else None,
-                      kept_only=args.kept_only, batch_size=args.batch_size, bf16=not args.fp32, device=args.device,
+                      kept_only=args.kept_only, batch_size=args.batch_size, precision=args.precision,
+                      device=args.device,
                       ray=args.ray or bool(args.ray_address), ray_address=args.ray_address,
                       ray_workers=args.ray_workers, ray_threads=args.ray_threads)
     cache = embed(cfg)

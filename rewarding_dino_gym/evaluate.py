@@ -29,6 +29,7 @@ from .metrics import (
     sample_pairs,
     stratified_accuracy,
 )
+from .precision import add_precision_argument, check_precision
 
 CALIBRATION_NAME = "calibration.json"
 BASELINES = ("policy_kind", "step_index", "policy_then_step")
@@ -49,6 +50,8 @@ class EvalConfig:
         curves: trajectories per task drawn in the reward-curve plot.
         save_calibration: also write ``calibration.json`` into the model directory (always written to ``out``).
             Off by default: a shipped model directory has checksums that a write would break.
+        precision: the evaluation set's embedding (:mod:`.precision`; ``auto``: bf16 where native). The head
+            scores in float32 from the cache's float16 tokens, as deployed. The report records both.
     """
 
     model: Path
@@ -61,8 +64,10 @@ class EvalConfig:
     seed: int = 0
     curves: int = 2
     save_calibration: bool = False
+    precision: str = "auto"
 
     def __post_init__(self) -> None:
+        check_precision(self.precision)
         self.model, self.dataset, self.out = Path(self.model), Path(self.dataset), Path(self.out)
         self.features = Path(self.features) if self.features else None
 
@@ -85,12 +90,18 @@ def ensure_features(config: EvalConfig, model: Any, ds: Any) -> Any:
     else:
         enc = model.image_encoder
         cache = embed(EmbedConfig(dataset=ds.root, out=path, encoder_weights=enc.weights, seed=enc.seed,
-                                  encoder_name=enc.name, encoder_kwargs=enc.model_kwargs, cameras=tuple(cams)),
+                                  encoder_name=enc.name, encoder_kwargs=enc.model_kwargs, cameras=tuple(cams),
+                                  precision=config.precision),
                       encoder=enc)
     if cache.fingerprint != model.config.encoder_fingerprint:
         raise ValueError(f"feature cache {path} was made with encoder {cache.fingerprint}, the model needs "
                          f"{model.config.encoder_fingerprint}; pass another --features or let evaluate embed")
     return cache
+
+
+def cache_precision(meta: dict[str, Any]) -> str:
+    """What a feature cache was embedded in (caches from before the precision rule record only ``bf16``)."""
+    return str(meta.get("precision") or ("bf16" if meta.get("bf16") else "fp32"))
 
 
 def score_rows(model: Any, cache: Any, rows: np.ndarray, second: str, prompts: list[str],
@@ -281,6 +292,7 @@ def evaluate(config: EvalConfig, model: Any | None = None, progress: bool = True
         "selection": ("best camera configuration and prompt per task (selected on these pairs, as in the paper)"
                       if config.best_config else "default camera configuration, first training prompt"),
         "cameras": list(model.config.render.cameras),
+        "precision": {"embedding": cache_precision(cache.meta), "head": "fp32"},
         "trained_tasks": sorted(trained), "held_out_tasks": [r["task"] for r in held],
         "overall": pooled(known) if known else None, "held_out": pooled(held) if held else None,
         "verdict": verdict(pooled(known)) if known else None,
@@ -316,6 +328,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--pairs-per-task", type=int, default=EvalConfig.pairs_per_task)
     p.add_argument("--best-config", action="store_true", help="best camera config + prompt per task (paper)")
     p.add_argument("--seed", type=int, default=EvalConfig.seed)
+    add_precision_argument(p)
     p.add_argument("--save-calibration", action="store_true",
                    help=f"also write {CALIBRATION_NAME} into the model directory (it always goes to --out)")
 
@@ -323,6 +336,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     report = evaluate(EvalConfig(model=args.model, dataset=args.dataset, out=args.out, features=args.features,
                                  pairs_per_task=args.pairs_per_task, best_config=args.best_config, seed=args.seed,
-                                 save_calibration=args.save_calibration))
+                                 save_calibration=args.save_calibration, precision=args.precision))
     print((args.out / "report.md").read_text())
     return 0 if report else 1

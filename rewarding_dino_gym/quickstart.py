@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from .encoders import DEFAULT_ENCODER, WEIGHTS_ENV_VAR
+from .precision import add_precision_argument
 from .render import RenderSpec
 
 HELD_OUT_EVAL_TASKS = ("drawer-close-v3",)
@@ -70,11 +71,13 @@ def dry_run_preset(p: Any) -> Any:
 
 
 def run_quickstart(out: Path, preset_name: str = "cpu-small", weights: str | None = None, workers: int = 2,
-                   epochs: int | None = None, dry_run: bool = False, custom: Any = None) -> Path:
+                   epochs: int | None = None, dry_run: bool = False, custom: Any = None,
+                   precision: str = "auto") -> Path:
     """Collect, embed, train and evaluate at the preset's scale; returns the best model's directory.
 
     ``custom``: a :class:`~rewarding_dino_gym.presets.Preset` to run instead of the named one (benchmarks compare
-    resolutions this way); ``preset_name`` then only labels the run.
+    resolutions this way); ``preset_name`` then only labels the run. ``precision``: every stage's
+    (:mod:`.precision`; ``auto``: bf16 autocast where the device runs it natively, fp32 elsewhere).
     """
     from .collect import CollectConfig, collect
     from .dataset import summary_text
@@ -111,18 +114,18 @@ def run_quickstart(out: Path, preset_name: str = "cpu-small", weights: str | Non
     if p.encoder_kwargs:
         print(f"encoder build arguments {p.encoder_kwargs} (recorded in the cache and the model config)", flush=True)
     cache = embed(EmbedConfig(dataset=train_ds, encoder_weights=enc_weights, kept_only=True,
-                              encoder_kwargs=dict(p.encoder_kwargs)))
+                              encoder_kwargs=dict(p.encoder_kwargs), precision=precision))
     stage("train", f"train ({preset_name})")
     run_dir = out / "run"
     result = train(TrainConfig(features=cache.root, out=run_dir, epochs=epochs or p.epochs,
                                pairs_per_epoch=p.pairs_per_epoch, batch_size=p.batch_size, lr=p.lr,
                                val_pairs=512 if dry_run else 4096, lr_schedule=p.lr_schedule, preset=preset_name,
-                               tasks=tuple(p.tasks)))
+                               tasks=tuple(p.tasks), precision=precision))
     stage("evaluate", "evaluate on the evaluation set (embeds it first)")
     model_dir = run_dir / "best"
     report = evaluate(EvalConfig(model=model_dir, dataset=eval_ds, out=out / "report",
                                  best_config=preset_name == "paper", pairs_per_task=2000 if dry_run else 20_000,
-                                 save_calibration=True))
+                                 save_calibration=True, precision=precision))
     stage("done", "done")
     summary = {"seconds": round(time.perf_counter() - stage.t0, 1), "minutes_per_stage": stage.minutes,
                "encoder_weights": enc_weights,
@@ -177,8 +180,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--epochs", type=int, default=None, help="override the preset's epochs")
     p.add_argument("--dry-run", action="store_true", help="the preset's settings with tiny counts (about a minute)")
+    add_precision_argument(p)
 
 
 def run(args: argparse.Namespace) -> int:
-    run_quickstart(args.out, args.preset, args.weights, args.workers, args.epochs, args.dry_run)
+    run_quickstart(args.out, args.preset, args.weights, args.workers, args.epochs, args.dry_run,
+                   precision=args.precision)
     return 0

@@ -24,6 +24,7 @@ import gymnasium as gym
 from gymnasium.vector import AutoresetMode
 
 from .defaults import DEFAULT_BASE_REWARD, DEFAULT_GAMMA, DEFAULT_SCALE, BaseReward
+from .precision import uses_bf16
 
 NAMESPACE = "RewardingDINO"
 WEIGHTS_ENV_VAR = "RDINO_WEIGHTS"
@@ -60,11 +61,14 @@ def shipped_weights(name: str | None = None) -> Path:
 
 
 @lru_cache(maxsize=4)
-def load_model(weights: str, device: str = "cpu") -> Any:
-    """One RewardModel per (weights, device) per process, shared by all envs made here (inference only)."""
+def load_model(weights: str, device: str = "cpu", precision: str = "auto") -> Any:
+    """One RewardModel per (weights, device, precision) per process, shared by all envs made here (inference only).
+
+    ``precision``: the encoder's (:mod:`.precision`; ``auto``: bf16 autocast where the device runs it natively).
+    """
     import warnings
 
-    from .encoders import SurrogateEncoderWarning
+    from .encoders import SurrogateEncoderWarning, resolve_device
     from .model import RewardModel
 
     path = Path(weights)
@@ -73,7 +77,7 @@ def load_model(weights: str, device: str = "cpu") -> Any:
                                 "written by rdino train / save_pretrained")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", SurrogateEncoderWarning)  # the model's config records surrogate=True
-        return RewardModel.from_pretrained(path, device=device)
+        return RewardModel.from_pretrained(path, device=device, bf16=uses_bf16(precision, resolve_device(device)))
 
 
 @lru_cache(maxsize=1)
@@ -122,7 +126,8 @@ class SparseSuccessReward(gym.Wrapper):
         return obs, float(info["success"]), terminated, truncated, info
 
 
-def model_for_task(task: str, weights: str | os.PathLike | None = None, device: str = "cpu") -> Any:
+def model_for_task(task: str, weights: str | os.PathLike | None = None, device: str = "cpu",
+                   precision: str = "auto") -> Any:
     """The reward model to shape ``task`` with (``weights``, else :func:`default_weights`), loaded once per process.
 
     Warns once when ``task`` is outside the model's training tasks; with the default head the warning also says
@@ -131,7 +136,7 @@ def model_for_task(task: str, weights: str | os.PathLike | None = None, device: 
     """
     from .shaping import warn_outside_training
 
-    model = load_model(str(weights or default_weights()), device)
+    model = load_model(str(weights or default_weights()), device, precision)
     default_head = weights is None and not os.environ.get(WEIGHTS_ENV_VAR)
     warn_outside_training(model, task=task, note=coverage_note(task) if default_head else None)
     return model
@@ -140,12 +145,13 @@ def model_for_task(task: str, weights: str | os.PathLike | None = None, device: 
 def make_shaped(task: str, weights: str | os.PathLike | None = None, prompt: str | None = None,
                 potential: str = "model", gamma: float = DEFAULT_GAMMA, scale: float = DEFAULT_SCALE,
                 base_reward: BaseReward = DEFAULT_BASE_REWARD, seed: int | None = None, device: str = "cpu",
-                **env_kwargs: Any) -> gym.Env:
+                precision: str = "auto", **env_kwargs: Any) -> gym.Env:
     """``task`` (Meta-World or pick-cube) with success reward + PBRS; ``potential="analytic"``: the oracle potential.
 
     Shaping defaults (``gamma``, ``scale``, ``base_reward``) are :mod:`.shaping`'s, shared by every wrapper; scale
     10 is the one at which shaping solved window-close-v3 with PPO. ``seed`` fixes the env's randomness at make
     (None: fresh entropy, as gymnasium's envs); ``reset(seed=s)`` reseeds it, so the layout follows ``s``.
+    ``precision``: the encoder's (``auto``: bf16 autocast where the device runs it natively, else fp32).
     """
     from .envs import make_task_env
     from .shaping import PBRSRewardWrapper
@@ -154,7 +160,7 @@ def make_shaped(task: str, weights: str | os.PathLike | None = None, prompt: str
     if potential == "analytic":
         return PBRSRewardWrapper(env, "analytic", gamma=gamma, scale=scale, base_reward=base_reward)
     check_potential(potential)
-    model = model_for_task(task, weights, device)
+    model = model_for_task(task, weights, device, precision)
     return PBRSRewardWrapper(env, model, prompt=prompt or default_prompt(task), gamma=gamma, scale=scale,
                              base_reward=base_reward)
 
@@ -167,7 +173,8 @@ def check_potential(potential: str) -> None:
 def make_shaped_vector(task: str, num_envs: int = 1, weights: str | os.PathLike | None = None,
                        prompt: str | None = None, potential: str = "model", gamma: float = DEFAULT_GAMMA,
                        scale: float = DEFAULT_SCALE, base_reward: BaseReward = DEFAULT_BASE_REWARD,
-                       seed: int | None = None, device: str = "cpu", vector_strategy: str = "sync",
+                       seed: int | None = None, device: str = "cpu", precision: str = "auto",
+                       vector_strategy: str = "sync",
                        autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
                        env_wrappers: Sequence[Callable[[gym.Env], gym.Env]] = (), context: str | None = "spawn",
                        **env_kwargs: Any) -> gym.vector.VectorEnv:
@@ -202,7 +209,7 @@ def make_shaped_vector(task: str, num_envs: int = 1, weights: str | os.PathLike 
         return cls(fns, autoreset_mode=mode, **({} if vector_strategy == "sync" else {"context": context}))
     from .envs import make_task_env
 
-    model = model_for_task(task, weights, device)
+    model = model_for_task(task, weights, device, precision)
     fns = [partial(_sub_env, make_task_env, task, s, tuple(env_wrappers), env_kwargs) for s in seeds]
     return make_shaped_vector_env(fns, model, prompt or default_prompt(task), vectorization=vector_strategy,
                                   autoreset_mode=mode, context=context, **shaping)

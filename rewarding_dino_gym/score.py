@@ -17,6 +17,8 @@ from typing import Any
 
 import numpy as np
 
+from .precision import add_precision_argument, uses_bf16
+
 IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".bmp", ".webp"}
 
 
@@ -27,6 +29,7 @@ class ScoreConfig:
     views: list[Path]  # one folder or video per view, or a single .npz
     out: Path  # CSV path; the PNG goes beside it
     batch_size: int = 32
+    precision: str = "auto"  # the encoder's (rewarding_dino_gym.precision; auto: bf16 where native)
 
     def __post_init__(self) -> None:
         self.model, self.out = Path(self.model), Path(self.out)
@@ -114,7 +117,7 @@ def score_trajectory(config: ScoreConfig, model: Any | None = None) -> np.ndarra
     """Score every frame; write the CSV and PNG; return the scores ``(N,)``."""
     from .model import RewardModel
 
-    model = model or RewardModel.from_pretrained(config.model)
+    model = model or RewardModel.from_pretrained(config.model, bf16=uses_bf16(config.precision, "cpu"))
     cams = model.config.render.cameras
     views = [to_model_size(v, model.config.image_size) for v in load_views(config.views, cams)]
     scores = model.score(views, config.prompt, batch_size=config.batch_size)
@@ -150,11 +153,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("views", type=Path, nargs="+", help="one folder/video per view, or one .npz")
     p.add_argument("--prompt", required=True)
     p.add_argument("--out", type=Path, default=Path("scores.csv"))
-    p.add_argument("--batch-size", type=int, default=32)
+    p.add_argument("--batch-size", type=int, default=ScoreConfig.batch_size)
+    add_precision_argument(p)
 
 
 def run(args: argparse.Namespace) -> int:
-    cfg = ScoreConfig(model=args.model, prompt=args.prompt, views=args.views, out=args.out, batch_size=args.batch_size)
+    cfg = ScoreConfig(model=args.model, prompt=args.prompt, views=args.views, out=args.out, batch_size=args.batch_size,
+                      precision=args.precision)
     scores = score_trajectory(cfg)
     print(f"scored {len(scores)} frames: min {scores.min():.3f} max {scores.max():.3f}; wrote {cfg.out} and "
           f"{cfg.out.with_suffix('.png')}")

@@ -34,6 +34,7 @@ from .pairs import (
     concat_batches,
     split_trajectories,
 )
+from .precision import add_precision_argument
 from .presets import PRESETS, Preset, preset  # noqa: F401  (re-exported: train.preset is the public name)
 from .render import GRIPPER_CAMERA
 from .train_state import RESUME_KEYS, resolved_recipe, restore, save_checkpoint  # noqa: F401  (RESUME_KEYS re-exported)
@@ -481,8 +482,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="resident: the cache as one 16-bit tensor on the device; memmap: read per batch; "
                         "auto: resident when it fits half the free memory")
     p.add_argument("--in-ram", action="store_true", help="same as --token-storage resident")
-    p.add_argument("--precision", choices=["auto", "bf16", "fp32"], default=TrainConfig.precision,
-                   help="head autocast (auto: bf16 on CUDA and on CPUs with native bf16)")
+    add_precision_argument(p)
     p.add_argument("--task-partitions", type=int, default=TrainConfig.task_partitions,
                    help="task groups with their own RNG streams; under torchrun the world size (reproduce a "
                         "torchrun run in one process with the same value)")

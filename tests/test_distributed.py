@@ -37,7 +37,7 @@ def test_ray_collect_and_embed_equal_local_bytes(tmp_path, local_ray):
     for path, data in local.items():
         assert remote[path] == data, f"{path} differs between the local and the Ray collection"
 
-    ekw = dict(encoder_weights="random", encoder_kwargs=dict(TINY), batch_size=4, bf16=False, device="cpu")
+    ekw = dict(encoder_weights="random", encoder_kwargs=dict(TINY), batch_size=4, precision="fp32", device="cpu")
     a = embed(EmbedConfig(dataset=tmp_path / "local", out=tmp_path / "fa", **ekw), progress=False)
     b = embed(EmbedConfig(dataset=tmp_path / "local", out=tmp_path / "fb", ray=True, ray_workers=2, **ekw),
               progress=False)

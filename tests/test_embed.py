@@ -21,7 +21,7 @@ def dataset(tmp_path_factory):
 
 
 def cfg(ds, out, **kw):
-    return EmbedConfig(dataset=ds, out=out, encoder_weights="random", encoder_kwargs=TINY, bf16=False,
+    return EmbedConfig(dataset=ds, out=out, encoder_weights="random", encoder_kwargs=TINY, precision="fp32",
                        batch_size=4, device="cpu", **kw)
 
 

@@ -1,0 +1,69 @@
+"""One precision rule for every stage that computes (embed, train, evaluate, score, shaping).
+
+``auto`` (the default everywhere) runs bfloat16 autocast where the device runs it natively (CUDA; CPUs with
+AVX512-BF16 or AMX) and float32 elsewhere: on a CPU without native bf16, autocast emulates it and is 2-3.4x
+*slower* than float32 for a ViT-S forward (FACTS.md; ``benchmarks/bench_precision.py`` measures both here and
+under an emulated such CPU). ``bf16`` and ``fp32`` force one. The CPU is probed once per process; what a stage
+ran in is recorded (feature caches: ``precision``; reports: ``precision``).
+
+Example:
+    >>> import torch
+    >>> resolve_precision("fp32", torch.device("cpu")), resolve_precision("bf16", torch.device("cpu"))
+    ('fp32', 'bf16')
+    >>> resolve_precision("auto", torch.device("cpu")) == ("bf16" if cpu_has_fast_bf16() else "fp32")
+    True
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from functools import cache
+from typing import Any, Literal
+
+Precision = Literal["auto", "bf16", "fp32"]
+PRECISIONS: tuple[str, ...] = ("auto", "bf16", "fp32")
+
+
+@cache
+def cpu_has_fast_bf16() -> bool:
+    """Whether this CPU has native bfloat16 matrix instructions (AVX512-BF16 or AMX), probed once.
+
+    oneDNN's own probe says whether it will use bf16 kernels at all (``DNNL_MAX_CPU_ISA`` caps it); the CPU flags
+    then say whether they are native or emulated.
+    """
+    import torch
+
+    try:
+        if torch.ops.mkldnn._is_mkldnn_bf16_supported():
+            flags = open("/proc/cpuinfo").read() if os.path.exists("/proc/cpuinfo") else ""
+            return not flags or any(f in flags for f in ("avx512_bf16", "amx_bf16"))
+    except (AttributeError, RuntimeError):
+        pass
+    return False
+
+
+def check_precision(precision: str) -> str:
+    if precision not in PRECISIONS:
+        raise ValueError(f"unknown precision {precision!r}; use one of {PRECISIONS} (auto: bf16 where native)")
+    return precision
+
+
+def resolve_precision(precision: str, device: Any) -> str:
+    """``"bf16"`` or ``"fp32"``: what ``precision`` means on ``device`` (a ``torch.device`` or its name)."""
+    check_precision(precision)
+    if precision != "auto":
+        return precision
+    kind = getattr(device, "type", str(device).split(":")[0])
+    return "bf16" if kind == "cuda" or (kind == "cpu" and cpu_has_fast_bf16()) else "fp32"
+
+
+def uses_bf16(precision: str, device: Any) -> bool:
+    return resolve_precision(precision, device) == "bf16"
+
+
+def add_precision_argument(p: argparse.ArgumentParser) -> None:
+    """``--precision auto|bf16|fp32`` (default auto), the same flag on every stage that computes."""
+    p.add_argument("--precision", choices=PRECISIONS, default="auto",
+                   help="bf16 autocast or fp32 (default auto: bf16 where the device runs it natively, CUDA or a CPU "
+                   "with AVX512-BF16/AMX; fp32 elsewhere, where emulated bf16 is slower)")
