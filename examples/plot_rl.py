@@ -59,6 +59,27 @@ def summary(runs: dict[str, list[list[dict]]]) -> list[str]:
     return lines
 
 
+def per_task_table(runs: dict[str, list[list[dict]]]) -> list[str]:
+    """Steps to first solve per task x reward mode x seed ("-" where a run did not solve; its last step in
+    brackets, so a run still in progress is told apart from one at the step cap)."""
+    cell: dict[tuple[str, str], dict[int, str]] = defaultdict(dict)
+    for mode, rs in runs.items():
+        for run in rs:
+            first = next((int(r["steps"]) for r in run if float(r["solved_fraction"]) >= 1.0), None)
+            last = max(int(r["steps"]) for r in run)
+            cell[(run[0]["task"], mode)][int(run[0]["seed"])] = f"{first // 1000}k" if first else f"- ({last // 1000}k)"
+    modes = sorted(runs)
+    lines = ["| task | " + " | ".join(f"{m}: steps to solve per seed" for m in modes) + " |",
+             "|---|" + "---|" * len(modes)]
+    for task in sorted({t for t, _ in cell}):
+        parts = []
+        for m in modes:
+            seeds = cell.get((task, m), {})
+            parts.append(", ".join(f"s{s}: {seeds[s]}" for s in sorted(seeds)) or "not run")
+        lines.append(f"| {task} | " + " | ".join(parts) + " |")
+    return lines
+
+
 def plot(runs: dict[str, list[list[dict]]], out: Path, title: str) -> Path:
     import matplotlib
 
@@ -123,11 +144,14 @@ def main() -> None:
     ap.add_argument("--title", default="PPO (SB3 defaults): fraction of runs solved (95% bootstrap CI)")
     ap.add_argument("--diagnostics", type=Path, default=None, help="also plot this ShapingDiagnostics CSV")
     ap.add_argument("--diagnostics-out", type=Path, default=Path("diagnostics.png"))
+    ap.add_argument("--per-task", action="store_true", help="also print steps to solve per task x mode x seed")
     args = ap.parse_args()
     if args.diagnostics:
         print(f"wrote {plot_diagnostics(args.diagnostics, args.diagnostics_out, args.diagnostics.stem)}")
     runs = load_runs(args.folder)
     print("\n".join(summary(runs)))
+    if args.per_task:
+        print("\n" + "\n".join(per_task_table(runs)))
     print(f"wrote {plot(runs, args.out, args.title)}")
 
 

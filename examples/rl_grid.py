@@ -10,6 +10,7 @@ interrupted runs resume from their checkpoint in ``--out``.
   python examples/rl_grid.py --modes sparse dense          # the baselines
   python examples/rl_grid.py --modes shaped                 # the learned potential (the grid's head)
   python examples/plot_rl.py examples/results/rl-grid --out examples/results/rl-grid/rl.png
+  python examples/rl_grid.py --check-head weights/NAME   # the head's table on the grid's tasks, and the criteria
 """
 
 from __future__ import annotations
@@ -74,14 +75,50 @@ def run_grid(grid_path: Path, modes: list[str], out: Path, results: Path) -> Non
                 shutil.copy2(out / name, results / name)
 
 
+#: The learned runs' head must beat its best trivial baseline on each grid task and rank random trajectories
+#: with a mean Kendall tau of at least this on each (PPO explores with near-random trajectories first).
+MIN_TAU_RANDOM = 0.3
+
+
+def head_table(report_path: Path, tasks: list[str]) -> tuple[list[str], bool]:
+    """Markdown rows of a head's evaluation report on ``tasks`` and whether it meets the grid's criteria."""
+    report = json.loads(report_path.read_text())
+    by_task = {t["task"]: t for t in report["tasks"]}
+    lines = ["| task | accuracy | best baseline | tau random | tau expert | meets criteria |", "|---|---|---|---|---|---|"]
+    ok_all = True
+    for task in tasks:
+        t = by_task.get(task)
+        if t is None:
+            lines.append(f"| {task} | not evaluated | | | | no |")
+            ok_all = False
+            continue
+        best = max(t["baselines"].values())
+        tau_r, tau_e = t["tau_mean"]["random"], t["tau_mean"]["expert"]
+        ok = t["accuracy"] > best and tau_r is not None and tau_r >= MIN_TAU_RANDOM
+        ok_all &= ok
+        lines.append(f"| {task} | {t['accuracy']:.3f} | {best:.3f} | {tau_r:.3f} | {tau_e:.3f} | "
+                     f"{'yes' if ok else 'no'} |")
+    return lines, ok_all
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--grid", type=Path, default=GRID)
-    p.add_argument("--modes", nargs="+", required=True, help="which of the grid's reward modes to run")
+    p.add_argument("--modes", nargs="+", default=None, help="which of the grid's reward modes to run")
+    p.add_argument("--check-head", type=Path, default=None, help="a head directory or its report.json: print its "
+                   "table on the grid's tasks and whether it meets the criteria (accuracy above the best baseline, "
+                   f"random tau >= {MIN_TAU_RANDOM} on each)")
     p.add_argument("--out", type=Path, default=Path("runs/rl-grid"), help="checkpoints, TensorBoard, live CSVs")
     p.add_argument("--results", type=Path, default=None, help="where finished runs are copied (default: the "
                    "grid file's folder)")
     a = p.parse_args()
+    if a.check_head is not None:
+        path = a.check_head / "report.json" if a.check_head.is_dir() else a.check_head
+        lines, ok = head_table(path, json.loads(a.grid.read_text())["tasks"])
+        print("\n".join(lines) + f"\n\n{path}: {'meets' if ok else 'does NOT meet'} the grid's criteria")
+        sys.exit(0 if ok else 1)
+    if not a.modes:
+        p.error("--modes is required (or --check-head)")
     run_grid(a.grid, a.modes, a.out, a.results or a.grid.parent)
 
 

@@ -61,12 +61,20 @@ class Stages:
         print(f"\n=== [{now - self.t0:6.0f} s] {text}", flush=True)
 
 
+#: The dry run's encoder: one block of the preset's ViT-S/16 (same patch size, width, resolution, token count).
+#: The full 12 blocks at 512 px cost minutes per hundred images on a CPU without native bf16 (the paper dry run
+#: alone took >15 min there); the whole architecture is run once by the encoder tests instead.
+DRY_RUN_ENCODER_KWARGS = {"depth": 1}
+
+
 def dry_run_preset(p: Any) -> Any:
-    """The preset's resolution, cameras and recipe, with tiny counts: checks the whole path in about a minute."""
+    """The preset's resolution, cameras and recipe, with tiny counts and a 1-block encoder (unless the preset sets
+    its own encoder arguments): checks the whole path in about a minute on any CPU."""
     from .presets import Preset
 
     return Preset(**{**asdict(p), "tasks": p.tasks[:2], "epochs": 1, "pairs_per_epoch": 512, "batch_size": 256,
                      "random_episodes": 2, "expert_episodes": 2, "max_steps": 6, "eval_episodes": 1,
+                     "encoder_kwargs": dict(p.encoder_kwargs) or dict(DRY_RUN_ENCODER_KWARGS),
                      "note": "dry run of " + p.note})
 
 

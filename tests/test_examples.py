@@ -100,6 +100,8 @@ def test_plot_rl(tmp_path):
     runs = plot.load_runs(tmp_path)
     table = "\n".join(plot.summary(runs))
     assert "| dense | 2 | 1/2 | 100,000, not within 100,000 |" in table
+    per_task = "\n".join(plot.per_task_table(runs))
+    assert "| t | s0: 100k, s1: - (100k) | s0: - (100k) |" in per_task
     out = plot.plot(runs, tmp_path / "rl.png", "test")
     assert out.stat().st_size > 10_000
     diag = ["steps,states,phi_mean,phi_std,phi_spearman,shaping_mean,env_reward_mean,success_rate"]
@@ -124,3 +126,26 @@ def test_readme_snippet_runs(index, tmp_path):
     out = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True,
                          timeout=600)
     assert out.returncode == 0, f"snippet {index} failed:\n{code}\n{out.stderr[-3000:]}"
+
+
+def test_rl_grid_runs_in_parts_and_checks_its_head(tmp_path):
+    import json
+
+    grid_mod = load_example("rl_grid")
+    grid = json.loads((ROOT / "examples" / "results" / "rl-grid" / "grid.json").read_text())
+    order = grid_mod.runs(grid, ["sparse", "dense"])
+    assert len(order) == 8 * 3 * 2 and {r["seed"] for r in order[:16]} == {0}  # seed-major: every task first
+    with pytest.raises(ValueError, match="fixes no head"):
+        grid_mod.run_grid(ROOT / "examples" / "results" / "rl-grid" / "grid.json", ["shaped"], tmp_path, tmp_path)
+    lines, ok = grid_mod.head_table(ROOT / "weights" / "rdino-surrogate-v2-s16-64-24task" / "report.json",
+                                    grid["tasks"])
+    assert not ok and any(line.startswith("| door-open-v3 |") and line.endswith("| no |") for line in lines)
+    tiny = {**grid, "tasks": ["window-close-v3"], "seeds": [0], "modes": ["sparse"],
+            "ppo": {**grid["ppo"], "steps": 64, "eval_freq": 64, "eval_episodes": 1, "n_steps": 32, "n_envs": 2}}
+    (tmp_path / "grid.json").write_text(json.dumps(tiny))
+    grid_mod.run_grid(tmp_path / "grid.json", ["sparse"], tmp_path / "out", tmp_path / "results")
+    copied = tmp_path / "results" / "window-close-v3_sparse_s0.csv"
+    assert copied.is_file() and grid_mod.finished(copied, 64)
+    mtime = copied.stat().st_mtime
+    grid_mod.run_grid(tmp_path / "grid.json", ["sparse"], tmp_path / "out2", tmp_path / "results")  # skipped
+    assert copied.stat().st_mtime == mtime and not (tmp_path / "out2").exists()

@@ -16,6 +16,7 @@ def test_paper_preset_dry_run(tmp_path, capsys):
     assert summary["surrogate"] is True and 0 <= summary["eval_accuracy"] <= 1
     cfg = RewardModel.load_config(tmp_path / "run" / "best")
     assert cfg.image_size == 512 and cfg.training.recipe.preset == "paper" and cfg.surrogate
+    assert cfg.encoder_kwargs == {"depth": 1}  # the dry run's tiny encoder, recorded like any other
     assert cfg.training.tasks == ["assembly-v3", "disassemble-v3"]
     report = (tmp_path / "report" / "report.md").read_text()
     assert "best camera configuration" in report and "SURROGATE" in report
