@@ -84,7 +84,8 @@ def head_table(report_path: Path, tasks: list[str]) -> tuple[list[str], bool]:
     """Markdown rows of a head's evaluation report on ``tasks`` and whether it meets the grid's criteria."""
     report = json.loads(report_path.read_text())
     by_task = {t["task"]: t for t in report["tasks"]}
-    lines = ["| task | accuracy | best baseline | tau random | tau expert | meets criteria |", "|---|---|---|---|---|---|"]
+    lines = ["| task | accuracy | best baseline | tau random | tau expert | meets criteria |",
+             "|---|---|---|---|---|---|"]
     ok_all = True
     for task in tasks:
         t = by_task.get(task)
