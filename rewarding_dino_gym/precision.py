@@ -25,15 +25,31 @@ Precision = Literal["auto", "bf16", "fp32"]
 PRECISIONS: tuple[str, ...] = ("auto", "bf16", "fp32")
 
 
+# oneDNN ISAs with native bf16 dot products (DNNL_MAX_CPU_ISA names); a cap below them means emulated bf16.
+NATIVE_BF16_ISAS = ("AVX512_CORE_BF16", "AVX512_CORE_FP16", "AVX512_CORE_AMX", "AVX512_CORE_AMX_FP16", "AVX10_1_512",
+                    "AVX10_1_512_AMX", "AVX10_1_512_AMX_FP16", "AVX10_2_512", "AVX10_2_512_AMX_2", "ALL")
+
+
+def isa_caps_allow_native_bf16(environ: dict[str, str] | None = None) -> bool:
+    """False when ``DNNL_MAX_CPU_ISA`` caps oneDNN below its bf16 ISAs, or ``ATEN_CPU_CAPABILITY`` caps ATen to
+    ``default``/``avx2``: then bf16 runs emulated even on a CPU that has it (the way to feel a CPU without it)."""
+    env = os.environ if environ is None else environ
+    dnnl = env.get("DNNL_MAX_CPU_ISA", "").strip().upper()
+    aten = env.get("ATEN_CPU_CAPABILITY", "").strip().lower()
+    return (not dnnl or dnnl in NATIVE_BF16_ISAS) and aten not in ("default", "avx2")
+
+
 @cache
 def cpu_has_fast_bf16() -> bool:
-    """Whether this CPU has native bfloat16 matrix instructions (AVX512-BF16 or AMX), probed once.
+    """Whether this CPU runs bfloat16 matmuls natively (AVX512-BF16 or AMX, not capped off), probed once.
 
-    oneDNN's own probe says whether it will use bf16 kernels at all (``DNNL_MAX_CPU_ISA`` caps it); the CPU flags
-    then say whether they are native or emulated.
+    oneDNN's own probe says whether it will use bf16 kernels at all; the CPU flags then say whether they are native
+    or emulated, and the ISA caps (:func:`isa_caps_allow_native_bf16`) whether this process may use them.
     """
     import torch
 
+    if not isa_caps_allow_native_bf16():
+        return False
     try:
         if torch.ops.mkldnn._is_mkldnn_bf16_supported():
             flags = open("/proc/cpuinfo").read() if os.path.exists("/proc/cpuinfo") else ""

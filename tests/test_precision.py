@@ -3,6 +3,10 @@ and a cache embedded in one precision agrees with the other within the measured 
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 import torch
@@ -26,6 +30,18 @@ def test_auto_is_bf16_only_where_native(monkeypatch):
         precision.resolve_precision("half", "cpu")
     with pytest.raises(ValueError, match="unknown precision"):
         EmbedConfig(dataset="x", precision="fp16")
+
+
+def test_isa_caps_emulating_a_cpu_without_bf16_turn_auto_to_fp32():
+    assert precision.isa_caps_allow_native_bf16({})
+    assert precision.isa_caps_allow_native_bf16({"DNNL_MAX_CPU_ISA": "AVX512_CORE_AMX"})
+    assert not precision.isa_caps_allow_native_bf16({"DNNL_MAX_CPU_ISA": "AVX512_CORE"})
+    assert not precision.isa_caps_allow_native_bf16({"DNNL_MAX_CPU_ISA": "avx2"})
+    assert not precision.isa_caps_allow_native_bf16({"ATEN_CPU_CAPABILITY": "avx2"})
+    code = "from rewarding_dino_gym.precision import resolve_precision; print(resolve_precision('auto', 'cpu'))"
+    env = {**os.environ, "ATEN_CPU_CAPABILITY": "avx2", "DNNL_MAX_CPU_ISA": "AVX512_CORE"}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
+    assert out.stdout.split()[-1] == "fp32", out.stderr[-1500:]
 
 
 def test_every_computing_stage_takes_the_flag():
