@@ -60,12 +60,17 @@ def shipped_weights(name: str | None = None) -> Path:
     return PACKAGE_WEIGHTS / reg["models"][name]["path"]
 
 
-@lru_cache(maxsize=4)
-def load_model(weights: str, device: str = "cpu", precision: str = "auto") -> Any:
+def load_model(weights: str | os.PathLike, device: str = "cpu", precision: str = "auto") -> Any:
     """One RewardModel per (weights, device, precision) per process, shared by all envs made here (inference only).
 
     ``precision``: the encoder's (:mod:`.precision`; ``auto``: bf16 autocast where the device runs it natively).
+    However it is called (positional or keyword arguments, a str or a Path), the same head is the same object.
     """
+    return _load_model(str(weights), str(device), str(precision))
+
+
+@lru_cache(maxsize=4)
+def _load_model(weights: str, device: str, precision: str) -> Any:
     import warnings
 
     from .encoders import SurrogateEncoderWarning, resolve_device

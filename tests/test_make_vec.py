@@ -61,7 +61,7 @@ def test_make_vec_batches_seeds_apart_and_repeats(weights):
     assert isinstance(envs, PBRSVectorWrapper) and envs.num_envs == N
     assert envs.scale == defaults.DEFAULT_SCALE and envs.gamma == defaults.DEFAULT_GAMMA
     model = envs.potential.model
-    assert model is load_model(weights, "cpu")  # the process's one copy of the head
+    assert model is load_model(weights) is load_model(weights, device="cpu")  # the process's one copy of the head
     calls = model.image_encoder.calls
     obs, _ = envs.reset(seed=0)
     assert model.image_encoder.calls == calls + 1  # every sub-env's first frame in one pass
