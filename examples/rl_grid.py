@@ -42,6 +42,16 @@ def runs(grid: dict, modes: list[str]) -> list[dict]:
             if m in modes]
 
 
+def head_path(head: str | None) -> str | None:
+    """A grid's head: a shipped head's registry name (``rdino weights list``) or a model directory."""
+    if head is None:
+        return None
+    from rewarding_dino_gym.registration import PACKAGE_WEIGHTS, shipped_weights
+    from rewarding_dino_gym.weights import read_registry
+
+    return str(shipped_weights(head)) if head in read_registry(PACKAGE_WEIGHTS)["models"] else head
+
+
 def finished(path: Path, steps: int) -> bool:
     """A run's evaluation CSV shows it solved (10/10) or at the step cap."""
     if not path.is_file():
@@ -63,7 +73,7 @@ def run_grid(grid_path: Path, modes: list[str], out: Path, results: Path) -> Non
     ppo = load_train_ppo()
     todo = runs(grid, modes)
     for k, r in enumerate(todo):
-        a = ppo.Args(**r, **grid["ppo"], weights=grid["heads"].get(r["mode"]), out=out)
+        a = ppo.Args(**r, **grid["ppo"], weights=head_path(grid["heads"].get(r["mode"])), out=out)
         if finished(results / f"{a.run}.csv", a.steps):
             print(f"[{k + 1}/{len(todo)}] {a.run}: finished in {results}", flush=True)
             continue
@@ -106,7 +116,8 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--grid", type=Path, default=GRID)
     p.add_argument("--modes", nargs="+", default=None, help="which of the grid's reward modes to run")
-    p.add_argument("--check-head", type=Path, default=None, help="a head directory or its report.json: print its "
+    p.add_argument("--check-head", type=Path, default=None, help="a shipped head's name, a head directory or its "
+                   "report.json: print its "
                    "table on the grid's tasks and whether it meets the criteria (accuracy above the best baseline, "
                    f"random tau >= {MIN_TAU_RANDOM} on each)")
     p.add_argument("--out", type=Path, default=Path("runs/rl-grid"), help="checkpoints, TensorBoard, live CSVs")
@@ -114,7 +125,8 @@ def main() -> None:
                    "grid file's folder)")
     a = p.parse_args()
     if a.check_head is not None:
-        path = a.check_head / "report.json" if a.check_head.is_dir() else a.check_head
+        head = Path(head_path(str(a.check_head)))
+        path = head / "report.json" if head.is_dir() else head
         lines, ok = head_table(path, json.loads(a.grid.read_text())["tasks"])
         print("\n".join(lines) + f"\n\n{path}: {'meets' if ok else 'does NOT meet'} the grid's criteria")
         sys.exit(0 if ok else 1)

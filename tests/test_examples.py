@@ -140,6 +140,8 @@ def test_rl_grid_runs_in_parts_and_checks_its_head(tmp_path):
     lines, ok = grid_mod.head_table(ROOT / "weights" / "rdino-surrogate-v2-s16-64-24task" / "report.json",
                                     grid["tasks"])
     assert not ok and any(line.startswith("| door-open-v3 |") and line.endswith("| no |") for line in lines)
+    assert Path(grid_mod.head_path("rdino-surrogate-v2-s16-64-24task")).is_dir()  # a shipped head by name
+    assert grid_mod.head_path("runs/my-head") == "runs/my-head" and grid_mod.head_path(None) is None
     tiny = {**grid, "tasks": ["window-close-v3"], "seeds": [0], "modes": ["sparse"],
             "ppo": {**grid["ppo"], "steps": 64, "eval_freq": 64, "eval_episodes": 1, "n_steps": 32, "n_envs": 2}}
     (tmp_path / "grid.json").write_text(json.dumps(tiny))
