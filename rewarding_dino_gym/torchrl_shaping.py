@@ -18,6 +18,7 @@ Example:
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from functools import partial
 from typing import Any
 
 import gymnasium as gym
@@ -124,8 +125,8 @@ def make_torchrl_env(env_fn: Callable[[], gym.Env], spec: RenderSpec) -> GymWrap
     env = ViewsInInfo(env_fn(), spec)
     wrapped = GymWrapper(env)
     views = (len(spec.cameras), spec.height, spec.width, 3)
-    wrapped.set_info_dict_reader(default_info_dict_reader(
-        [FRAMES, SUCCESS], spec={FRAMES: Unbounded(views, dtype=torch.uint8), SUCCESS: Unbounded((), dtype=torch.float32)}))
+    specs = {FRAMES: Unbounded(views, dtype=torch.uint8), SUCCESS: Unbounded((), dtype=torch.float32)}
+    wrapped.set_info_dict_reader(default_info_dict_reader([FRAMES, SUCCESS], spec=specs))
     return wrapped
 
 
@@ -133,8 +134,6 @@ def make_shaped_torchrl_env(env_fns: Sequence[Callable[[], gym.Env]], model: Any
                             batch: str = "serial", gamma: float = DEFAULT_GAMMA, scale: float = DEFAULT_SCALE,
                             base_reward: str = DEFAULT_BASE_REWARD) -> TransformedEnv:
     """A ``SerialEnv`` (``batch="serial"``) or ``ParallelEnv`` of ``env_fns``, shaped by :class:`PBRSTransform`."""
-    from functools import partial
-
     if batch not in ("serial", "parallel"):
         raise ValueError(f"batch must be 'serial' or 'parallel', got {batch!r}")
     spec = model.config.render.nominal()
