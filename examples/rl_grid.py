@@ -78,11 +78,35 @@ def run_grid(grid_path: Path, modes: list[str], out: Path, results: Path) -> Non
             print(f"[{k + 1}/{len(todo)}] {a.run}: finished in {results}", flush=True)
             continue
         print(f"[{k + 1}/{len(todo)}] {a.run}", flush=True)
+        restore_partial(a.run, results, out)
         ppo.train(a)
-        results.mkdir(parents=True, exist_ok=True)
-        for name in (f"{a.run}.csv", f"{a.run}.json", f"{a.run}_diagnostics.csv"):
-            if (out / name).is_file():
-                shutil.copy2(out / name, results / name)
+        save_partial(a.run, out, results)
+
+
+def run_files(run: str) -> list[str]:
+    return [f"{run}.csv", f"{run}.json", f"{run}_diagnostics.csv", f"checkpoints/{run}.zip"]
+
+
+def save_partial(run: str, out: Path, results: Path) -> list[Path]:
+    """Copy a run's CSVs, settings and last checkpoint (an SB3 zip, ~0.2 MB) from ``out`` to ``results``: done
+    after every run, and by hand (``--save-partial``) before a session ends with a run in flight."""
+    copied = []
+    for name in run_files(run):
+        if (out / name).is_file():
+            (results / name).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(out / name, results / name)
+            copied.append(results / name)
+    return copied
+
+
+def restore_partial(run: str, results: Path, out: Path) -> None:
+    """On a fresh machine (nothing in ``out``), put a committed partial run back so that train_ppo resumes it."""
+    if (out / "checkpoints" / f"{run}.zip").is_file() or not (results / "checkpoints" / f"{run}.zip").is_file():
+        return
+    for name in run_files(run):
+        if (results / name).is_file():
+            (out / name).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(results / name, out / name)
 
 
 #: The learned runs' head must beat its best trivial baseline on each grid task and rank random trajectories
@@ -116,6 +140,8 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--grid", type=Path, default=GRID)
     p.add_argument("--modes", nargs="+", default=None, help="which of the grid's reward modes to run")
+    p.add_argument("--save-partial", nargs="+", default=None, metavar="RUN",
+                   help="copy these runs' CSVs and last checkpoints from --out to the results (runs in flight)")
     p.add_argument("--check-head", type=Path, default=None, help="a shipped head's name, a head directory or its "
                    "report.json: print its "
                    "table on the grid's tasks and whether it meets the criteria (accuracy above the best baseline, "
@@ -130,8 +156,12 @@ def main() -> None:
         lines, ok = head_table(path, json.loads(a.grid.read_text())["tasks"])
         print("\n".join(lines) + f"\n\n{path}: {'meets' if ok else 'does NOT meet'} the grid's criteria")
         sys.exit(0 if ok else 1)
+    if a.save_partial:
+        for run in a.save_partial:
+            print("\n".join(str(f) for f in save_partial(run, a.out, a.results or a.grid.parent)))
+        return
     if not a.modes:
-        p.error("--modes is required (or --check-head)")
+        p.error("--modes is required (or --check-head, --save-partial)")
     run_grid(a.grid, a.modes, a.out, a.results or a.grid.parent)
 
 

@@ -151,3 +151,9 @@ def test_rl_grid_runs_in_parts_and_checks_its_head(tmp_path):
     mtime = copied.stat().st_mtime
     grid_mod.run_grid(tmp_path / "grid.json", ["sparse"], tmp_path / "out2", tmp_path / "results")  # skipped
     assert copied.stat().st_mtime == mtime and not (tmp_path / "out2").exists()
+    # a run cut off mid-way continues on another machine from its committed checkpoint
+    longer = {**tiny, "ppo": {**tiny["ppo"], "steps": 128}}
+    (tmp_path / "grid.json").write_text(json.dumps(longer))
+    assert (tmp_path / "results" / "checkpoints" / "window-close-v3_sparse_s0.zip").is_file()
+    grid_mod.run_grid(tmp_path / "grid.json", ["sparse"], tmp_path / "fresh", tmp_path / "results")
+    assert [int(r["steps"]) for r in csv_rows(copied)] == [64, 128]  # resumed at 64, not restarted
