@@ -173,11 +173,15 @@ def model_card(root: Path, name: str) -> str:
     kind = "portable recipe" if recipe == SURROGATE_RECIPE else "withdrawn CPU-dependent recipe"
     enc = (f"**SURROGATE**: seeded random-init (seed {cfg['seed']}, {kind} v{recipe}), not pretrained DINOv3"
            if cfg["surrogate"] else f"pretrained ({cfg['encoder_weights']})")
+    if cfg.get("encoder_kwargs"):
+        enc += f"; timm build arguments {cfg['encoder_kwargs']} (e.g. fewer blocks: a reduced surrogate)"
+    keep = float(cfg["render"].get("mesh_keep", 1.0))
+    meshes = "" if keep == 1.0 else f"; visual meshes simplified to {keep:g} of their triangles (RenderSpec.mesh_keep)"
     lines = [f"## `{name}`", "",
              f"- encoder: `{cfg['encoder_name']}`, {enc}; fingerprint `{cfg['encoder_fingerprint']}`",
              f"- text encoder: `{cfg['text_encoder']}`",
              f"- resolution {cfg['image_size']} px; views {cfg['render']['cameras']} (second view trained on "
-             f"{train.second_view_choices}); fast render {cfg['render']['fast']}; corner cameras rotated 180°; "
+             f"{train.second_view_choices}); fast render {cfg['render']['fast']}{meshes}; corner cameras rotated 180°; "
              f"gripper-camera jitter during collection ±{cfg['render']['jitter_pos']} m / "
              f"±{cfg['render']['jitter_rot_deg']}°",
              f"- tasks: {', '.join(train.tasks)}",
