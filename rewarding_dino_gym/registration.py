@@ -153,9 +153,10 @@ def make_shaped(task: str, weights: str | os.PathLike | None = None, prompt: str
                 precision: str = "auto", **env_kwargs: Any) -> gym.Env:
     """``task`` (Meta-World or pick-cube) with success reward + PBRS; ``potential="analytic"``: the oracle potential.
 
-    Shaping defaults (``gamma``, ``scale``, ``base_reward``) are :mod:`.shaping`'s, shared by every wrapper; scale
+    Shaping defaults (``gamma``, ``scale``, ``base_reward``) are :mod:`.defaults`', shared by every wrapper; scale
     10 is the one at which shaping solved window-close-v3 with PPO. ``seed`` fixes the env's randomness at make
-    (None: fresh entropy, as gymnasium's envs); ``reset(seed=s)`` reseeds it, so the layout follows ``s``.
+    (None: Meta-World's seed-0 variants drawn from fresh entropy, so unseeded resets differ between envs, as
+    gymnasium's do); ``reset(seed=s)`` reseeds it, so the layout follows ``s``.
     ``precision``: the encoder's (``auto``: bf16 autocast where the device runs it natively, else fp32).
     """
     from .envs import make_task_env
