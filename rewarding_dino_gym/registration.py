@@ -197,7 +197,7 @@ def make_shaped_vector(task: str, num_envs: int = 1, weights: str | os.PathLike 
     "sync"/"async"``, which vectorise single shaped envs: one encoder pass per sub-env). ``potential="analytic"``
     has no encoder to batch; its sub-envs are single analytic wrappers.
     """
-    from .vector import make_shaped_vector_env
+    from .vector import make_shaped_vector_env, vector_env
 
     check_potential(potential)
     if int(num_envs) < 1:
@@ -211,8 +211,7 @@ def make_shaped_vector(task: str, num_envs: int = 1, weights: str | os.PathLike 
         fns = [partial(_sub_env, make_shaped, task, s, tuple(env_wrappers), {**env_kwargs, **shaping,
                                                                               "potential": "analytic"})
                for s in seeds]
-        cls = gym.vector.SyncVectorEnv if vector_strategy == "sync" else gym.vector.AsyncVectorEnv
-        return cls(fns, autoreset_mode=mode, **({} if vector_strategy == "sync" else {"context": context}))
+        return vector_env(fns, vector_strategy, mode, context)
     from .envs import make_task_env
 
     model = model_for_task(task, weights, device, precision)

@@ -17,7 +17,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
 
 from .shaping import NS
-from .vector import SHAPING_KEYS, _env_info, _sub_obs
+from .vector import SHAPING_KEYS, env_info, sub_obs
 
 STEP_KEYS = (*SHAPING_KEYS, f"{NS}/prompt")  # what a shaping vector wrapper records about the step itself
 
@@ -58,7 +58,7 @@ class SB3VecEnv(VecEnv):
         obs, info = self.env.reset(seed=seeds, options=options or None)
         self._reset_seeds()
         self._reset_options()
-        self.reset_infos = [_env_info(info, i) for i in range(self.num_envs)]
+        self.reset_infos = [env_info(info, i) for i in range(self.num_envs)]
         return obs
 
     def step_async(self, actions: np.ndarray) -> None:
@@ -70,14 +70,14 @@ class SB3VecEnv(VecEnv):
         obs, rewards, terminated, truncated, info = self.env.step(self._actions)
         self._actions = None
         dones = np.logical_or(terminated, truncated)
-        infos = [_env_info(info, i) for i in range(self.num_envs)]
+        infos = [env_info(info, i) for i in range(self.num_envs)]
         for i in np.flatnonzero(dones):
             self.reset_infos[i] = {k: v for k, v in infos[i].items() if k not in STEP_KEYS}
             # SAME_STEP: info holds the new episode's reset info, final_info the reached state's; the shaping
             # wrappers' per-step keys (rewards of this step) stay with the step
-            infos[i] = {**_env_info(info.get("final_info", {}), i),
+            infos[i] = {**env_info(info.get("final_info", {}), i),
                         **{k: v for k, v in infos[i].items() if k in STEP_KEYS}}
-            infos[i]["terminal_observation"] = _sub_obs(info["final_obs"], i)
+            infos[i]["terminal_observation"] = sub_obs(info["final_obs"], i)
         for i, info_i in enumerate(infos):
             info_i["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
         return obs, np.asarray(rewards, np.float32), dones, infos

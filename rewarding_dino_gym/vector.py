@@ -133,8 +133,8 @@ class PBRSVectorWrapper(VectorWrapper[ObsType, ActType, ObsType, ActType], gym.u
     def _reached(self, obs: Any, env_rewards: np.ndarray, info: dict, i: int, done: bool) -> tuple[Any, float, dict]:
         """(obs, env reward, info) of the state sub-env i's step reached (SAME_STEP: from final_obs/final_info)."""
         if self.autoreset_mode == AutoresetMode.SAME_STEP and done:
-            return info["final_obs"][i], float(env_rewards[i]), _env_info(info["final_info"], i)
-        return _sub_obs(obs, i), float(env_rewards[i]), _env_info(info, i)
+            return info["final_obs"][i], float(env_rewards[i]), env_info(info["final_info"], i)
+        return sub_obs(obs, i), float(env_rewards[i]), env_info(info, i)
 
 
 def _frames(info: dict, envs: Sequence[int] | np.ndarray, where: str) -> list[list[np.ndarray]]:
@@ -146,7 +146,7 @@ def _frames(info: dict, envs: Sequence[int] | np.ndarray, where: str) -> list[li
     return [arr[i] for i in envs]
 
 
-def _env_info(info: dict, i: int) -> dict[str, Any]:
+def env_info(info: dict, i: int) -> dict[str, Any]:
     """Sub-env i's own info dict out of gymnasium's batched one (keys its mask marks present)."""
     out = {}
     for key, value in info.items():
@@ -154,15 +154,15 @@ def _env_info(info: dict, i: int) -> dict[str, Any]:
             continue
         mask = info.get(f"_{key}")
         if mask is not None and mask[i]:
-            out[key] = _env_info(value, i) if isinstance(value, dict) else value[i]
+            out[key] = env_info(value, i) if isinstance(value, dict) else value[i]
     return out
 
 
-def _sub_obs(obs: Any, i: int) -> Any:
+def sub_obs(obs: Any, i: int) -> Any:
     if isinstance(obs, dict):
-        return {k: _sub_obs(v, i) for k, v in obs.items()}
+        return {k: sub_obs(v, i) for k, v in obs.items()}
     if isinstance(obs, tuple):
-        return tuple(_sub_obs(v, i) for v in obs)
+        return tuple(sub_obs(v, i) for v in obs)
     return obs[i]
 
 
@@ -193,12 +193,19 @@ def make_shaped_vector_env(env_fns: Sequence[Callable[[], gym.Env]], model: Any,
     ``context``: the async workers' start method; "spawn" by default, since a forked child inherits the parent's
     EGL/MuJoCo rendering state (see render.py).
     """
+    spec = model.config.render.nominal()
+    venv = vector_env([lambda f=f: RenderViews(f(), spec) for f in env_fns], vectorization, autoreset_mode, context)
+    return PBRSVectorWrapper(venv, model, prompt, gamma, scale, base_reward)
+
+
+def vector_env(env_fns: Sequence[Callable[[], gym.Env]], vectorization: str = "sync",
+               autoreset_mode: AutoresetMode = AutoresetMode.NEXT_STEP, context: str | None = "spawn") -> VectorEnv:
+    """gymnasium's ``SyncVectorEnv`` (``"sync"``) or ``AsyncVectorEnv`` (``"async"``, workers started with
+    ``context``) of ``env_fns``."""
     from gymnasium.vector import AsyncVectorEnv, SyncVectorEnv
 
     if vectorization not in ("sync", "async"):
         raise ValueError(f"vectorization must be 'sync' or 'async', got {vectorization!r}")
-    spec = model.config.render.nominal()
-    fns = [lambda f=f: RenderViews(f(), spec) for f in env_fns]
-    venv = (SyncVectorEnv(fns, autoreset_mode=autoreset_mode) if vectorization == "sync"
-            else AsyncVectorEnv(fns, autoreset_mode=autoreset_mode, context=context))
-    return PBRSVectorWrapper(venv, model, prompt, gamma, scale, base_reward)
+    if vectorization == "sync":
+        return SyncVectorEnv(env_fns, autoreset_mode=autoreset_mode)
+    return AsyncVectorEnv(env_fns, autoreset_mode=autoreset_mode, context=context)
