@@ -80,7 +80,17 @@ def run_grid(grid_path: Path, modes: list[str], out: Path, results: Path) -> Non
         print(f"[{k + 1}/{len(todo)}] {a.run}", flush=True)
         restore_partial(a.run, results, out)
         ppo.train(a)
+        record_head(out / f"{a.run}.json", grid["heads"].get(r["mode"]))
         save_partial(a.run, out, results)
+
+
+def record_head(settings: Path, head: str | None) -> None:
+    """A run's settings name its head as the grid does (a registry name), not by this machine's absolute path."""
+    if head is None or not settings.is_file():
+        return
+    s = json.loads(settings.read_text())
+    s["weights"] = head
+    settings.write_text(json.dumps(s, indent=1))
 
 
 def run_files(run: str) -> list[str]:
@@ -114,8 +124,13 @@ def restore_partial(run: str, results: Path, out: Path) -> None:
 MIN_TAU_RANDOM = 0.3
 
 
-def head_table(report_path: Path, tasks: list[str]) -> tuple[list[str], bool]:
-    """Markdown rows of a head's evaluation report on ``tasks`` and whether it meets the grid's criteria."""
+def head_table(report_path: Path, tasks: list[str], tau_exempt: dict[str, str] | None = None
+               ) -> tuple[list[str], bool]:
+    """Markdown rows of a head's evaluation report on ``tasks`` and whether it meets the grid's criteria.
+
+    ``tau_exempt`` (the grid file's ``tau_exempt``: task -> why) lists tasks whose random-trajectory tau is reported
+    but not required, because no state potential reaches it (``examples/tau_ceiling.py`` measures that)."""
+    tau_exempt = tau_exempt or {}
     report = json.loads(report_path.read_text())
     by_task = {t["task"]: t for t in report["tasks"]}
     lines = ["| task | accuracy | best baseline | tau random | tau expert | meets criteria |",
@@ -129,10 +144,12 @@ def head_table(report_path: Path, tasks: list[str]) -> tuple[list[str], bool]:
             continue
         best = max(t["baselines"].values())
         tau_r, tau_e = t["tau_mean"]["random"], t["tau_mean"]["expert"]
-        ok = t["accuracy"] > best and tau_r is not None and tau_r >= MIN_TAU_RANDOM
+        tau_ok = task in tau_exempt or (tau_r is not None and tau_r >= MIN_TAU_RANDOM)
+        ok = t["accuracy"] > best and tau_ok
         ok_all &= ok
+        note = " (tau exempt: see the grid's tau_exempt)" if task in tau_exempt and ok else ""
         lines.append(f"| {task} | {t['accuracy']:.3f} | {best:.3f} | {tau_r:.3f} | {tau_e:.3f} | "
-                     f"{'yes' if ok else 'no'} |")
+                     f"{'yes' if ok else 'no'}{note} |")
     return lines, ok_all
 
 
@@ -153,7 +170,8 @@ def main() -> None:
     if a.check_head is not None:
         head = Path(head_path(str(a.check_head)))
         path = head / "report.json" if head.is_dir() else head
-        lines, ok = head_table(path, json.loads(a.grid.read_text())["tasks"])
+        grid = json.loads(a.grid.read_text())
+        lines, ok = head_table(path, grid["tasks"], grid.get("tau_exempt"))
         print("\n".join(lines) + f"\n\n{path}: {'meets' if ok else 'does NOT meet'} the grid's criteria")
         sys.exit(0 if ok else 1)
     if a.save_partial:

@@ -135,11 +135,17 @@ def test_rl_grid_runs_in_parts_and_checks_its_head(tmp_path):
     grid = json.loads((ROOT / "examples" / "results" / "rl-grid" / "grid.json").read_text())
     order = grid_mod.runs(grid, ["sparse", "dense"])
     assert len(order) == 8 * 3 * 2 and {r["seed"] for r in order[:16]} == {0}  # seed-major: every task first
+    (tmp_path / "unfixed.json").write_text(json.dumps({**grid, "heads": {"shaped": None}}))
     with pytest.raises(ValueError, match="fixes no head"):
-        grid_mod.run_grid(ROOT / "examples" / "results" / "rl-grid" / "grid.json", ["shaped"], tmp_path, tmp_path)
+        grid_mod.run_grid(tmp_path / "unfixed.json", ["shaped"], tmp_path, tmp_path)
     lines, ok = grid_mod.head_table(ROOT / "weights" / "rdino-surrogate-v2-s16-64-24task" / "report.json",
                                     grid["tasks"])
     assert not ok and any(line.startswith("| door-open-v3 |") and line.endswith("| no |") for line in lines)
+    # the grid's head meets the criteria only with door-open's tau exempted (its state-only ceiling is ~0.3)
+    head = Path(grid_mod.head_path(grid["heads"]["shaped"])) / "report.json"
+    assert not grid_mod.head_table(head, grid["tasks"])[1]
+    lines, ok = grid_mod.head_table(head, grid["tasks"], grid["tau_exempt"])
+    assert ok and list(grid["tau_exempt"]) == ["door-open-v3"]
     assert Path(grid_mod.head_path("rdino-surrogate-v2-s16-64-24task")).is_dir()  # a shipped head by name
     assert grid_mod.head_path("runs/my-head") == "runs/my-head" and grid_mod.head_path(None) is None
     tiny = {**grid, "tasks": ["window-close-v3"], "seeds": [0], "modes": ["sparse"],
