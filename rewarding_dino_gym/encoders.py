@@ -2,10 +2,14 @@
 
 Weight sources for the image encoder (``weights=``):
 
-* ``"hub"``: timm's pretrained download (``timm/vit_small_patch16_dinov3.lvd1689m`` on the Hugging Face hub);
-* a path to a ``.safetensors`` / ``.pth`` file in timm's *or* Meta's original DINOv3 key format, loaded through
-  ``timm.create_model(..., pretrained=True, pretrained_cfg_overlay=dict(file=path))`` so that timm's
-  checkpoint filter converts Meta's names (``storage_tokens``, ``ls1.gamma``, ...);
+* ``"hub"``: timm's pretrained download (``timm/vit_small_patch16_dinov3.lvd1689m`` on the Hugging Face hub,
+  through ``huggingface_hub``'s cache: ``HF_HUB_OFFLINE=1`` uses a cached copy);
+* ``"hf-hub:owner/name[@revision]"``: any hub repo holding DINOv3 weights, e.g. the official transformers release
+  ``hf-hub:facebook/dinov3-vits16-pretrain-lvd1689m`` (gated: ``$HF_TOKEN`` or ``hf auth login``);
+* a local file or directory in timm's, Meta's original (``.pth``) or transformers' (``save_pretrained``) format.
+  :mod:`rewarding_dino_gym.dinov3_weights` detects the format from the keys and converts it to timm's
+  architecture (Meta's through timm's own checkpoint filter), loading strictly: every key consumed or knowingly
+  dropped;
 * ``"random"``: a seeded random initialisation of the same architecture, the *surrogate* used where pretrained
   weights cannot be had. It warns, and everything derived from it carries ``surrogate=True`` and the recipe
   version (:data:`~rewarding_dino_gym.surrogate.SURROGATE_RECIPE`). Its weights come from a portable integer RNG,
@@ -24,12 +28,12 @@ import logging
 import os
 import warnings
 from collections.abc import Sequence
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
 
+from .dinov3_weights import LoadReport, load_into
 from .surrogate import SURROGATE_RECIPE, build_surrogate
 
 log = logging.getLogger(__name__)
@@ -97,6 +101,7 @@ class ImageEncoder:
         self.bf16 = bool(bf16)
         self.surrogate = self.weights == "random"
         self.surrogate_recipe = SURROGATE_RECIPE if self.surrogate else None
+        self.load_report: LoadReport | None = None  # how a local/hub-repo source was read (format, dropped keys)
         self.model = self._build(timm)
         self.model.eval().requires_grad_(False).to(self.device)
         self.patch_size = int(self.model.patch_embed.patch_size[0])
@@ -125,13 +130,11 @@ class ImageEncoder:
             return build_surrogate(timm, self.name, self.seed, **kwargs)
         if self.weights == "hub":
             return timm.create_model(self.name, pretrained=True, **kwargs)
-        path = Path(self.weights).expanduser()
-        if not path.is_file():
-            raise FileNotFoundError(
-                f"encoder weights file {path} does not exist; pass weights='hub', 'random' or an existing "
-                f".safetensors/.pth file (timm or Meta DINOv3 format), or set ${WEIGHTS_ENV_VAR}"
-            )
-        return timm.create_model(self.name, pretrained=True, pretrained_cfg_overlay=dict(file=str(path)), **kwargs)
+        model = timm.create_model(self.name, pretrained=False, **kwargs)
+        self.load_report = load_into(model, self.weights)
+        log.info("encoder weights %s: %s format, dropped %s", self.weights, self.load_report.format,
+                 self.load_report.dropped)
+        return model
 
     @property
     def fingerprint(self) -> str:

@@ -1,4 +1,4 @@
-"""Image/text encoders: token shapes, Meta-format checkpoints, fingerprints, input checks."""
+"""Image/text encoders: token shapes, fingerprints, input checks (weight formats: test_dinov3_weights.py)."""
 
 from __future__ import annotations
 
@@ -41,49 +41,6 @@ def test_surrogate_is_seeded_and_warns():
         d = ImageEncoder(weights="random", image_size=64, seed=3, model_kwargs=TINY)
     assert a.surrogate and a.fingerprint == b.fingerprint
     assert c.fingerprint != a.fingerprint and d.fingerprint != a.fingerprint
-
-
-def _to_meta_format(state: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
-    """Invert timm's eva checkpoint filter: the key layout of Meta's released DINOv3 files."""
-    out: dict[str, torch.Tensor] = {}
-    for k, v in state.items():
-        k = k.replace("reg_token", "storage_tokens").replace("gamma_1", "ls1.gamma").replace("gamma_2", "ls2.gamma")
-        out[k] = v.clone()
-        if k.endswith("attn.qkv.weight"):
-            # Meta's S/16 has a qkv bias that its bias_mask zeroes; timm's variant without qkv bias skips it.
-            out[k.replace("weight", "bias")] = torch.zeros(v.shape[0])
-            out[k.replace("qkv.weight", "qkv.bias_mask")] = torch.zeros(v.shape[0])
-    out["mask_token"] = torch.zeros(1, state["cls_token"].shape[-1])
-    out["rope_embed.periods"] = torch.arange(16, dtype=torch.float32)
-    return out
-
-
-@pytest.mark.parametrize("fmt", ["pth", "safetensors"])
-def test_local_meta_checkpoint_loads_every_key(tmp_path, fmt):
-    import timm
-    from safetensors.torch import save_file
-
-    torch.manual_seed(11)
-    source = timm.create_model(NAME, pretrained=False, num_classes=0, **TINY).eval()
-    with torch.no_grad():  # make every parameter distinctive so a silently skipped key would show
-        for p in source.parameters():
-            p.add_(torch.randn_like(p) * 0.02)
-    meta = _to_meta_format(source.state_dict())
-    assert "storage_tokens" in meta and "blocks.0.ls1.gamma" in meta
-    path = tmp_path / f"dinov3_meta.{fmt}"
-    if fmt == "pth":
-        torch.save(meta, path)
-    else:
-        save_file({k: v.contiguous() for k, v in meta.items()}, str(path))
-    enc = ImageEncoder(NAME + ".lvd1689m", weights=str(path), image_size=32, model_kwargs=TINY)
-    assert not enc.surrogate
-    loaded = enc.model.state_dict()
-    for k, v in source.state_dict().items():
-        torch.testing.assert_close(loaded[k], v, msg=f"key {k} not loaded")
-    imgs = _images(2, 32, seed=5)
-    with torch.no_grad():
-        expected = source.forward_features(enc.preprocess(imgs))[:, 5:]
-    torch.testing.assert_close(enc.encode(imgs)[0], expected)
 
 
 def test_missing_weights_file_is_a_clear_error(tmp_path):
