@@ -17,14 +17,14 @@ from __future__ import annotations
 import argparse
 import json
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from .dataset import Dataset
-from .encoders import DEFAULT_ENCODER, default_weights_source
+from .encoders import DEFAULT_ENCODER, choose_encoder_weights
 from .precision import add_precision_argument, check_precision, resolve_precision, uses_bf16
 
 CACHE_NAME = "cache.json"
@@ -37,7 +37,8 @@ class EmbedConfig:
     Attributes:
         dataset: dataset directory.
         out: cache directory (default ``<dataset>/features``).
-        encoder_name / encoder_weights / seed / encoder_kwargs: the frozen encoder (see ImageEncoder).
+        encoder_name / encoder_weights / seed / encoder_kwargs: the frozen encoder (see ImageEncoder);
+            ``encoder_weights`` None: chosen by :func:`~.encoders.choose_encoder_weights` when embedding.
         cameras: cameras to embed (default: all the dataset has).
         kept_only: embed only frames kept by dedup (training sets); all frames for evaluation sets.
         batch_size: images per encoder pass.
@@ -51,7 +52,7 @@ class EmbedConfig:
     dataset: Path
     out: Path | None = None
     encoder_name: str = DEFAULT_ENCODER
-    encoder_weights: str = field(default_factory=default_weights_source)
+    encoder_weights: str | None = None
     seed: int = 0
     encoder_kwargs: dict[str, Any] = field(default_factory=dict)
     cameras: tuple[str, ...] | None = None
@@ -182,6 +183,9 @@ def embed(config: EmbedConfig, encoder: Any | None = None, progress: bool = True
     the cache's bytes are the same as a local run's.
     """
 
+    if config.encoder_weights is None:
+        config = replace(config, encoder_weights=encoder.weights if encoder else choose_encoder_weights(
+            name=config.encoder_name))
     ds = Dataset(config.dataset)
     enc = encoder or build_encoder(config, ds)
     meta, rows, done = _prepare(config, ds, enc)
@@ -322,7 +326,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("dataset", type=Path)
     p.add_argument("--out", type=Path, default=None, help="cache directory (default DATASET/features)")
     p.add_argument("--encoder", default=EmbedConfig.encoder_name)
-    p.add_argument("--weights", default=None, help="hub | random | FILE (default $RDINO_DINOV3_WEIGHTS or random)")
+    p.add_argument("--weights", default=None, help="hub | hf-hub:OWNER/NAME | random | FILE | DIR (default: "
+                   "$RDINO_DINOV3_WEIGHTS, else hub when reachable, else the random-init surrogate; see "
+                   "encoders.choose_encoder_weights)")
     p.add_argument("--seed", type=int, default=EmbedConfig.seed)
     p.add_argument("--encoder-kwargs", type=_json_dict, default={},
                    help='timm build arguments as JSON, e.g. \'{"depth": 4}\' (a reduced-depth surrogate)')
@@ -340,7 +346,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     cfg = EmbedConfig(dataset=args.dataset, out=args.out, encoder_name=args.encoder,
-                      encoder_weights=args.weights or default_weights_source(), seed=args.seed,
+                      encoder_weights=choose_encoder_weights(args.weights, args.encoder), seed=args.seed,
                       encoder_kwargs=args.encoder_kwargs, cameras=tuple(args.cameras) if args.cameras else None,
                       kept_only=args.kept_only, batch_size=args.batch_size, precision=args.precision,
                       device=args.device,

@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from .dataset import run_relative
+from .hub import head_repo
 from .metrics import (
     Calibrator,
     expected_calibration_error,
@@ -284,9 +285,13 @@ def evaluate(config: EvalConfig, model: Any | None = None, progress: bool = True
     cal_text = json.dumps({**cal.to_dict(), "fitted_on": run_relative(ds.root, config.out)}) + "\n"
     (config.out / CALIBRATION_NAME).write_text(cal_text)
     if config.save_calibration:
+        if head_repo(config.model):
+            raise ValueError(f"--save-calibration writes into the model directory, but {config.model} is a hub repo; "
+                             "the calibration is in the report directory (publish/push from a local copy)")
         (config.model / CALIBRATION_NAME).write_text(cal_text)
     report = {
-        "model": run_relative(config.model, config.out), "dataset": run_relative(ds.root, config.out),
+        "model": str(config.model) if head_repo(config.model) else run_relative(config.model, config.out),
+        "dataset": run_relative(ds.root, config.out),
         "encoder": {k: model.config.__dict__[k] for k in ("encoder_name", "encoder_weights", "encoder_fingerprint",
                                                           "surrogate", "image_size")},
         "selection": ("best camera configuration and prompt per task (selected on these pairs, as in the paper)"

@@ -18,7 +18,14 @@ from typing import Any
 import numpy as np
 import torch
 
-from .encoders import DEFAULT_ENCODER, DEFAULT_TEXT_ENCODER, ImageEncoder, TextEncoder, check_images
+from .encoders import (
+    DEFAULT_ENCODER,
+    DEFAULT_TEXT_ENCODER,
+    ImageEncoder,
+    TextEncoder,
+    TextEncoderMismatchError,
+    check_images,
+)
 from .head import HeadConfig, RewardHead
 from .provenance import CONFIG_FORMAT_VERSION, TrainingRecord, upgrade_config
 from .render import RenderSpec
@@ -74,7 +81,9 @@ class RewardModelConfig:
         num_views: camera views per sample.
         seed: seeds the surrogate encoder and the head initialisation.
         encoder_kwargs: extra timm build arguments (tests use ``{"depth": 1}`` for a tiny encoder).
-        text_encoder: sentence-transformers model name.
+        text_encoder: sentence-transformers model name (or a local directory).
+        text_encoder_fingerprint: the text encoder's weights hash, recorded when the head first embeds a goal
+            (training) and checked whenever it meets a text encoder; ``None`` in heads written before it existed.
         render: how the pixels were made (cameras, resolution, quality flags, flips, jitter); see RenderSpec.
         head: the head's shape; ``num_tokens``/``token_dim`` are filled from the encoder when built.
         encoder_fingerprint: set when the head is bound to an encoder; checked on load.
@@ -99,6 +108,7 @@ class RewardModelConfig:
     seed: int = 0
     encoder_kwargs: dict[str, Any] = field(default_factory=dict)
     text_encoder: str = DEFAULT_TEXT_ENCODER
+    text_encoder_fingerprint: str | None = None
     render: RenderSpec = field(default_factory=RenderSpec)
     head: HeadConfig | None = None
     encoder_fingerprint: str | None = None
@@ -164,6 +174,7 @@ class RewardModel:
         self._text_encoder = text_encoder
         self.calibrator: Any = None  # metrics.Calibrator, fitted by rdino evaluate
         self._check_binding()
+        self._check_text_binding()
 
     # ----------------------------------------------------------------------------------------- building
     @staticmethod
@@ -210,9 +221,23 @@ class RewardModel:
 
     @property
     def text_encoder(self) -> TextEncoder:
+        """The goal-text encoder (built on first use), bound to the head like the image encoder."""
         if self._text_encoder is None:
             self._text_encoder = TextEncoder(self.config.text_encoder)
+            self._check_text_binding()
         return self._text_encoder
+
+    def _check_text_binding(self) -> None:
+        cfg, te = self.config, self._text_encoder
+        if te is None:
+            return
+        if cfg.text_encoder_fingerprint is None:  # an unbound head (being trained) binds to its text encoder
+            cfg.text_encoder_fingerprint = te.fingerprint
+        elif te.fingerprint != cfg.text_encoder_fingerprint:
+            raise TextEncoderMismatchError(
+                f"head was trained with text encoder {cfg.text_encoder_fingerprint} ({cfg.text_encoder}) but the "
+                f"given one ({te.name}) is {te.fingerprint}: goal embeddings from other weights mean nothing to "
+                "this head; load the text encoder it was trained with, or retrain the head")
 
     @property
     def device(self) -> torch.device:
@@ -313,10 +338,19 @@ class RewardModel:
     @classmethod
     def from_pretrained(cls, directory: str | Path, image_encoder: ImageEncoder | None = None,
                         text_encoder: TextEncoder | None = None, encoder_weights: str | None = None,
-                        device: str | torch.device | None = "cpu", bf16: bool = False) -> RewardModel:
-        """Load a head and rebuild its encoders; ``encoder_weights`` overrides the config's source."""
+                        device: str | torch.device | None = "cpu", bf16: bool = False,
+                        revision: str | None = None, token: str | None = None) -> RewardModel:
+        """Load a head and rebuild its encoders; ``encoder_weights`` overrides the config's source.
+
+        ``directory``: a local model directory, or a hub repo pushed by ``rdino weights push`` (``user/repo``,
+        ``hf-hub:user/repo[@revision]``; ``revision``/``token`` as in ``huggingface_hub``), downloaded into the
+        hub cache and checksum-verified (:mod:`.hub`).
+        """
         from safetensors.torch import load_file
 
+        from .hub import resolve_head
+
+        directory = resolve_head(directory, revision, token)
         config = cls.load_config(directory)
         if image_encoder is None and (encoder_weights or config.encoder_weights) == "random":
             check_surrogate_recipe(config)

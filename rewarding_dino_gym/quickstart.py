@@ -10,39 +10,16 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import time
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
-from .encoders import DEFAULT_ENCODER, WEIGHTS_ENV_VAR
+from .encoders import WEIGHTS_ENV_VAR, choose_encoder_weights
 from .precision import add_precision_argument
 from .render import RenderSpec
 
 HELD_OUT_EVAL_TASKS = ("drawer-close-v3",)
-
-
-def resolve_encoder_weights(flag: str | None) -> str:
-    """Flag, else $RDINO_DINOV3_WEIGHTS, else "hub" when the hub answers (or holds a cached copy), else "random"."""
-    if flag:
-        return flag
-    if os.environ.get(WEIGHTS_ENV_VAR):
-        return os.environ[WEIGHTS_ENV_VAR]
-    try:
-        from huggingface_hub import try_to_load_from_cache
-
-        repo = "timm/" + DEFAULT_ENCODER
-        if isinstance(try_to_load_from_cache(repo, "model.safetensors"), str):
-            return "hub"
-        if os.environ.get("HF_HUB_OFFLINE") == "1":
-            return "random"
-        from huggingface_hub import HfApi
-
-        HfApi().model_info(repo, timeout=5)
-        return "hub"
-    except Exception:
-        return "random"
 
 
 class Stages:
@@ -98,7 +75,7 @@ def run_quickstart(out: Path, preset_name: str = "cpu-small", weights: str | Non
     stage = Stages()
     if dry_run:
         print(f"DRY RUN of preset {preset_name!r}: {p.image_size} px, tasks {list(p.tasks)}, tiny counts", flush=True)
-    enc_weights = resolve_encoder_weights(weights)
+    enc_weights = choose_encoder_weights(weights)
     if enc_weights == "random":
         print("NOTE: pretrained DINOv3 weights are not available here (no --weights, no $RDINO_DINOV3_WEIGHTS, hub "
               "unreachable): using the SEEDED SURROGATE encoder (random-init ViT-S/16). The pipeline runs the same; "
@@ -184,7 +161,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     from .presets import PRESETS
 
     p.add_argument("--preset", default="cpu-small", choices=sorted(PRESETS))
-    p.add_argument("--weights", default=None, help=f"DINOv3 weights: FILE or hub (default ${WEIGHTS_ENV_VAR})")
+    p.add_argument("--weights", default=None, help="DINOv3 weights: hub, hf-hub:OWNER/NAME, FILE or DIR "
+                   f"(default ${WEIGHTS_ENV_VAR}, else hub when reachable, else the surrogate)")
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--epochs", type=int, default=None, help="override the preset's epochs")
     p.add_argument("--dry-run", action="store_true", help="the preset's settings with tiny counts (about a minute)")

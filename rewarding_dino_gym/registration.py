@@ -60,29 +60,36 @@ def shipped_weights(name: str | None = None) -> Path:
     return PACKAGE_WEIGHTS / reg["models"][name]["path"]
 
 
-def load_model(weights: str | os.PathLike, device: str = "cpu", precision: str = "auto") -> Any:
-    """One RewardModel per (weights, device, precision) per process, shared by all envs made here (inference only).
+def load_model(weights: str | os.PathLike, device: str = "cpu", precision: str = "auto",
+               encoder_weights: str | None = None) -> Any:
+    """One RewardModel per (weights, device, precision, encoder_weights) per process, shared by all envs made here.
 
+    ``weights``: a model directory or a hub repo (``user/repo``, ``hf-hub:user/repo@rev``: :mod:`.hub`).
     ``precision``: the encoder's (:mod:`.precision`; ``auto``: bf16 autocast where the device runs it natively).
+    ``encoder_weights``: where the head's image encoder weights are on this machine (default: what the head
+    recorded); the fingerprint check still refuses weights that are not the ones it was trained on.
     However it is called (positional or keyword arguments, a str or a Path), the same head is the same object.
     """
-    return _load_model(str(weights), str(device), str(precision))
+    return _load_model(str(weights), str(device), str(precision), None if encoder_weights is None
+                       else str(encoder_weights))
 
 
 @lru_cache(maxsize=4)
-def _load_model(weights: str, device: str, precision: str) -> Any:
+def _load_model(weights: str, device: str, precision: str, encoder_weights: str | None) -> Any:
     import warnings
 
     from .encoders import SurrogateEncoderWarning, resolve_device
+    from .hub import resolve_head
     from .model import RewardModel
 
-    path = Path(weights)
+    path = resolve_head(weights)
     if not (path / "config.json").is_file():
         raise FileNotFoundError(f"weights={weights!r} is not a model directory (no config.json); pass a directory "
-                                "written by rdino train / save_pretrained")
+                                "written by rdino train / save_pretrained, or a hub repo pushed by rdino weights push")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", SurrogateEncoderWarning)  # the model's config records surrogate=True
-        return RewardModel.from_pretrained(path, device=device, bf16=uses_bf16(precision, resolve_device(device)))
+        return RewardModel.from_pretrained(path, device=device, encoder_weights=encoder_weights,
+                                           bf16=uses_bf16(precision, resolve_device(device)))
 
 
 @lru_cache(maxsize=1)
@@ -132,7 +139,7 @@ class SparseSuccessReward(gym.Wrapper):
 
 
 def model_for_task(task: str, weights: str | os.PathLike | None = None, device: str = "cpu",
-                   precision: str = "auto") -> Any:
+                   precision: str = "auto", encoder_weights: str | None = None) -> Any:
     """The reward model to shape ``task`` with (``weights``, else :func:`default_weights`), loaded once per process.
 
     Warns once when ``task`` is outside the model's training tasks; with the default head the warning also says
@@ -141,7 +148,7 @@ def model_for_task(task: str, weights: str | os.PathLike | None = None, device: 
     """
     from .shaping import warn_outside_training
 
-    model = load_model(str(weights or default_weights()), device, precision)
+    model = load_model(str(weights or default_weights()), device, precision, encoder_weights)
     default_head = weights is None and not os.environ.get(WEIGHTS_ENV_VAR)
     warn_outside_training(model, task=task, note=coverage_note(task) if default_head else None)
     return model
@@ -150,7 +157,7 @@ def model_for_task(task: str, weights: str | os.PathLike | None = None, device: 
 def make_shaped(task: str, weights: str | os.PathLike | None = None, prompt: str | None = None,
                 potential: str = "model", gamma: float = DEFAULT_GAMMA, scale: float = DEFAULT_SCALE,
                 base_reward: BaseReward = DEFAULT_BASE_REWARD, seed: int | None = None, device: str = "cpu",
-                precision: str = "auto", **env_kwargs: Any) -> gym.Env:
+                precision: str = "auto", encoder_weights: str | None = None, **env_kwargs: Any) -> gym.Env:
     """``task`` (Meta-World or pick-cube) with success reward + PBRS; ``potential="analytic"``: the oracle potential.
 
     Shaping defaults (``gamma``, ``scale``, ``base_reward``) are :mod:`.defaults`', shared by every wrapper; scale
@@ -158,6 +165,9 @@ def make_shaped(task: str, weights: str | os.PathLike | None = None, prompt: str
     (None: Meta-World's seed-0 variants drawn from fresh entropy, so unseeded resets differ between envs, as
     gymnasium's do); ``reset(seed=s)`` reseeds it, so the layout follows ``s``.
     ``precision``: the encoder's (``auto``: bf16 autocast where the device runs it natively, else fp32).
+    ``weights``: a model directory, a shipped head's folder, or a hub repo (``user/repo``: :mod:`.hub`);
+    ``encoder_weights``: this machine's copy of the head's image encoder weights (default: what the head
+    recorded; the fingerprint check refuses any other weights).
     """
     from .envs import make_task_env
     from .shaping import PBRSRewardWrapper
@@ -166,7 +176,7 @@ def make_shaped(task: str, weights: str | os.PathLike | None = None, prompt: str
     if potential == "analytic":
         return PBRSRewardWrapper(env, "analytic", gamma=gamma, scale=scale, base_reward=base_reward)
     check_potential(potential)
-    model = model_for_task(task, weights, device, precision)
+    model = model_for_task(task, weights, device, precision, encoder_weights)
     return PBRSRewardWrapper(env, model, prompt=prompt or default_prompt(task), gamma=gamma, scale=scale,
                              base_reward=base_reward)
 
@@ -180,7 +190,7 @@ def make_shaped_vector(task: str, num_envs: int = 1, weights: str | os.PathLike 
                        prompt: str | None = None, potential: str = "model", gamma: float = DEFAULT_GAMMA,
                        scale: float = DEFAULT_SCALE, base_reward: BaseReward = DEFAULT_BASE_REWARD,
                        seed: int | None = None, device: str = "cpu", precision: str = "auto",
-                       vector_strategy: str = "sync",
+                       encoder_weights: str | None = None, vector_strategy: str = "sync",
                        autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
                        env_wrappers: Sequence[Callable[[gym.Env], gym.Env]] = (), context: str | None = "spawn",
                        **env_kwargs: Any) -> gym.vector.VectorEnv:
@@ -214,7 +224,7 @@ def make_shaped_vector(task: str, num_envs: int = 1, weights: str | os.PathLike 
         return vector_env(fns, vector_strategy, mode, context)
     from .envs import make_task_env
 
-    model = model_for_task(task, weights, device, precision)
+    model = model_for_task(task, weights, device, precision, encoder_weights)
     fns = [partial(_sub_env, make_task_env, task, s, tuple(env_wrappers), env_kwargs) for s in seeds]
     return make_shaped_vector_env(fns, model, prompt or default_prompt(task), vectorization=vector_strategy,
                                   autoreset_mode=mode, context=context, **shaping)

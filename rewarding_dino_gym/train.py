@@ -206,7 +206,7 @@ def setup(config: TrainConfig, dist: Any = None) -> Setup:
     from . import ddp
     from .dataset import Dataset
     from .embed import FeatureCache
-    from .encoders import TextEncoder, resolve_device
+    from .encoders import resolve_device
 
     cache = FeatureCache(config.features)
     ds = Dataset(cache.meta["dataset"])
@@ -243,7 +243,8 @@ def setup(config: TrainConfig, dist: Any = None) -> Setup:
     dist = dist or ddp.DistInfo()
     device = ddp.device_for(dist, resolve_device(config.device))
     model = _build_model(config, cache, second, device)
-    goals = torch.from_numpy(TextEncoder(model.config.text_encoder).embed([p for _, p in prompts])).to(device)
+    # through the model, so the head records the text encoder's fingerprint
+    goals = torch.from_numpy(model.text_encoder.embed([p for _, p in prompts])).to(device)
     model.config.training, notes = _provenance(config, ds, cache, tasks, second, int(val.sum()))
     model.config.metadata.update(notes)
     from .batches import TokenBatcher, compute_dtype

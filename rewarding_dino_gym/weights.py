@@ -260,32 +260,44 @@ def _hub_card(root: Path, name: str, entry: dict[str, Any]) -> str:
 
 # ------------------------------------------------------------------------------------------------- CLI
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("action", choices=["list", "verify", "path", "push", "card"], help="list shipped heads, "
-                   "verify their checksums, print a head's folder or model card, or push a head to the Hub")
+    p.add_argument("action", choices=["list", "verify", "path", "publish", "push", "card"], help="list shipped "
+                   "heads, verify their checksums, print a head's folder or model card, publish a trained head under "
+                   "a name (refused when its report loses to a baseline), or push a head to the Hub")
     p.add_argument("name", nargs="?", default=None, help="checkpoint name (default: the default head)")
     p.add_argument("--repo-id", default=None, help="push: the Hub model repo, e.g. USER/rdino-head")
     p.add_argument("--token", default=None, help="push: a Hub token (default: your `hf auth login`)")
     p.add_argument("--private", action="store_true", help="push: create the repo private")
+    p.add_argument("--model", type=Path, default=None, help="publish: the model directory (rdino train's best/)")
+    p.add_argument("--report", type=Path, default=None, help="publish: its rdino evaluate report directory")
+    p.add_argument("--no-default", action="store_true", help="publish: do not make it the registry's default")
+    p.add_argument("--root", type=Path, default=None, help="the heads folder (default: the package's weights/, "
+                   "the repository's weights/ in a checkout)")
 
 
 def run(args: argparse.Namespace) -> int:
     from .registration import PACKAGE_WEIGHTS, shipped_weights
 
+    root = args.root or PACKAGE_WEIGHTS
     if args.action == "path":
-        print(shipped_weights(args.name))
+        print(shipped_weights(args.name) if args.root is None else root / registry_entry(root, args.name)["path"])
         return 0
-    reg = read_registry(PACKAGE_WEIGHTS)
+    if args.action == "publish":
+        if not (args.name and args.model):
+            raise SystemExit("rdino weights publish NAME --model DIR --report DIR: NAME and --model are required")
+        print(publish(args.model, args.report, root, args.name, make_default=not args.no_default))
+        return 0
+    reg = read_registry(root)
     name = args.name or reg["default"]
     if args.action == "card":
-        print(model_card(PACKAGE_WEIGHTS, name))
+        print(model_card(root, name))
         return 0
     if args.action == "push":
         if not args.repo_id:
             raise SystemExit("rdino weights push NAME --repo-id USER/REPO: --repo-id is required")
-        print(push(PACKAGE_WEIGHTS, name, args.repo_id, token=args.token, private=args.private))
+        print(push(root, name, args.repo_id, token=args.token, private=args.private))
         return 0
     if args.action == "verify":
-        bad = verify(PACKAGE_WEIGHTS)
+        bad = verify(root)
         print("all checksums match" if not bad else "checksum MISMATCH: " + ", ".join(bad))
         return 0 if not bad else 1
     for name, e in reg["models"].items():

@@ -17,6 +17,8 @@ from safetensors.torch import save_file
 from rewarding_dino_gym.dinov3_weights import WeightsFormatError, hub_repo
 from rewarding_dino_gym.encoders import ImageEncoder
 
+from .hub_cache import lay_out_hub_cache
+
 NAME = "vit_small_patch16_dinov3.lvd1689m"
 META_KEYS = Path(__file__).parent / "data" / "dinov3_meta_vits16_keys.json"
 HF_REPO = "facebook/dinov3-vits16-pretrain-lvd1689m"
@@ -136,17 +138,6 @@ def test_unknown_formats_are_refused_with_the_formats_named(tmp_path):
     assert hub_repo("hf-hub:facebook/x@v1") == ("facebook/x", "v1") and hub_repo("runs/x.pth") is None
 
 
-def lay_out_hub_cache(cache: Path, repo: str, files: dict[str, Path], commit: str = "a" * 40) -> None:
-    """The on-disk layout huggingface_hub leaves after a download (refs/main -> snapshots/<commit>/...)."""
-    root = cache / f"models--{repo.replace('/', '--')}"
-    (root / "refs").mkdir(parents=True)
-    (root / "refs" / "main").write_text(commit)
-    snap = root / "snapshots" / commit
-    snap.mkdir(parents=True)
-    for name, src in files.items():
-        (snap / name).write_bytes(src.read_bytes())
-
-
 @pytest.mark.filterwarnings("ignore::rewarding_dino_gym.encoders.SurrogateEncoderWarning")
 def test_hub_sources_resolve_offline_from_the_cache(tmp_path):
     """weights='hub' (timm's repo) and 'hf-hub:<transformers repo>' load from a laid-out cache, HF_HUB_OFFLINE=1."""
@@ -156,8 +147,9 @@ def test_hub_sources_resolve_offline_from_the_cache(tmp_path):
     tiny_transformers(bias=False, seed=3).save_pretrained(tmp_path / "hf")
     hf_fingerprint = encoder(tmp_path / "hf").fingerprint
     cache = tmp_path / "hub"
-    lay_out_hub_cache(cache, "timm/" + NAME, {"model.safetensors": timm_file})
-    lay_out_hub_cache(cache, HF_REPO, {n: tmp_path / "hf" / n for n in ("config.json", "model.safetensors")})
+    lay_out_hub_cache(cache, "timm/" + NAME, {"model.safetensors": timm_file.read_bytes()})
+    lay_out_hub_cache(cache, HF_REPO, {n: (tmp_path / "hf" / n).read_bytes() for n in ("config.json",
+                                                                                        "model.safetensors")})
     code = (f"from rewarding_dino_gym.encoders import ImageEncoder\n"
             f"for w in ('hub', 'hf-hub:{HF_REPO}'):\n"
             f"    print(ImageEncoder({NAME!r}, weights=w, image_size=32, model_kwargs={{'depth': 1}}).fingerprint)\n")

@@ -122,3 +122,43 @@ def test_shaped_ids_document_and_warn_about_their_head_coverage():
     with warnings.catch_warnings():
         warnings.simplefilter("error", OutsideTrainingWarning)
         gym.make("RewardingDINO/coffee-push-v3").reset(seed=0)  # a task the default head knows: no warning
+
+
+def test_encoder_weights_point_a_head_at_this_machines_copy(tmp_path, text_encoder):
+    """A head records where its encoder weights were; gym.make(id, encoder_weights=...) finds them elsewhere, and
+    the fingerprint still refuses weights that are not the ones it was trained on."""
+    import shutil
+    import warnings
+
+    from safetensors.torch import save_file
+
+    from rewarding_dino_gym.encoders import ImageEncoder
+    from rewarding_dino_gym.model import EncoderMismatchError, RewardModel
+
+    from .conftest import TINY, tiny_config
+
+    def weights_file(path, seed):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            enc = ImageEncoder(weights="random", image_size=32, seed=seed, model_kwargs=TINY)
+        save_file({k: v.contiguous() for k, v in enc.model.state_dict().items()}, str(path))
+
+    weights_file(tmp_path / "trained_on.safetensors", seed=7)
+    weights_file(tmp_path / "other.safetensors", seed=8)
+    enc = ImageEncoder(weights=str(tmp_path / "trained_on.safetensors"), image_size=32, model_kwargs=TINY)
+    model = RewardModel.from_config(tiny_config(encoder_weights=enc.weights), image_encoder=enc,
+                                    text_encoder=text_encoder)
+    model.score([np.zeros((1, 32, 32, 3), np.uint8)] * 2, "close the window")
+    model.save_pretrained(tmp_path / "head")
+    moved = tmp_path / "elsewhere.safetensors"
+    shutil.move(tmp_path / "trained_on.safetensors", moved)  # another machine: the recorded path is gone
+    with pytest.raises(FileNotFoundError, match="does not exist"):
+        gym.make("RewardingDINO/window-close-v3", weights=str(tmp_path / "head"), seed=0)
+    env = gym.make("RewardingDINO/window-close-v3", weights=str(tmp_path / "head"), encoder_weights=str(moved),
+                   seed=0, precision="fp32")
+    env.reset(seed=0)
+    assert np.isfinite(env.step(env.action_space.sample())[1])
+    env.close()
+    with pytest.raises(EncoderMismatchError, match="trained on encoder"):
+        gym.make("RewardingDINO/window-close-v3", weights=str(tmp_path / "head"),
+                 encoder_weights=str(tmp_path / "other.safetensors"), seed=0)

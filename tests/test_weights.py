@@ -170,3 +170,19 @@ def test_shipped_head_loads_and_scores_under_other_cpu_kernels():
     assert res.returncode == 0, res.stderr[-3000:]
     reg = json.loads((REPO_WEIGHTS / "registry.json").read_text())
     assert f"OK {GOLDEN_S16[reg['models'][reg['default']]['image_size']]}" in res.stdout
+
+
+def test_publish_cli_registers_a_head_in_a_root(tmp_path, tiny_encoder, text_encoder, capsys):
+    from rewarding_dino_gym.cli import build_parser
+    from rewarding_dino_gym.weights import read_registry, run
+
+    model = RewardModel.from_config(tiny_config(), image_encoder=tiny_encoder, text_encoder=text_encoder)
+    model.save_pretrained(tmp_path / "m")
+    root = tmp_path / "heads"
+    args = build_parser().parse_args(["weights", "publish", "tiny", "--model", str(tmp_path / "m"), "--root",
+                                      str(root)])
+    assert run(args) == 0 and read_registry(root)["default"] == "tiny"
+    assert run(build_parser().parse_args(["weights", "verify", "--root", str(root)])) == 0
+    assert "all checksums match" in capsys.readouterr().out
+    with pytest.raises(SystemExit, match="--model are required"):
+        run(build_parser().parse_args(["weights", "publish", "tiny", "--root", str(root)]))
