@@ -1,4 +1,4 @@
-"""Process-level workarounds that must run before torch, timm or MuJoCo initialise."""
+"""Process-level settings and workarounds that must run before torch, timm or MuJoCo initialise (one home)."""
 
 from __future__ import annotations
 
@@ -22,3 +22,12 @@ def keep_triton_out() -> bool:
         return False  # already imported by the caller; nothing we can undo
     sys.modules["triton"] = None  # type: ignore[assignment]  # "import triton" now raises ImportError
     return True
+
+
+def use_headless_gl() -> None:
+    """Default MuJoCo to headless EGL (``MUJOCO_GL=egl``) unless the user chose a backend.
+
+    Called by the modules that import MuJoCo or Meta-World (they read the variable once, at import); a value set
+    by the user (``glfw``, ``osmesa``) is left alone.
+    """
+    os.environ.setdefault("MUJOCO_GL", "egl")

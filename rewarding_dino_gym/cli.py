@@ -1,7 +1,8 @@
 """``rdino``: one subcommand per pipeline stage (collect -> embed -> train -> evaluate -> score, and quickstart).
 
-Each subcommand is a thin layer over a stage's config dataclass and library function; stage modules are
-imported only when their subcommand runs, so ``rdino --help`` stays fast.
+Each subcommand is a thin layer over a stage's config dataclass and library function. Only the stage a command
+names is imported (its arguments live next to it), so ``rdino --help`` imports no stage and no torch, and
+``rdino collect ...`` does not load the encoders (tested).
 """
 
 from __future__ import annotations
@@ -9,11 +10,12 @@ from __future__ import annotations
 import argparse
 import importlib
 import logging
-import os
 import sys
 from collections.abc import Callable, Sequence
 
-os.environ.setdefault("MUJOCO_GL", "egl")
+from ._compat import use_headless_gl
+
+use_headless_gl()
 
 # subcommand -> (module, help). Each module defines add_arguments(parser) and run(args) -> int.
 SUBCOMMANDS: dict[str, tuple[str, str]] = {
@@ -30,20 +32,24 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
 }
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(commands: Sequence[str] | None = None) -> argparse.ArgumentParser:
+    """The ``rdino`` parser; only the subcommands in ``commands`` (default: all) get their arguments, so only
+    their modules are imported."""
     parser = argparse.ArgumentParser(prog="rdino", description="Rewarding DINO: learned image+language rewards")
     parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name, (module, help_text) in SUBCOMMANDS.items():
         p = sub.add_parser(name, help=help_text, description=help_text)
         p.set_defaults(_module=module)
-        # Argument definitions live next to each stage; importing them is cheap (no torch at module level).
-        importlib.import_module(module).add_arguments(p)
+        if commands is None or name in commands:
+            importlib.import_module(module).add_arguments(p)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    named = [a for a in argv if a in SUBCOMMANDS][:1]  # the first subcommand named (flags may come first)
+    parser = build_parser(named)
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO, format="%(levelname)s %(message)s")
     logging.getLogger("OpenGL").setLevel(logging.WARNING)  # "Platform import failed" noise at exit

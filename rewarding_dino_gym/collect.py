@@ -10,16 +10,18 @@ from __future__ import annotations
 import argparse
 import json
 import multiprocessing as mp
-import os
 import time
 import zlib
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from ._compat import use_headless_gl
+from .config_cli import add_config_arguments
+from .config_cli import config_from_args as _config_from_args
 from .dataset import (
     FORMAT_VERSION,
     META_NAME,
@@ -28,9 +30,11 @@ from .dataset import (
     summary_text,
     write_shard,
 )
+from .envs import expert_policy, make_task_env, task_names, tcp_position
 from .render import GRIPPER_CAMERA, MultiViewRenderer, RenderSpec, release_renderers
+from .tasks import catalogue, training_tasks
 
-os.environ.setdefault("MUJOCO_GL", "egl")
+use_headless_gl()
 
 
 # ------------------------------------------------------------------------------------------------- policies
@@ -88,8 +92,9 @@ class CollectConfig:
     """What ``rdino collect`` collects.
 
     Attributes:
-        out: dataset directory.
-        tasks: Meta-World v3 task names and/or ``pick-cube``.
+        out: dataset directory (re-run the same command to resume).
+        tasks: Meta-World v3 task names and/or ``pick-cube``, or ``paper`` (the paper's 25 training tasks and the
+            held-out drawer-close).
         random_episodes / expert_episodes: per task.
         max_steps: episode length cap (Meta-World truncates at 500).
         render: cameras, resolution, fast mode and gripper-camera jitter bounds.
@@ -98,12 +103,12 @@ class CollectConfig:
         seed: the dataset seed; every chunk's RNGs derive from it.
         workers: parallel worker processes (1 = in this process).
         ray / ray_address: run the chunks as Ray tasks instead (``ray_address`` None: a local cluster; see
-            :mod:`.distributed`); the shards' bytes equal a local run's.
+            :mod:`.ray_jobs`); the shards' bytes equal a local run's.
         eps_c / eps_r: dedup bin sizes for TCP position (m) and normalised reward.
     """
 
     out: Path
-    tasks: list[str]
+    tasks: list[str] = field(default_factory=lambda: ["drawer-open-v3"])
     random_episodes: int = 2
     expert_episodes: int = 2
     max_steps: int = 500
@@ -120,6 +125,8 @@ class CollectConfig:
 
     def __post_init__(self) -> None:
         self.out = Path(self.out)
+        if list(self.tasks) == ["paper"]:
+            self.tasks = training_tasks() + [t for t in catalogue() if t not in training_tasks()]
         if isinstance(self.render, dict):
             self.render = RenderSpec(**self.render)
         if not self.tasks:
@@ -133,7 +140,6 @@ class CollectConfig:
             raise ValueError("max_steps, episodes_per_chunk and workers must be >= 1")
 
     def repeat_for(self, task: str) -> int:
-        from .tasks import catalogue
 
         if self.action_repeat is not None:
             return self.action_repeat
@@ -179,7 +185,6 @@ def run_episode(env: Any, policy: Callable, renderer: MultiViewRenderer, max_ste
 
 def collect_chunk(config: CollectConfig, task: str, chunk: int) -> int:
     """Collect one chunk of episodes and write its shard; returns the number of frames."""
-    from .envs import expert_policy, make_task_env, tcp_position
 
     c = config
     rng = np.random.default_rng(chunk_seed(c.seed, task, chunk))
@@ -259,7 +264,7 @@ def collect(config: CollectConfig, progress: bool = True) -> dict[str, Any]:
     jobs = [(cfg_dict, t, c) for t, c in todo]
     pool = None
     if config.ray:
-        from .distributed import ray_imap_unordered
+        from .ray_jobs import ray_imap_unordered
 
         results = ray_imap_unordered(_worker, jobs, config.ray_address)
     elif config.workers == 1:
@@ -285,44 +290,18 @@ def collect(config: CollectConfig, progress: bool = True) -> dict[str, Any]:
 
 # ------------------------------------------------------------------------------------------------- CLI
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--out", required=True, type=Path, help="dataset directory (re-run the same command to resume)")
-    p.add_argument("--tasks", nargs="+", default=["drawer-open-v3"], help="Meta-World v3 tasks, pick-cube, or 'paper' "
-                   "(the paper's 25 training tasks and the held-out drawer-close)")
-    p.add_argument("--random-episodes", type=int, default=2)
-    p.add_argument("--expert-episodes", type=int, default=2)
-    p.add_argument("--max-steps", type=int, default=500)
-    p.add_argument("--cameras", nargs="+", default=[GRIPPER_CAMERA, "corner", "corner2"])
-    p.add_argument("--size", type=int, default=224, help="square render resolution")
-    p.add_argument("--no-fast", action="store_true", help="render with shadows, reflections and MSAA (slow)")
-    p.add_argument("--mesh-keep", type=float, default=RenderSpec.mesh_keep, help="fraction of each visual mesh's "
-                   "triangles rendered (decimated meshes render faster on CPUs; 1: full meshes)")
-    p.add_argument("--jitter-pos", type=float, default=0.01, help="gripper-camera position jitter bound (m)")
-    p.add_argument("--jitter-rot", type=float, default=3.0, help="gripper-camera rotation jitter bound (deg)")
-    p.add_argument("--action-repeat", type=int, default=None, help="default: per task from the catalogue")
-    p.add_argument("--episodes-per-chunk", type=int, default=2)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--workers", type=int, default=1)
-    p.add_argument("--ray", action="store_true", help="run the chunks as Ray tasks (a local cluster unless "
-                   "--ray-address); needs pip install -e '.[distributed]'")
-    p.add_argument("--ray-address", default=None, help="an existing Ray cluster: auto | ray://HOST:10001")
+    add_config_arguments(p, CollectConfig)
+    p.add_argument("--size", type=int, default=None, help="square render resolution: sets --width and --height")
 
 
 def config_from_args(args: argparse.Namespace) -> CollectConfig:
-    from .tasks import catalogue, training_tasks
-
-    tasks = training_tasks() + [t for t in catalogue() if t not in training_tasks()] if args.tasks == ["paper"] \
-        else list(args.tasks)
-    render = RenderSpec(cameras=tuple(args.cameras), width=args.size, height=args.size, fast=not args.no_fast,
-                        jitter_pos=args.jitter_pos, jitter_rot_deg=args.jitter_rot, mesh_keep=args.mesh_keep)
-    return CollectConfig(out=args.out, tasks=tasks, random_episodes=args.random_episodes,
-                         expert_episodes=args.expert_episodes, max_steps=args.max_steps, render=render,
-                         action_repeat=args.action_repeat, episodes_per_chunk=args.episodes_per_chunk,
-                         seed=args.seed, workers=args.workers, ray=args.ray or bool(args.ray_address),
-                         ray_address=args.ray_address)
+    config = _config_from_args(CollectConfig, args, ray=args.ray or bool(args.ray_address))
+    if args.size is not None:
+        config.render = replace(config.render, width=args.size, height=args.size)
+    return config
 
 
 def run(args: argparse.Namespace) -> int:
-    from .envs import task_names
 
     config = config_from_args(args)
     unknown = [t for t in config.tasks if t not in task_names()]

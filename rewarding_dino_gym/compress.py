@@ -33,6 +33,10 @@ from typing import Any
 
 import numpy as np
 
+from .config_cli import add_config_arguments, config_from_args
+from .dataset import run_relative
+from .embed import CACHE_NAME, FeatureCache, _open_tokens, _save_atomic, check_disk
+from .head import HeadConfig, RewardHead
 from .render import GRIPPER_CAMERA
 
 PCA_NAME = "pca.safetensors"
@@ -167,8 +171,6 @@ def compress(config: CompressConfig, progress: bool = True) -> Any:
     """Fit the PCA and write the compressed cache (same rows and layout, ``k``-dim tokens); returns it."""
     from tqdm import tqdm
 
-    from .dataset import run_relative
-    from .embed import CACHE_NAME, FeatureCache, _open_tokens, _save_atomic, check_disk
 
     src = FeatureCache(config.features)
     if src.meta.get("compression"):
@@ -207,7 +209,6 @@ def fold_into_head(head: Any, pca: PCAProjection) -> Any:
     """
     import torch
 
-    from .head import HeadConfig, RewardHead
 
     c = head.config
     if c.token_dim != pca.k or c.num_views != len(pca.slots):
@@ -235,17 +236,11 @@ def cache_projection(cache: Any) -> PCAProjection | None:
 
 # ------------------------------------------------------------------------------------------------- CLI
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("features", type=Path, help="a full feature cache (rdino embed)")
-    p.add_argument("--k", type=int, default=CompressConfig.k, help="principal components kept per view slot")
-    p.add_argument("--out", type=Path, default=None, help="default FEATURES-pca<k>")
-    p.add_argument("--sample-rows", type=int, default=CompressConfig.sample_rows)
-    p.add_argument("--seed", type=int, default=CompressConfig.seed)
-    p.add_argument("--gripper-camera", default=CompressConfig.gripper_camera)
+    add_config_arguments(p, CompressConfig, positional=("features",))
 
 
 def run(args: argparse.Namespace) -> int:
-    cache = compress(CompressConfig(features=args.features, k=args.k, out=args.out, sample_rows=args.sample_rows,
-                                    seed=args.seed, gripper_camera=args.gripper_camera))
+    cache = compress(config_from_args(CompressConfig, args))
     c = cache.meta["compression"]
     print(f"compressed cache {cache.root}: {c['k']} of {c['full_dim']} dims per token, slots {c['slots']}, "
           f"explained variance {c['explained_variance']}; train on it with rdino train {cache.root} (the saved "

@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from .plotting import subplots
 from .render import RenderSpec
 
 FORMAT_VERSION = 1
@@ -236,11 +237,6 @@ def summary_text(root: str | Path) -> str:
 
 def coverage_plots(root: str | Path, out_dir: str | Path) -> list[Path]:
     """Per task: TCP positions after binning (three projections, coloured by reward) and the reward histogram."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     ds = Dataset(root)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -251,7 +247,7 @@ def coverage_plots(root: str | Path, out_dir: str | Path) -> list[Path]:
             continue
         tcp, rn = ds.index["tcp"][rows], ds.index["reward_norm"][rows]
         all_rn = ds.index["reward_norm"][ds.task_rows(task)]
-        fig, axes = plt.subplots(1, 4, figsize=(17, 4))
+        fig, axes = subplots(1, 4, figsize=(17, 4))
         for ax, (a, b) in zip(axes[:3], ((0, 1), (0, 2), (1, 2))):
             sc = ax.scatter(tcp[:, a], tcp[:, b], c=rn, s=4, cmap="viridis", vmin=0, vmax=1)
             ax.set_xlabel("xyz"[a] + " (m)")
@@ -267,7 +263,6 @@ def coverage_plots(root: str | Path, out_dir: str | Path) -> list[Path]:
         fig.tight_layout()
         path = out_dir / f"coverage_{task}.png"
         fig.savefig(path, dpi=90)
-        plt.close(fig)
         paths.append(path)
     return paths
 

@@ -23,9 +23,10 @@ from typing import Any
 
 import numpy as np
 
+from .config_cli import add_config_arguments, config_from_args
 from .dataset import Dataset
-from .encoders import DEFAULT_ENCODER, choose_encoder_weights
-from .precision import add_precision_argument, check_precision, resolve_precision, uses_bf16
+from .encoders import DEFAULT_ENCODER, ImageEncoder, choose_encoder_weights, resolve_device
+from .precision import Precision, check_precision, resolve_precision, uses_bf16
 
 CACHE_NAME = "cache.json"
 
@@ -37,8 +38,12 @@ class EmbedConfig:
     Attributes:
         dataset: dataset directory.
         out: cache directory (default ``<dataset>/features``).
-        encoder_name / encoder_weights / seed / encoder_kwargs: the frozen encoder (see ImageEncoder);
-            ``encoder_weights`` None: chosen by :func:`~.encoders.choose_encoder_weights` when embedding.
+        encoder_name: the frozen image encoder's timm name.
+        encoder_weights: hub | hf-hub:OWNER/NAME | random | a file or directory (any DINOv3 format); None: chosen
+            when embedding by :func:`~.encoders.choose_encoder_weights` ($RDINO_DINOV3_WEIGHTS, else hub when
+            reachable, else the random-init surrogate).
+        seed: seeds the surrogate encoder.
+        encoder_kwargs: timm build arguments as a JSON object, e.g. {"depth": 4} (a reduced-depth surrogate).
         cameras: cameras to embed (default: all the dataset has).
         kept_only: embed only frames kept by dedup (training sets); all frames for evaluation sets.
         batch_size: images per encoder pass.
@@ -51,14 +56,14 @@ class EmbedConfig:
 
     dataset: Path
     out: Path | None = None
-    encoder_name: str = DEFAULT_ENCODER
-    encoder_weights: str | None = None
+    encoder_name: str = field(default=DEFAULT_ENCODER, metadata={"flags": ("--encoder",)})
+    encoder_weights: str | None = field(default=None, metadata={"flags": ("--weights",)})
     seed: int = 0
     encoder_kwargs: dict[str, Any] = field(default_factory=dict)
     cameras: tuple[str, ...] | None = None
     kept_only: bool = False
     batch_size: int = 16
-    precision: str = "auto"
+    precision: Precision = "auto"
     device: str = "auto"
     ray: bool = False
     ray_address: str | None = None
@@ -179,7 +184,7 @@ def _prepare(config: EmbedConfig, ds: Dataset, encoder: Any) -> tuple[dict[str, 
 def embed(config: EmbedConfig, encoder: Any | None = None, progress: bool = True) -> FeatureCache:
     """Embed every selected image of the dataset; resumes a killed run; returns the cache.
 
-    With ``config.ray`` the shards are embedded on Ray actors (one encoder each, see :mod:`.distributed`);
+    With ``config.ray`` the shards are embedded on Ray actors (one encoder each, see :mod:`.ray_jobs`);
     the cache's bytes are the same as a local run's.
     """
 
@@ -202,7 +207,7 @@ class CacheWriter:
     """Writes one shard's token rows (every camera) into a prepared cache's memory-mapped files.
 
     The unit of embedding: a shard's rows depend only on its images and the encoder, so local runs and Ray
-    actors (:mod:`.distributed`) use this same writer, and any process may write any shard.
+    actors (:mod:`.ray_jobs`) use this same writer, and any process may write any shard.
     """
 
     def __init__(self, config: EmbedConfig, encoder: Any, ds: Dataset | None = None) -> None:
@@ -236,7 +241,6 @@ class CacheWriter:
 
 def build_encoder(config: EmbedConfig, ds: Dataset) -> Any:
     """The image encoder the config names, at the dataset's render size."""
-    from .encoders import ImageEncoder, resolve_device
 
     return ImageEncoder(config.encoder_name, config.encoder_weights, ds.render.width, seed=config.seed,
                         device=config.device, bf16=config.bf16(resolve_device(config.device)),
@@ -296,10 +300,11 @@ def _embed_shards(config: EmbedConfig, ds: Dataset, enc: Any, meta: dict[str, An
         bar.set_postfix(img_per_s=f"{n_img / (time.perf_counter() - t0):.1f}")
 
     if config.ray:
-        from .distributed import ray_embed_shards
+        from .ray_jobs import ray_actor_map
 
         cfg = {**asdict(config), "ray": False}
-        results = ray_embed_shards(cfg, todo, config.ray_address, config.ray_workers, config.ray_threads)
+        results = ray_actor_map(EmbedActor, (cfg, config.ray_threads), todo, config.ray_address, config.ray_workers,
+                                config.ray_threads, method="embed_shard")
     else:
         results = ((s, writer.embed_shard(s, on_batch=advance)) for s in todo)
     for s, n in results:
@@ -312,46 +317,33 @@ def _embed_shards(config: EmbedConfig, ds: Dataset, enc: Any, meta: dict[str, An
         _save_atomic(config.out / "done.npy", done)
 
 
-def _json_dict(text: str) -> dict[str, Any]:
-    try:
-        value = json.loads(text)
-    except json.JSONDecodeError as e:
-        raise argparse.ArgumentTypeError(f"--encoder-kwargs {text!r} is not JSON ({e}); e.g. '{{\"depth\": 4}}'") from e
-    if not isinstance(value, dict):
-        raise argparse.ArgumentTypeError(f"--encoder-kwargs {text!r} must be a JSON object, e.g. '{{\"depth\": 4}}'")
-    return value
+class EmbedActor:
+    """A Ray actor (:func:`~.ray_jobs.ray_actor_map`) holding one encoder; embeds whole shards into the cache."""
+
+    def __init__(self, config_dict: dict[str, Any], threads: int) -> None:
+        import torch
+
+        torch.set_num_threads(threads)
+        self.config = EmbedConfig(**config_dict)
+        self.writer = open_cache_writer(self.config)
+        want = self.writer.meta["encoder"]["fingerprint"]
+        if self.writer.encoder.fingerprint != want:
+            raise RuntimeError(f"the Ray worker's encoder has fingerprint {self.writer.encoder.fingerprint}, the cache "
+                               f"was started with {want}: the worker builds its encoder from the EmbedConfig, so "
+                               "pass the encoder's settings (weights, seed, encoder_kwargs) in the config")
+
+    def embed_shard(self, shard: int) -> tuple[int, int]:
+        return shard, self.writer.embed_shard(shard)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("dataset", type=Path)
-    p.add_argument("--out", type=Path, default=None, help="cache directory (default DATASET/features)")
-    p.add_argument("--encoder", default=EmbedConfig.encoder_name)
-    p.add_argument("--weights", default=None, help="hub | hf-hub:OWNER/NAME | random | FILE | DIR (default: "
-                   "$RDINO_DINOV3_WEIGHTS, else hub when reachable, else the random-init surrogate; see "
-                   "encoders.choose_encoder_weights)")
-    p.add_argument("--seed", type=int, default=EmbedConfig.seed)
-    p.add_argument("--encoder-kwargs", type=_json_dict, default={},
-                   help='timm build arguments as JSON, e.g. \'{"depth": 4}\' (a reduced-depth surrogate)')
-    p.add_argument("--cameras", nargs="+", default=None)
-    p.add_argument("--kept-only", action="store_true", help="only frames kept by dedup (training sets)")
-    p.add_argument("--batch-size", type=int, default=EmbedConfig.batch_size)
-    add_precision_argument(p)
-    p.add_argument("--device", default=EmbedConfig.device)
-    p.add_argument("--ray", action="store_true", help="embed shards on Ray actors (a local cluster unless "
-                   "--ray-address); needs pip install -e '.[distributed]'")
-    p.add_argument("--ray-address", default=None, help="an existing Ray cluster: auto | ray://HOST:10001")
-    p.add_argument("--ray-workers", type=int, default=EmbedConfig.ray_workers, help="Ray actors (one encoder each)")
-    p.add_argument("--ray-threads", type=int, default=EmbedConfig.ray_threads, help="CPU threads per actor")
+    add_config_arguments(p, EmbedConfig, positional=("dataset",))
 
 
 def run(args: argparse.Namespace) -> int:
-    cfg = EmbedConfig(dataset=args.dataset, out=args.out, encoder_name=args.encoder,
-                      encoder_weights=choose_encoder_weights(args.weights, args.encoder), seed=args.seed,
-                      encoder_kwargs=args.encoder_kwargs, cameras=tuple(args.cameras) if args.cameras else None,
-                      kept_only=args.kept_only, batch_size=args.batch_size, precision=args.precision,
-                      device=args.device,
-                      ray=args.ray or bool(args.ray_address), ray_address=args.ray_address,
-                      ray_workers=args.ray_workers, ray_threads=args.ray_threads)
+    cfg = config_from_args(EmbedConfig, args, encoder_weights=choose_encoder_weights(args.encoder_weights,
+                                                                                      args.encoder_name),
+                           ray=args.ray or bool(args.ray_address))
     cache = embed(cfg)
     enc = cache.meta["encoder"]
     label = " (SURROGATE: random-init, not pretrained DINOv3)" if enc["surrogate"] else ""

@@ -35,6 +35,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from .checksums import sha256
 from .dinov3_weights import LoadReport, load_into
 from .surrogate import SURROGATE_RECIPE, build_surrogate
 
@@ -42,7 +43,7 @@ log = logging.getLogger(__name__)
 
 DEFAULT_ENCODER = "vit_small_patch16_dinov3.lvd1689m"
 DEFAULT_TEXT_ENCODER = "sentence-transformers/all-MiniLM-L6-v2"
-WEIGHTS_ENV_VAR = "RDINO_DINOV3_WEIGHTS"
+ENCODER_WEIGHTS_ENV_VAR = "RDINO_DINOV3_WEIGHTS"
 
 
 class SurrogateEncoderWarning(UserWarning):
@@ -213,8 +214,8 @@ def choose_encoder_weights(explicit: str | None = None, name: str = DEFAULT_ENCO
     """
     if explicit:
         return str(explicit)
-    if os.environ.get(WEIGHTS_ENV_VAR):
-        return os.environ[WEIGHTS_ENV_VAR]
+    if os.environ.get(ENCODER_WEIGHTS_ENV_VAR):
+        return os.environ[ENCODER_WEIGHTS_ENV_VAR]
     return "hub" if _hub_reachable("timm/" + name) else "random"
 
 
@@ -229,11 +230,7 @@ class TextEncoderMismatchError(ValueError):
 
 @lru_cache(maxsize=4)
 def _file_sha256(path: str) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
+    return sha256(Path(path))  # once per process and file: MiniLM's weights are 90 MB
 
 
 def _local_minilm_path() -> str | None:

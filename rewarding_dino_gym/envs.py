@@ -6,13 +6,19 @@ shaping and registration treat both suites alike.
 
 from __future__ import annotations
 
-import os
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
-os.environ.setdefault("MUJOCO_GL", "egl")
+from ._compat import use_headless_gl
+from .pick_cube import (
+    PICK_CUBE_ENV_ID,  # importing it registers the plain pick-cube env
+    PickCubeExpert,
+)
+from .tasks import catalogue
+
+use_headless_gl()
 
 
 def make_metaworld_env(task: str, seed: int | None = 0, max_episode_steps: int | None = None,
@@ -82,12 +88,9 @@ def without_episode_statistics(env: Any) -> Any:
     return env
 
 
-PICK_CUBE_ENV_ID = "RewardingDINO/FrankaPickCube-v0"  # the plain env (its own dense reward); see registration
-
 
 def suite_of(task: str) -> str:
     """``"pick_cube"`` for the catalogue's pick-cube task, else ``"metaworld"``."""
-    from .tasks import catalogue
 
     info = catalogue().get(task)
     return info.suite if info else "metaworld"
@@ -95,7 +98,6 @@ def suite_of(task: str) -> str:
 
 def task_names() -> list[str]:
     """Every task an env can be made for: Meta-World v3's and the catalogue's own (pick-cube)."""
-    from .tasks import catalogue
 
     return metaworld_task_names() + sorted(t for t, i in catalogue().items() if i.suite != "metaworld")
 
@@ -109,8 +111,6 @@ def make_task_env(task: str, seed: int | None = 0, max_episode_steps: int | None
     """
     if suite_of(task) == "metaworld":
         return make_metaworld_env(task, seed=seed, max_episode_steps=max_episode_steps, **kwargs)
-    from . import registration  # noqa: F401  (registers PICK_CUBE_ENV_ID)
-
     kwargs.pop("record_episode_statistics", None)  # the pick-cube env never adds one
     env = gym.make(PICK_CUBE_ENV_ID, max_episode_steps=max_episode_steps, **kwargs)
     env.reset(seed=None if seed is None else int(seed))
@@ -132,7 +132,6 @@ def tcp_position(env: Any) -> np.ndarray:
 def expert_policy(task: str) -> Any:
     """The task's scripted expert: an object with ``get_action(obs)`` (Meta-World's policies' interface)."""
     if suite_of(task) == "pick_cube":
-        from .pick_cube import PickCubeExpert
 
         return PickCubeExpert()
     from metaworld.policies import ENV_POLICY_MAP

@@ -20,8 +20,11 @@ from typing import Any
 
 import numpy as np
 
-from .dataset import run_relative
+from .config_cli import add_config_arguments, config_from_args
+from .dataset import Dataset, run_relative
+from .embed import EmbedConfig, FeatureCache, embed
 from .hub import head_repo
+from .losses import DEFAULT_TAU
 from .metrics import (
     Calibrator,
     expected_calibration_error,
@@ -30,9 +33,11 @@ from .metrics import (
     sample_pairs,
     stratified_accuracy,
 )
-from .precision import add_precision_argument, check_precision
+from .model import CALIBRATION_NAME, RewardModel
+from .precision import Precision, check_precision
+from .report import write_plots, write_report
+from .tasks import task_info
 
-CALIBRATION_NAME = "calibration.json"
 BASELINES = ("policy_kind", "step_index", "policy_then_step")
 
 
@@ -41,13 +46,14 @@ class EvalConfig:
     """What ``rdino evaluate`` evaluates.
 
     Attributes:
-        model: model directory (save_pretrained format).
+        model: model directory (save_pretrained format) or a hub repo pushed by rdino weights push.
         dataset: evaluation dataset (collected with another seed than training).
         out: report directory.
         features: the dataset's feature cache; made with the model's encoder when missing.
         pairs_per_task: random pairs per task for accuracy and calibration.
         best_config: pick the best camera configuration and prompt per task (as the paper does); the report says so.
         calibration_fraction: share of calibration pairs used to fit (the rest is the test split).
+        seed: seeds the pair sampling and the calibration split.
         curves: trajectories per task drawn in the reward-curve plot.
         save_calibration: also write ``calibration.json`` into the model directory (always written to ``out``).
             Off by default: a shipped model directory has checksums that a write would break.
@@ -65,7 +71,7 @@ class EvalConfig:
     seed: int = 0
     curves: int = 2
     save_calibration: bool = False
-    precision: str = "auto"
+    precision: Precision = "auto"
 
     def __post_init__(self) -> None:
         check_precision(self.precision)
@@ -75,7 +81,6 @@ class EvalConfig:
 
 def ensure_features(config: EvalConfig, model: Any, ds: Any) -> Any:
     """The evaluation set's feature cache for this model's encoder (embedded here if missing)."""
-    from .embed import EmbedConfig, FeatureCache, embed
 
     differ = model.config.render.pixels_match(ds.render)
     if differ:
@@ -151,7 +156,6 @@ def _mean(x: list[float]) -> float | None:
 def evaluate_task(model: Any, cache: Any, ds: Any, task: str, config: EvalConfig,
                   rng: np.random.Generator) -> dict[str, Any]:
     """Accuracy (model and baselines), taus, prompt generalisation for one task; plus its pairs for pooling."""
-    from .tasks import task_info
 
     ix = ds.index
     rows = ds.task_rows(task)
@@ -194,11 +198,11 @@ def training_tau(model: Any) -> tuple[float, bool]:
     """The RankNet temperature the model was trained with (its recorded recipe), and whether it was recorded;
     models without a recipe (not made by rdino train) get the paper's 2.0."""
     tau = model.config.training.recipe.tau
-    return (float(tau), True) if tau is not None else (2.0, False)
+    return (float(tau), True) if tau is not None else (DEFAULT_TAU, False)
 
 
 def calibrate(results: list[dict[str, Any]], config: EvalConfig, rng: np.random.Generator,
-              tau_train: float = 2.0) -> tuple[Calibrator, dict]:
+              tau_train: float = DEFAULT_TAU) -> tuple[Calibrator, dict]:
     """Fit temperature + isotonic on a calibration split of (randomly oriented) pairs; ECE on the test split.
 
     The uncalibrated reference is the model's own training probability, ``sigmoid(ds / tau_train)``."""
@@ -264,9 +268,6 @@ def evaluate(config: EvalConfig, model: Any | None = None, progress: bool = True
     """Run the whole evaluation; writes report.json, report.md, plots and the model's calibration.json."""
     from tqdm import tqdm
 
-    from .dataset import Dataset
-    from .model import RewardModel
-    from .report import write_plots, write_report
 
     model = model or RewardModel.from_pretrained(config.model)
     ds = Dataset(config.dataset)
@@ -326,21 +327,10 @@ def _prompt_deltas(results: list[dict[str, Any]]) -> dict[str, Any] | None:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("model", type=Path, help="model directory")
-    p.add_argument("dataset", type=Path, help="evaluation dataset (collected with another seed)")
-    p.add_argument("--out", type=Path, required=True)
-    p.add_argument("--features", type=Path, default=None)
-    p.add_argument("--pairs-per-task", type=int, default=EvalConfig.pairs_per_task)
-    p.add_argument("--best-config", action="store_true", help="best camera config + prompt per task (paper)")
-    p.add_argument("--seed", type=int, default=EvalConfig.seed)
-    add_precision_argument(p)
-    p.add_argument("--save-calibration", action="store_true",
-                   help=f"also write {CALIBRATION_NAME} into the model directory (it always goes to --out)")
+    add_config_arguments(p, EvalConfig, positional=("model", "dataset"))
 
 
 def run(args: argparse.Namespace) -> int:
-    report = evaluate(EvalConfig(model=args.model, dataset=args.dataset, out=args.out, features=args.features,
-                                 pairs_per_task=args.pairs_per_task, best_config=args.best_config, seed=args.seed,
-                                 save_calibration=args.save_calibration, precision=args.precision))
+    report = evaluate(config_from_args(EvalConfig, args))
     print((args.out / "report.md").read_text())
     return 0 if report else 1

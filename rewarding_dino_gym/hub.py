@@ -16,8 +16,8 @@ import os
 import re
 from pathlib import Path
 
+from .checksums import sha256
 from .dinov3_weights import HUB_PREFIX, hub_repo
-from .weights import sha256
 
 REGISTRY_ENTRY = "registry_entry.json"
 

@@ -5,8 +5,11 @@ from __future__ import annotations
 import torch
 import torch.nn.functional as F
 
+#: RankNet's temperature: P(a > b) = sigmoid((s_a - s_b) / tau); the paper trains with 2.
+DEFAULT_TAU = 2.0
 
-def pairwise_logistic_loss(delta_s: torch.Tensor, y: torch.Tensor, tau: float = 2.0) -> torch.Tensor:
+
+def pairwise_logistic_loss(delta_s: torch.Tensor, y: torch.Tensor, tau: float = DEFAULT_TAU) -> torch.Tensor:
     """Mean of ``log(1 + exp(-y * delta_s / tau))`` over pairs.
 
     ``softplus`` evaluates the expression without overflow, so ``|delta_s| = 1e4`` gives a finite loss and
@@ -32,7 +35,7 @@ def ranknet_loss(
     s1: torch.Tensor,
     r0: torch.Tensor,
     r1: torch.Tensor,
-    tau: float = 2.0,
+    tau: float = DEFAULT_TAU,
     min_delta: float = 0.01,
 ) -> torch.Tensor:
     """RankNet loss from predicted scores and (normalised) ground-truth rewards.

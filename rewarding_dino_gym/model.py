@@ -27,6 +27,8 @@ from .encoders import (
     check_images,
 )
 from .head import HeadConfig, RewardHead
+from .hub import resolve_head
+from .metrics import Calibrator
 from .provenance import CONFIG_FORMAT_VERSION, TrainingRecord, upgrade_config
 from .render import RenderSpec
 from .surrogate import SURROGATE_RECIPE
@@ -348,7 +350,6 @@ class RewardModel:
         """
         from safetensors.torch import load_file
 
-        from .hub import resolve_head
 
         directory = resolve_head(directory, revision, token)
         config = cls.load_config(directory)
@@ -361,7 +362,6 @@ class RewardModel:
         model = cls(config, enc, head, text_encoder)
         cal_path = Path(directory) / CALIBRATION_NAME
         if cal_path.is_file():
-            from .metrics import Calibrator
 
             model.calibrator = Calibrator.from_dict(json.loads(cal_path.read_text()))
         return model

@@ -19,10 +19,11 @@ from __future__ import annotations
 import argparse
 import os
 from functools import cache
-from typing import Any, Literal
+from typing import Any, Literal, get_args
 
 Precision = Literal["auto", "bf16", "fp32"]
-PRECISIONS: tuple[str, ...] = ("auto", "bf16", "fp32")
+Precision = Literal["auto", "bf16", "fp32"]
+PRECISIONS: tuple[str, ...] = get_args(Precision)
 
 
 # oneDNN ISAs with native bf16 dot products (DNNL_MAX_CPU_ISA names); a cap below them means emulated bf16.

@@ -9,6 +9,7 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 from .render import GRIPPER_CAMERA
+from .tasks import training_tasks
 
 
 @dataclass(frozen=True)
@@ -58,7 +59,6 @@ METAWORLD_PAPER_TASKS: tuple[str, ...] = (
 
 
 def _paper_tasks() -> tuple[str, ...]:
-    from .tasks import training_tasks
 
     return tuple(training_tasks())
 

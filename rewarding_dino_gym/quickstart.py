@@ -15,9 +15,16 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
-from .encoders import WEIGHTS_ENV_VAR, choose_encoder_weights
+from .collect import CollectConfig, collect
+from .dataset import summary_text
+from .embed import EmbedConfig, embed
+from .encoders import ENCODER_WEIGHTS_ENV_VAR, choose_encoder_weights
+from .evaluate import EvalConfig, evaluate
 from .precision import add_precision_argument
+from .presets import PRESETS, Preset
+from .registration import default_prompt
 from .render import RenderSpec
+from .train import TrainConfig, preset, train
 
 HELD_OUT_EVAL_TASKS = ("drawer-close-v3",)
 
@@ -47,7 +54,6 @@ DRY_RUN_ENCODER_KWARGS = {"depth": 1}
 def dry_run_preset(p: Any) -> Any:
     """The preset's resolution, cameras and recipe, with tiny counts and a 1-block encoder (unless the preset sets
     its own encoder arguments): checks the whole path in about a minute on any CPU."""
-    from .presets import Preset
 
     return Preset(**{**asdict(p), "tasks": p.tasks[:2], "epochs": 1, "pairs_per_epoch": 512, "batch_size": 256,
                      "random_episodes": 2, "expert_episodes": 2, "max_steps": 6, "eval_episodes": 1,
@@ -64,11 +70,6 @@ def run_quickstart(out: Path, preset_name: str = "cpu-small", weights: str | Non
     resolutions this way); ``preset_name`` then only labels the run. ``precision``: every stage's
     (:mod:`.precision`; ``auto``: bf16 autocast where the device runs it natively, fp32 elsewhere).
     """
-    from .collect import CollectConfig, collect
-    from .dataset import summary_text
-    from .embed import EmbedConfig, embed
-    from .evaluate import EvalConfig, evaluate
-    from .train import TrainConfig, preset, train
 
     p = custom if custom is not None else preset(preset_name)
     p = dry_run_preset(p) if dry_run else p
@@ -132,7 +133,6 @@ def usage_text(model_dir: Path, task: str, summary: dict) -> str:
     beats = {True: "beats every trivial baseline", False: "does NOT beat every trivial baseline (see the report)",
              None: "no verdict"}[summary.get("beats_baselines")]
     b = summary["eval_baselines"]
-    from .registration import default_prompt
 
     prompt = default_prompt(task)
     return f"""
@@ -158,11 +158,10 @@ Use it:
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", type=Path, default=Path("quickstart"))
-    from .presets import PRESETS
 
     p.add_argument("--preset", default="cpu-small", choices=sorted(PRESETS))
     p.add_argument("--weights", default=None, help="DINOv3 weights: hub, hf-hub:OWNER/NAME, FILE or DIR "
-                   f"(default ${WEIGHTS_ENV_VAR}, else hub when reachable, else the surrogate)")
+                   f"(default ${ENCODER_WEIGHTS_ENV_VAR}, else hub when reachable, else the surrogate)")
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--epochs", type=int, default=None, help="override the preset's epochs")
     p.add_argument("--dry-run", action="store_true", help="the preset's settings with tiny counts (about a minute)")

@@ -12,11 +12,9 @@ Each shaped id's entry point carries a docstring saying which shipped head cover
 
 from __future__ import annotations
 
-import json
 import os
 from collections.abc import Callable, Sequence
 from functools import lru_cache, partial
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -24,36 +22,31 @@ import gymnasium as gym
 from gymnasium.vector import AutoresetMode
 
 from .defaults import DEFAULT_BASE_REWARD, DEFAULT_GAMMA, DEFAULT_SCALE, BaseReward
+from .pick_cube import PICK_CUBE_ENV_ID
 from .precision import uses_bf16
+from .registry import PACKAGE_WEIGHTS, read_registry
+from .tasks import metaworld_v3_tasks
 
 NAMESPACE = "RewardingDINO"
-WEIGHTS_ENV_VAR = "RDINO_WEIGHTS"
-# The shipped heads travel inside the package: in a checkout ``rewarding_dino_gym/weights`` is a link to the
-# repository's ``weights/`` (the source of truth), which setuptools copies into the wheel as package data.
-PACKAGE_WEIGHTS = Path(__file__).parent / "weights"
+HEAD_WEIGHTS_ENV_VAR = "RDINO_WEIGHTS"
 REPO_WEIGHTS = PACKAGE_WEIGHTS  # the same folder seen from a checkout
-
-
-def metaworld_v3_tasks() -> list[str]:
-    doc = json.loads(resources.files("rewarding_dino_gym").joinpath("data/tasks.json").read_text())
-    return list(doc["metaworld_v3_tasks"])
 
 
 def default_weights() -> Path:
     """``$RDINO_WEIGHTS``, else the registry's default checkpoint shipped in the package (``rdino weights list``)."""
-    if os.environ.get(WEIGHTS_ENV_VAR):
-        return Path(os.environ[WEIGHTS_ENV_VAR])
+    if os.environ.get(HEAD_WEIGHTS_ENV_VAR):
+        return Path(os.environ[HEAD_WEIGHTS_ENV_VAR])
     return shipped_weights()
 
 
 def shipped_weights(name: str | None = None) -> Path:
     """The folder of a shipped checkpoint (default: the registry's default), from the package data."""
-    registry = PACKAGE_WEIGHTS / "registry.json"
-    if not registry.is_file():
-        raise FileNotFoundError(f"no reward model given and none shipped ({registry} is missing; an install without "
-                                "package data?): pass weights=DIR (a directory from rdino train), set "
-                                f"${WEIGHTS_ENV_VAR}, or reinstall the package from its wheel")
-    reg = json.loads(registry.read_text())
+    try:
+        reg = read_registry(PACKAGE_WEIGHTS)
+    except FileNotFoundError as e:
+        raise FileNotFoundError(f"no reward model given and none shipped ({e}): pass weights=DIR (a directory from "
+                                f"rdino train) or a hub repo, set ${HEAD_WEIGHTS_ENV_VAR}, or reinstall the package "
+                                "from its wheel") from e
     name = name or reg["default"]
     if name not in reg["models"]:
         raise ValueError(f"no shipped checkpoint {name!r}; shipped: {sorted(reg['models'])}")
@@ -95,10 +88,11 @@ def _load_model(weights: str, device: str, precision: str, encoder_weights: str 
 @lru_cache(maxsize=1)
 def shipped_coverage() -> dict[str, list[str]]:
     """Training tasks of each shipped head (from the registry, read once; {} when none is shipped)."""
-    registry = PACKAGE_WEIGHTS / "registry.json"
-    if not registry.is_file():
+    try:
+        models = read_registry(PACKAGE_WEIGHTS)["models"]
+    except FileNotFoundError:
         return {}
-    return {name: list(e["tasks"]) for name, e in json.loads(registry.read_text())["models"].items()}
+    return {name: list(e["tasks"]) for name, e in models.items()}
 
 
 def coverage_note(task: str) -> str:
@@ -149,7 +143,7 @@ def model_for_task(task: str, weights: str | os.PathLike | None = None, device: 
     from .shaping import warn_outside_training
 
     model = load_model(str(weights or default_weights()), device, precision, encoder_weights)
-    default_head = weights is None and not os.environ.get(WEIGHTS_ENV_VAR)
+    default_head = weights is None and not os.environ.get(HEAD_WEIGHTS_ENV_VAR)
     warn_outside_training(model, task=task, note=coverage_note(task) if default_head else None)
     return model
 
@@ -315,8 +309,6 @@ def env_id(task: str, sparse: bool = False, reward: str | None = None) -> str:
 
     ``reward``: ``"shaped"`` (default), ``"sparse"`` (same as ``sparse=True``) or ``"dense"``.
     """
-    from .envs import PICK_CUBE_ENV_ID
-
     reward = reward or ("sparse" if sparse else "shaped")
     if reward not in REWARDS:
         raise ValueError(f"reward must be one of {REWARDS}, got {reward!r}")
@@ -327,8 +319,6 @@ def env_id(task: str, sparse: bool = False, reward: str | None = None) -> str:
 
 
 def register_envs() -> None:
-    from .envs import PICK_CUBE_ENV_ID
-
     for task in [*metaworld_v3_tasks(), PICK_CUBE_TASK]:
         if env_id(task) in gym.registry:
             continue
@@ -341,6 +331,3 @@ def register_envs() -> None:
             gym.register(env_id(task, reward="dense"),
                          entry_point="rewarding_dino_gym.registration:make_dense", kwargs={"task": task},
                          disable_env_checker=True)
-    if PICK_CUBE_ENV_ID not in gym.registry:
-        gym.register(PICK_CUBE_ENV_ID, entry_point="rewarding_dino_gym.pick_cube.env:PickCubeEnv",
-                     max_episode_steps=500)

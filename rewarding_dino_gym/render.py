@@ -18,13 +18,15 @@ from __future__ import annotations
 
 import atexit
 import gc
-import os
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
 
-os.environ.setdefault("MUJOCO_GL", "egl")
+from ._compat import use_headless_gl
+from .meshes import check_keep, simplified_model
+
+use_headless_gl()
 
 GRIPPER_CAMERA = "gripperPOV"
 METAWORLD_CAMERAS = ("topview", "corner", "corner2", "corner3", "corner4", "behindGripper", "gripperPOV")
@@ -64,7 +66,7 @@ class RenderSpec:
     rotate180: tuple[str, ...] = UPSIDE_DOWN
     gripper_camera: str = GRIPPER_CAMERA
     jitter_pos: float = 0.0
-    jitter_rot_deg: float = 0.0
+    jitter_rot_deg: float = field(default=0.0, metadata={"flags": ("--jitter-rot",)})
     mesh_keep: float = 1.0
 
     def __post_init__(self) -> None:
@@ -78,7 +80,6 @@ class RenderSpec:
             raise ValueError(f"render size must be positive, got {self.width}x{self.height}")
         if self.jitter_pos < 0 or self.jitter_rot_deg < 0:
             raise ValueError("jitter bounds must be >= 0")
-        from .meshes import check_keep
 
         self.mesh_keep = check_keep(self.mesh_keep)
 
@@ -143,7 +144,6 @@ def _get_renderer(model: Any, width: int, height: int, fast: bool, mesh_keep: fl
     # (same bodies and geoms, so update_scene(data) reads it as is); meshes upload to the context at creation.
     render_model = model
     if mesh_keep < 1.0:
-        from .meshes import simplified_model
 
         render_model = simplified_model(model, mesh_keep)
     renderer = mujoco.Renderer(render_model, height=height, width=width)

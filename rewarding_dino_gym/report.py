@@ -7,18 +7,12 @@ from typing import Any
 
 import numpy as np
 
+from .losses import DEFAULT_TAU
+from .plotting import subplots
+
 
 def _f(x: float | None, digits: int = 3) -> str:
     return "-" if x is None or (isinstance(x, float) and not np.isfinite(x)) else f"{x:.{digits}f}"
-
-
-def _plt() -> Any:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
 
 
 def _raw_key(cal: dict[str, Any]) -> str:
@@ -89,7 +83,7 @@ def write_report(report: dict[str, Any], out: Path) -> Path:
     lines += ["", "## Calibration of P(s0 > s1)", "",
               f"{cal['fit_pairs']} pairs to fit, {cal['test_pairs']} to test; ECE over {cal['ece_binning']}.", "",
               "| method | ECE |", "|---|---|",
-              f"| sigmoid(ds / {cal.get('training_tau', 2.0):g}) (training temperature"
+              f"| sigmoid(ds / {cal.get('training_tau', DEFAULT_TAU):g}) (training temperature"
               f"{'' if cal.get('training_tau_recorded', True) else ', not recorded: paper value'}) | "
               f"{_f(cal[_raw_key(cal)]['ece'], 4)} |",
               f"| temperature scaling (T = {_f(cal['temperature'])}) | {_f(cal['temperature_fit']['ece'], 4)} |",
@@ -107,15 +101,14 @@ def write_report(report: dict[str, Any], out: Path) -> Path:
 
 
 def write_plots(report: dict[str, Any], results: list[dict[str, Any]], ds: Any, out: Path, curves: int) -> None:
-    plt = _plt()
-    _stratified_plot(plt, report, out)
-    _tau_plot(plt, results, out)
-    _reliability_plot(plt, report["calibration"], out)
-    _curves_plot(plt, results, ds, out, curves)
+    _stratified_plot(report, out)
+    _tau_plot(results, out)
+    _reliability_plot(report["calibration"], out)
+    _curves_plot(results, ds, out, curves)
 
 
-def _stratified_plot(plt: Any, report: dict[str, Any], out: Path) -> None:
-    fig, ax = plt.subplots(figsize=(8, 4.5))
+def _stratified_plot(report: dict[str, Any], out: Path) -> None:
+    fig, ax = subplots(figsize=(8, 4.5))
     blocks = (("trained tasks", report["overall"], "o-"), ("held-out tasks", report["held_out"], "s-"))
     for name, block, style in blocks:
         if not block:
@@ -133,14 +126,13 @@ def _stratified_plot(plt: Any, report: dict[str, Any], out: Path) -> None:
     ax.legend(fontsize=8)
     ax.set_title("Pairwise accuracy stratified by reward difference" + (" (SURROGATE encoder)"
                                                                         if report["encoder"]["surrogate"] else ""))
-    plt.setp(ax.get_xticklabels(), rotation=30)
+    ax.tick_params(axis="x", labelrotation=30)
     fig.tight_layout()
     fig.savefig(out / "stratified_accuracy.png", dpi=100)
-    plt.close(fig)
 
 
-def _tau_plot(plt: Any, results: list[dict[str, Any]], out: Path) -> None:
-    fig, ax = plt.subplots(figsize=(max(6, 1.6 * len(results)), 4.5))
+def _tau_plot(results: list[dict[str, Any]], out: Path) -> None:
+    fig, ax = subplots(figsize=(max(6, 1.6 * len(results)), 4.5))
     data, labels, colors = [], [], []
     for r in results:
         for kind, c in (("expert", "tab:blue"), ("random", "tab:orange")):
@@ -156,12 +148,12 @@ def _tau_plot(plt: Any, results: list[dict[str, Any]], out: Path) -> None:
     ax.set_title("Rank correlation of predicted and ground-truth rewards")
     fig.tight_layout()
     fig.savefig(out / "tau_distributions.png", dpi=100)
-    plt.close(fig)
 
 
-def _reliability_plot(plt: Any, cal: dict[str, Any], out: Path) -> None:
-    fig, axes = plt.subplots(1, 3, figsize=(13, 4.2))
-    titles = (f"sigmoid(ds/{cal.get('training_tau', 2.0):g})", f"temperature T={cal['temperature']:.2f}", "isotonic")
+def _reliability_plot(cal: dict[str, Any], out: Path) -> None:
+    fig, axes = subplots(1, 3, figsize=(13, 4.2))
+    titles = (f"sigmoid(ds/{cal.get('training_tau', DEFAULT_TAU):g})", f"temperature T={cal['temperature']:.2f}",
+              "isotonic")
     for ax, key, title in zip(axes, (_raw_key(cal), "temperature_fit", "isotonic"), titles):
         rows = [r for r in cal[key]["reliability"] if r["count"]]
         ax.plot([0, 1], [0, 1], "k--", lw=1)
@@ -172,12 +164,11 @@ def _reliability_plot(plt: Any, cal: dict[str, Any], out: Path) -> None:
         ax.set_ylabel("observed frequency r0 > r1")
     fig.tight_layout()
     fig.savefig(out / "reliability.png", dpi=100)
-    plt.close(fig)
 
 
-def _curves_plot(plt: Any, results: list[dict[str, Any]], ds: Any, out: Path, curves: int) -> None:
+def _curves_plot(results: list[dict[str, Any]], ds: Any, out: Path, curves: int) -> None:
     ix = ds.index
-    fig, axes = plt.subplots(len(results), 2, figsize=(11, 2.6 * len(results)), squeeze=False)
+    fig, axes = subplots(len(results), 2, figsize=(11, 2.6 * len(results)), squeeze=False)
     for row, r in zip(axes, results):
         rows, s = r["_curves"]
         for ax, kind in zip(row, (0, 1)):
@@ -195,4 +186,3 @@ def _curves_plot(plt: Any, results: list[dict[str, Any]], ds: Any, out: Path, cu
             ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(out / "reward_curves.png", dpi=90)
-    plt.close(fig)

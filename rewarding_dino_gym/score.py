@@ -17,19 +17,33 @@ from typing import Any
 
 import numpy as np
 
-from .precision import add_precision_argument, uses_bf16
+from .config_cli import add_config_arguments, config_from_args
+from .model import RewardModel
+from .plotting import subplots
+from .precision import Precision, uses_bf16
 
 IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".bmp", ".webp"}
 
 
 @dataclass
 class ScoreConfig:
+    """What ``rdino score`` scores.
+
+    Attributes:
+        model: model directory, or a hub repo pushed by rdino weights push.
+        prompt: the goal text, e.g. "open the drawer".
+        views: one folder of images or one video per camera view (the model's camera order), or a single .npz.
+        out: the CSV of scores; the reward-curve PNG goes beside it.
+        batch_size: frames per encoder pass.
+        precision: the encoder's (:mod:`.precision`; auto: bf16 autocast where the device runs it natively).
+    """
+
     model: Path
     prompt: str
-    views: list[Path]  # one folder or video per view, or a single .npz
-    out: Path  # CSV path; the PNG goes beside it
+    views: list[Path]
+    out: Path = Path("scores.csv")
     batch_size: int = 32
-    precision: str = "auto"  # the encoder's (rewarding_dino_gym.precision; auto: bf16 where native)
+    precision: Precision = "auto"
 
     def __post_init__(self) -> None:
         self.model, self.out = Path(self.model), Path(self.out)
@@ -115,7 +129,6 @@ def load_views(paths: Sequence[Path], cameras: Sequence[str]) -> list[np.ndarray
 
 def score_trajectory(config: ScoreConfig, model: Any | None = None) -> np.ndarray:
     """Score every frame; write the CSV and PNG; return the scores ``(N,)``."""
-    from .model import RewardModel
 
     model = model or RewardModel.from_pretrained(config.model, bf16=uses_bf16(config.precision, "cpu"))
     cams = model.config.render.cameras
@@ -131,12 +144,7 @@ def score_trajectory(config: ScoreConfig, model: Any | None = None) -> np.ndarra
 
 
 def _plot(scores: np.ndarray, config: ScoreConfig, surrogate: bool) -> Path:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(8, 3.5))
+    fig, ax = subplots(figsize=(8, 3.5))
     ax.plot(scores, color="tab:orange", lw=2)
     ax.set_xlabel("frame")
     ax.set_ylabel("predicted reward (score)")
@@ -144,22 +152,15 @@ def _plot(scores: np.ndarray, config: ScoreConfig, surrogate: bool) -> Path:
     fig.tight_layout()
     path = config.out.with_suffix(".png")
     fig.savefig(path, dpi=100)
-    plt.close(fig)
     return path
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("model", type=Path, help="model directory")
-    p.add_argument("views", type=Path, nargs="+", help="one folder/video per view, or one .npz")
-    p.add_argument("--prompt", required=True)
-    p.add_argument("--out", type=Path, default=Path("scores.csv"))
-    p.add_argument("--batch-size", type=int, default=ScoreConfig.batch_size)
-    add_precision_argument(p)
+    add_config_arguments(p, ScoreConfig, positional=("model", "views"))
 
 
 def run(args: argparse.Namespace) -> int:
-    cfg = ScoreConfig(model=args.model, prompt=args.prompt, views=args.views, out=args.out, batch_size=args.batch_size,
-                      precision=args.precision)
+    cfg = config_from_args(ScoreConfig, args)
     scores = score_trajectory(cfg)
     print(f"scored {len(scores)} frames: min {scores.min():.3f} max {scores.max():.3f}; wrote {cfg.out} and "
           f"{cfg.out.with_suffix('.png')}")

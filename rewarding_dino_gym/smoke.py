@@ -6,6 +6,11 @@ import argparse
 import time
 import warnings
 
+from .encoders import SurrogateEncoderWarning
+from .envs import make_task_env
+from .model import RewardModel, RewardModelConfig
+from .render import MultiViewRenderer, RenderSpec
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--task", default="drawer-open-v3")
@@ -16,10 +21,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from .encoders import SurrogateEncoderWarning
-    from .envs import make_task_env
-    from .model import RewardModel, RewardModelConfig
-    from .render import MultiViewRenderer, RenderSpec
 
     t0 = time.perf_counter()
     with warnings.catch_warnings():

@@ -19,8 +19,19 @@ class TaskInfo:
 
 
 @lru_cache(maxsize=1)
+def _tasks_json() -> dict:
+    """``data/tasks.json``, read once per process: the task catalogue and Meta-World v3's task list."""
+    return json.loads(resources.files("rewarding_dino_gym").joinpath("data/tasks.json").read_text())
+
+
+def metaworld_v3_tasks() -> list[str]:
+    """Every Meta-World v3 task name (the registered ids), without importing Meta-World."""
+    return list(_tasks_json()["metaworld_v3_tasks"])
+
+
+@lru_cache(maxsize=1)
 def catalogue() -> dict[str, TaskInfo]:
-    doc = json.loads(resources.files("rewarding_dino_gym").joinpath("data/tasks.json").read_text())
+    doc = _tasks_json()
     return {t["name"]: TaskInfo(t["name"], t["split"], tuple(t["prompts"]), tuple(t["held_out_prompts"]),
                                 int(t["action_repeat"]), t.get("suite", "metaworld")) for t in doc["tasks"]}
 

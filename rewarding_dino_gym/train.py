@@ -22,7 +22,15 @@ from typing import Any
 
 import numpy as np
 
-from .batches import prefetch
+from .batches import TokenBatcher, compute_dtype, prefetch
+from .compress import cache_projection
+from .dataset import Dataset, run_relative
+from .ddp import barrier, launched_by_torchrun, mean_across_ranks, partition_rngs
+from .embed import FeatureCache
+from .encoders import ImageEncoder, SurrogateEncoderWarning, resolve_device
+from .head import HeadConfig, RewardHead
+from .losses import DEFAULT_TAU, pairwise_logistic_loss
+from .model import RewardModel, RewardModelConfig
 from .pairs import (
     AnalyticRewardSource,
     DemoOrderSource,
@@ -36,7 +44,9 @@ from .pairs import (
 )
 from .precision import add_precision_argument
 from .presets import PRESETS, Preset, preset  # noqa: F401  (re-exported: train.preset is the public name)
-from .render import GRIPPER_CAMERA
+from .provenance import Recipe, TrainingRecord
+from .render import GRIPPER_CAMERA, RenderSpec
+from .tasks import held_out_tasks, task_info
 from .train_state import RESUME_KEYS, resolved_recipe, restore, save_checkpoint  # noqa: F401  (RESUME_KEYS re-exported)
 
 log = logging.getLogger(__name__)
@@ -53,7 +63,7 @@ class TrainConfig:
     batch_size: int = 512
     lr: float = 3e-4
     weight_decay: float = 0.03
-    tau: float = 2.0
+    tau: float = DEFAULT_TAU
     min_delta: float = 0.01
     lr_schedule: str = "constant"  # constant (paper) | cosine (decays to 5% over the run; for short runs)
     seed: int = 0
@@ -130,7 +140,6 @@ class Setup:
 
 
 def _task_prompts(tasks: list[str]) -> tuple[list[tuple[str, str]], dict[int, list[int]]]:
-    from .tasks import task_info
 
     prompts: list[tuple[str, str]] = []
     per_task: dict[int, list[int]] = {}
@@ -147,10 +156,6 @@ def _build_model(config: TrainConfig, cache: Any, second_views: list[str], devic
 
     import torch
 
-    from .encoders import ImageEncoder, SurrogateEncoderWarning
-    from .head import HeadConfig
-    from .model import RewardModel, RewardModelConfig
-    from .render import RenderSpec
 
     enc_meta = cache.meta["encoder"]
     with warnings.catch_warnings():
@@ -167,7 +172,6 @@ def _build_model(config: TrainConfig, cache: Any, second_views: list[str], devic
     model = RewardModel.from_config(mcfg, image_encoder=enc)
     if cache.meta.get("compression"):
         # trained on k-dim PCA tokens; model.config.head stays the full-token head the checkpoints fold into
-        from .head import RewardHead
 
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(config.seed)
@@ -182,7 +186,6 @@ def training_task_list(asked: tuple[str, ...] | None, dataset_tasks: list[str]) 
     A held-out task (drawer-close-v3) is trained on only when named: a dataset collected with ``--tasks paper``
     holds it for evaluation, and training on it by default would leave the report without a held-out section.
     """
-    from .tasks import held_out_tasks
 
     if asked:
         named = [t for t in asked if t in held_out_tasks()]
@@ -204,9 +207,6 @@ def setup(config: TrainConfig, dist: Any = None) -> Setup:
     import torch
 
     from . import ddp
-    from .dataset import Dataset
-    from .embed import FeatureCache
-    from .encoders import resolve_device
 
     cache = FeatureCache(config.features)
     ds = Dataset(cache.meta["dataset"])
@@ -247,14 +247,12 @@ def setup(config: TrainConfig, dist: Any = None) -> Setup:
     goals = torch.from_numpy(model.text_encoder.embed([p for _, p in prompts])).to(device)
     model.config.training, notes = _provenance(config, ds, cache, tasks, second, int(val.sum()))
     model.config.metadata.update(notes)
-    from .batches import TokenBatcher, compute_dtype
 
     dtype = compute_dtype(config.precision, device)
     # a rank reads only its own tasks' rows: memory-mapped, not the whole cache resident on every rank
     storage = "memmap" if dist.enabled and config.token_storage == "auto" else config.token_storage
     batcher = TokenBatcher(cache, config.gripper_camera, second, device, dtype, storage)
     val_batcher = TokenBatcher(cache, config.gripper_camera, second, device, torch.float32, "memmap", ring=1)
-    from .compress import cache_projection
 
     projection = cache_projection(cache)
     if projection is not None:
@@ -270,9 +268,6 @@ def _provenance(config: TrainConfig, ds: Any, cache: Any, tasks: list[str], seco
     """The typed training record later stages read, and free-form notes for people."""
     from dataclasses import fields
 
-    from .dataset import run_relative
-    from .provenance import Recipe, TrainingRecord
-    from .tasks import task_info
 
     record = TrainingRecord(
         tasks=list(tasks), prompts={t: list(task_info(t).prompts) for t in tasks},
@@ -331,7 +326,6 @@ def learning_rate(config: TrainConfig, step: int, total: int) -> float:
 def train_epoch(s: Setup, config: TrainConfig, optimizer: Any, epoch: int) -> list[float]:
     from tqdm import tqdm
 
-    from .ddp import partition_rngs
 
     rngs = partition_rngs(config.seed, epoch, config.task_partitions)  # per epoch: exact resume at epoch boundaries
     steps = config.pairs_per_epoch // config.batch_size
@@ -359,7 +353,6 @@ def _backward(s: Setup, batch: PairBatch, tokens: Any, parts: int, tau: float) -
     a torchrun run (Adam turns float noise in near-zero gradients into full steps, so the order matters)."""
     import torch
 
-    from .losses import pairwise_logistic_loss
 
     n = len(batch.better)
     per = n // parts
@@ -413,7 +406,6 @@ def _run_epochs(config: TrainConfig, s: Setup, progress: bool) -> TrainResult:
     import torch
     from torch.utils.tensorboard import SummaryWriter
 
-    from .ddp import barrier, mean_across_ranks
 
     main = s.dist.is_main
     if s.model.surrogate and main:
@@ -506,7 +498,6 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
 
 
 def run(args: argparse.Namespace) -> int:
-    from .ddp import launched_by_torchrun
 
     result = train(config_from_args(args))
     if not launched_by_torchrun().is_main:

@@ -12,6 +12,9 @@ import json
 import logging
 from typing import Any
 
+from .compress import fold_into_head
+from .model import HEAD_NAME, RewardModel
+
 log = logging.getLogger("rewarding_dino_gym.train")
 
 RESUME_KEYS = ("epochs", "pairs_per_epoch", "batch_size", "lr", "lr_schedule", "weight_decay", "tau", "min_delta",
@@ -46,7 +49,6 @@ def restore(config: Any, s: Any, optimizer: Any) -> list[dict[str, Any]]:
     import torch
     from safetensors.torch import load_file
 
-    from .model import HEAD_NAME, RewardModel
 
     state_path = config.out / "trainer_state.pt"
     if not (config.resume and state_path.is_file()):
@@ -73,8 +75,6 @@ def save_checkpoint(config: Any, s: Any, optimizer: Any, history: list[dict[str,
     s.model.config.metadata["history_tail"] = {k: v for k, v in history[-1].items() if k != "losses"}
     deployable = s.model
     if s.projection is not None:
-        from .compress import fold_into_head
-        from .model import RewardModel
 
         deployable = RewardModel(s.model.config, s.model.image_encoder, fold_into_head(s.model.head, s.projection))
     deployable.save_pretrained(config.out / "last")

@@ -8,27 +8,23 @@
 from __future__ import annotations
 
 import argparse
-import hashlib
 import json
 import shutil
 from pathlib import Path
 from typing import Any
 
-REGISTRY = "registry.json"
-DINOV3_HUB_ID = "timm/vit_small_patch16_dinov3.lvd1689m"
+from .checksums import sha256
+from .dataset import run_relative
+from .encoders import DEFAULT_ENCODER
+from .evaluate import verdict
+from .metrics import Calibrator
+from .model import CALIBRATION_NAME, RewardModel, RewardModelConfig, recorded_recipe
+from .registration import PACKAGE_WEIGHTS, shipped_weights
+from .registry import REGISTRY_NAME, read_registry
+from .report import write_report
+from .surrogate import SURROGATE_RECIPE
 
-
-def sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
-
-
-def read_registry(root: Path) -> dict[str, Any]:
-    """``root/registry.json``: the default head's name and each registered head's entry."""
-    return json.loads((root / REGISTRY).read_text())
+DINOV3_HUB_ID = "timm/" + DEFAULT_ENCODER
 
 
 def registry_entry(root: Path, name: str) -> dict[str, Any]:
@@ -44,7 +40,6 @@ PLOTS = ("reward_curves.png", "stratified_accuracy.png", "reliability.png", "tau
 
 def _portable(value: Any, start: Path) -> Any:
     """An absolute path string made relative to ``start``; anything else unchanged."""
-    from .dataset import run_relative
 
     if isinstance(value, str) and Path(value).is_absolute():
         return run_relative(value, start)
@@ -64,7 +59,6 @@ def absolute_paths(obj: Any, where: str = "") -> list[str]:
 
 def _copy_report(report_dir: Path, dest: Path) -> None:
     """The report with its paths made relative to the published folder, and report.md rendered from it."""
-    from .report import write_report
 
     rep_path = report_dir / "report.json"
     if not rep_path.is_file():
@@ -83,7 +77,6 @@ def _copy_report(report_dir: Path, dest: Path) -> None:
 
 def _report_verdict(report: dict[str, Any]) -> dict[str, Any] | None:
     """The report's verdict; computed from its overall numbers for reports written before verdicts existed."""
-    from .evaluate import verdict
 
     return report.get("verdict") or (verdict(report["overall"]) if report.get("overall") else None)
 
@@ -109,8 +102,6 @@ def publish(model_dir: Path, report_dir: Path | None, root: Path, name: str, mak
     """
     import torch
 
-    from .metrics import Calibrator
-    from .model import CALIBRATION_NAME, RewardModel, recorded_recipe
 
     _check_beats_baselines(report_dir)
     model = RewardModel.from_pretrained(model_dir)
@@ -129,8 +120,8 @@ def publish(model_dir: Path, report_dir: Path | None, root: Path, name: str, mak
         bad = absolute_paths(json.loads(f.read_text()))
         if bad:
             raise ValueError(f"{f} would ship absolute paths of this machine: {bad}; record paths relative to the run")
-    reg_path = root / REGISTRY
-    reg: dict[str, Any] = json.loads(reg_path.read_text()) if reg_path.is_file() else {"models": {}}
+    reg_path = root / REGISTRY_NAME
+    reg: dict[str, Any] = read_registry(root) if reg_path.is_file() else {"models": {}}
     cfg = model.config
     reg["models"][name] = {
         "path": name, "encoder": cfg.encoder_name, "encoder_weights": cfg.encoder_weights,
@@ -161,8 +152,6 @@ def verify(root: Path) -> list[str]:
 
 def model_card(root: Path, name: str) -> str:
     """A markdown model card for a registered checkpoint, from its config, metadata and report."""
-    from .model import RewardModelConfig, recorded_recipe
-    from .surrogate import SURROGATE_RECIPE
 
     entry = registry_entry(root, name)
     typed = RewardModelConfig.from_dict(json.loads((root / entry["path"] / "config.json").read_text()))
@@ -275,7 +264,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from .registration import PACKAGE_WEIGHTS, shipped_weights
 
     root = args.root or PACKAGE_WEIGHTS
     if args.action == "path":

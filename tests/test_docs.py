@@ -29,3 +29,18 @@ def test_public_classes_have_examples():
         if inspect.isclass(obj) and not issubclass(obj, Exception) and "Example" not in (obj.__doc__ or ""):
             missing.append(name)
     assert missing == []
+
+
+def test_cli_imports_only_the_stage_it_runs():
+    """``rdino --help`` imports no stage and no torch; ``rdino collect --help`` does not load the encoders."""
+    import subprocess
+    import sys
+
+    code = ("import sys; from rewarding_dino_gym.cli import main\n"
+            "try:\n    main(sys.argv[1:])\nexcept SystemExit:\n    pass\n"
+            "print('MODULES', 'torch' in sys.modules, 'rewarding_dino_gym.train' in sys.modules, "
+            "'rewarding_dino_gym.collect' in sys.modules)")
+    cases = ((["--help"], "MODULES False False False"), (["collect", "--help"], "MODULES False False True"))
+    for argv, expect in cases:
+        out = subprocess.run([sys.executable, "-c", code, *argv], capture_output=True, text=True, timeout=120)
+        assert expect in out.stdout, (argv, out.stdout[-500:], out.stderr[-1500:])

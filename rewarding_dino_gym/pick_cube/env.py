@@ -6,16 +6,16 @@ on the Franka model of gymnasium-robotics (see :mod:`.scene`).
 
 from __future__ import annotations
 
-import os
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from .._compat import use_headless_gl
 from .scene import CUBE_HALF, TABLE_TOP, TCP_IN_HAND, scene_xml
 
-os.environ.setdefault("MUJOCO_GL", "egl")
+use_headless_gl()
 
 ARM_JOINTS = tuple(f"robot:panda0_joint{i}" for i in range(1, 8))
 FINGER_JOINTS = ("robot:panda0_finger_joint1", "robot:panda0_finger_joint2")

@@ -1,7 +1,9 @@
-"""Running collection and embedding units on Ray: the same command on a laptop (a local cluster) or a cluster.
+"""Ray plumbing for the pipeline's independent units: the same command on a laptop (a local cluster) or a cluster.
 
-Collection chunks (task, chunk) and embedding shards are independent units whose output depends only on the
-unit, so they run as Ray tasks (collection) or on Ray actors that each hold one encoder (embedding). The driver
+(``ddp.py`` is the other kind of distribution: torch DDP for training.) Collection chunks (task, chunk) and
+embedding shards are independent units whose output depends only on the unit, so they run as Ray tasks
+(collection: :func:`ray_imap_unordered`) or on Ray actors that each hold state such as an encoder (embedding:
+:func:`ray_actor_map`, with the actor class the embedding stage defines). This module knows no stage. The driver
 keeps the resume bookkeeping: a unit counts as done when its result comes back, so a killed run resumes as the
 local one does. ``ray.init()`` with no address starts a local cluster; ``address="auto"`` or ``"ray://host:10001"``
 joins an existing one. On a cluster the dataset directory must be on storage every node sees (NFS, a mounted
@@ -44,43 +46,23 @@ def ray_imap_unordered(fn: Callable[[Any], Any], jobs: Iterable[Any], address: s
         yield ray.get(done[0])
 
 
-class _EmbedActor:
-    """Holds one image encoder and embeds whole shards into the cache's memory-mapped token files."""
-
-    def __init__(self, config_dict: dict[str, Any], threads: int) -> None:
-        import torch
-
-        from .embed import EmbedConfig, open_cache_writer
-
-        torch.set_num_threads(threads)
-        self.config = EmbedConfig(**config_dict)
-        self.writer = open_cache_writer(self.config)
-        want = self.writer.meta["encoder"]["fingerprint"]
-        if self.writer.encoder.fingerprint != want:
-            raise RuntimeError(f"the Ray worker's encoder has fingerprint {self.writer.encoder.fingerprint}, the cache "
-                               f"was started with {want}: the worker builds its encoder from the EmbedConfig, so "
-                               "pass the encoder's settings (weights, seed, encoder_kwargs) in the config")
-
-    def embed_shard(self, shard: int) -> tuple[int, int]:
-        return shard, self.writer.embed_shard(shard)
-
-
-def ray_embed_shards(config_dict: dict[str, Any], shards: list[int], address: str | None, workers: int,
-                     threads: int) -> Iterator[tuple[int, int]]:
-    """Embed ``shards`` on ``workers`` Ray actors (one encoder each); yields (shard, images) as they finish."""
+def ray_actor_map(actor_cls: type, init_args: tuple, jobs: list[Any], address: str | None, workers: int,
+                  threads: int, method: str = "run") -> Iterator[Any]:
+    """``actor.<method>(job)`` for every job on up to ``workers`` Ray actors of ``actor_cls(*init_args)`` (``threads``
+    CPUs each), each fed its next job as it finishes; yields results in completion order."""
     ray = init_ray(address)
-    actor_cls = ray.remote(num_cpus=threads)(_EmbedActor)
-    actors = [actor_cls.remote(config_dict, threads) for _ in range(max(1, min(workers, len(shards))))]
+    remote_cls = ray.remote(num_cpus=threads)(actor_cls)
+    actors = [remote_cls.remote(*init_args) for _ in range(max(1, min(workers, len(jobs))))]
     pending: dict[Any, Any] = {}
-    queue = list(shards)
+    queue = list(jobs)
     for actor in actors:
         if queue:
-            pending[actor.embed_shard.remote(queue.pop(0))] = actor
+            pending[getattr(actor, method).remote(queue.pop(0))] = actor
     while pending:
         (ref,), _ = ray.wait(list(pending), num_returns=1)
         actor = pending.pop(ref)
         if queue:
-            pending[actor.embed_shard.remote(queue.pop(0))] = actor
+            pending[getattr(actor, method).remote(queue.pop(0))] = actor
         yield ray.get(ref)
     for actor in actors:
         ray.kill(actor)

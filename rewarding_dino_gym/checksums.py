@@ -1,0 +1,14 @@
+"""File checksums, shared by the shipped heads' registry (:mod:`.weights`) and hub downloads (:mod:`.hub`)."""
+
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+
+
+def sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()

@@ -1,0 +1,21 @@
+"""The shipped heads' registry (``registry.json``): where it lives in the package, and its one reader."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+# The shipped heads travel inside the package: in a checkout ``rewarding_dino_gym/weights`` is a link to the
+# repository's ``weights/`` (the source of truth), which setuptools copies into the wheel as package data.
+PACKAGE_WEIGHTS = Path(__file__).parent / "weights"
+REGISTRY_NAME = "registry.json"
+
+
+def read_registry(root: Path = PACKAGE_WEIGHTS) -> dict[str, Any]:
+    """``root/registry.json``: the default head's name and each registered head's entry (path, tasks, sha256)."""
+    path = Path(root) / REGISTRY_NAME
+    if not path.is_file():
+        raise FileNotFoundError(f"no head registry at {path} (an install without package data, or a new heads "
+                                "folder: `rdino weights publish NAME --model DIR --root DIR` makes one)")
+    return json.loads(path.read_text())
