@@ -171,7 +171,6 @@ def compress(config: CompressConfig, progress: bool = True) -> Any:
     """Fit the PCA and write the compressed cache (same rows and layout, ``k``-dim tokens); returns it."""
     from tqdm import tqdm
 
-
     src = FeatureCache(config.features)
     if src.meta.get("compression"):
         raise ValueError(f"{src.root} is already compressed (k={src.meta['compression']['k']}); compress a full cache")
@@ -208,7 +207,6 @@ def fold_into_head(head: Any, pca: PCAProjection) -> Any:
     ``W z + b`` with ``z = P (x - mu)`` is ``(W P) x + (b - W P mu)``; the fold is computed in float64.
     """
     import torch
-
 
     c = head.config
     if c.token_dim != pca.k or c.num_views != len(pca.slots):

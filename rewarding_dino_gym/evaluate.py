@@ -268,7 +268,6 @@ def evaluate(config: EvalConfig, model: Any | None = None, progress: bool = True
     """Run the whole evaluation; writes report.json, report.md, plots and the model's calibration.json."""
     from tqdm import tqdm
 
-
     model = model or RewardModel.from_pretrained(config.model)
     ds = Dataset(config.dataset)
     cache = ensure_features(config, model, ds)

@@ -350,7 +350,6 @@ class RewardModel:
         """
         from safetensors.torch import load_file
 
-
         directory = resolve_head(directory, revision, token)
         config = cls.load_config(directory)
         if image_encoder is None and (encoder_weights or config.encoder_weights) == "random":

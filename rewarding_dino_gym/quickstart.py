@@ -113,17 +113,22 @@ def run_quickstart(out: Path, preset_name: str = "cpu-small", weights: str | Non
                                  best_config=preset_name == "paper", pairs_per_task=2000 if dry_run else 20_000,
                                  save_calibration=True, precision=precision))
     stage("done", "done")
-    summary = {"seconds": round(time.perf_counter() - stage.t0, 1), "minutes_per_stage": stage.minutes,
-               "encoder_weights": enc_weights,
-               "surrogate": enc_weights == "random", "model": str(model_dir), "report": str(out / "report"),
-               "best_val_accuracy": result.best_val_accuracy, "eval_accuracy": report["overall"]["accuracy"],
-               "eval_baselines": report["overall"]["baselines"],
-               "eval_tau_random": report["overall"]["tau_mean"]["random"],
-               "eval_tau_expert": report["overall"]["tau_mean"]["expert"],
-               "beats_baselines": (report.get("verdict") or {}).get("beats_baselines")}
+    summary = _summary(stage, enc_weights, model_dir, out / "report", result, report)
     (out / "quickstart.json").write_text(json.dumps(summary, indent=1) + "\n")
     print(usage_text(model_dir, p.tasks[0], summary))
     return model_dir
+
+
+def _summary(stage: Stages, enc_weights: str, model_dir: Path, report_dir: Path, result: Any,
+             report: dict[str, Any]) -> dict[str, Any]:
+    """What quickstart.json records: wall time per stage, the encoder, and the headline numbers."""
+    overall = report["overall"]
+    return {"seconds": round(time.perf_counter() - stage.t0, 1), "minutes_per_stage": stage.minutes,
+            "encoder_weights": enc_weights, "surrogate": enc_weights == "random", "model": str(model_dir),
+            "report": str(report_dir), "best_val_accuracy": result.best_val_accuracy,
+            "eval_accuracy": overall["accuracy"], "eval_baselines": overall["baselines"],
+            "eval_tau_random": overall["tau_mean"]["random"], "eval_tau_expert": overall["tau_mean"]["expert"],
+            "beats_baselines": (report.get("verdict") or {}).get("beats_baselines")}
 
 
 def usage_text(model_dir: Path, task: str, summary: dict) -> str:

@@ -21,9 +21,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import torch
 
+from . import ddp
 from .batches import TokenBatcher, compute_dtype, prefetch
-from .compress import cache_projection
+from .compress import PCAProjection, cache_projection
 from .dataset import Dataset, run_relative
 from .ddp import barrier, launched_by_torchrun, mean_across_ranks, partition_rngs
 from .embed import FeatureCache
@@ -124,19 +126,21 @@ def make_source(config: TrainConfig, index: dict[str, np.ndarray]) -> PairSource
 # ------------------------------------------------------------------------------------------------- setup
 @dataclass
 class Setup:
-    model: Any  # RewardModel
+    """Everything a training run holds between steps (built by :func:`setup`)."""
+
+    model: RewardModel
     sampler: PairSampler
     val_batch: PairBatch | None
-    batcher: Any  # batches.TokenBatcher
-    goals: Any  # torch (P, G)
+    batcher: TokenBatcher
+    goals: torch.Tensor  # (P, G) goal embeddings, one row per (task, prompt)
     prompts: list[tuple[str, str]]  # (task, prompt) per goal row
-    device: Any
-    dtype: Any  # the head's autocast dtype (torch.bfloat16 or torch.float32)
-    val_batcher: Any  # float16 tokens from the memmap: validation scores as deployed, in float32
+    device: torch.device
+    dtype: torch.dtype  # the head's autocast dtype (torch.bfloat16 or torch.float32)
+    val_batcher: TokenBatcher  # float16 tokens from the memmap: validation scores as deployed, in float32
     group_samplers: list[PairSampler] = field(default_factory=list)  # one per task partition
-    dist: Any = None  # ddp.DistInfo
-    forward: Any = None  # the head, or the head in DistributedDataParallel (what training calls)
-    projection: Any = None  # compress.PCAProjection when the cache is PCA-compressed (model.head then takes k dims)
+    dist: ddp.DistInfo | None = None
+    forward: torch.nn.Module | None = None  # the head, or the head in DistributedDataParallel (what training calls)
+    projection: PCAProjection | None = None  # when the cache is PCA-compressed (model.head then takes k dims)
 
 
 def _task_prompts(tasks: list[str]) -> tuple[list[tuple[str, str]], dict[int, list[int]]]:
@@ -153,9 +157,6 @@ def _task_prompts(tasks: list[str]) -> tuple[list[tuple[str, str]], dict[int, li
 
 def _build_model(config: TrainConfig, cache: Any, second_views: list[str], device: Any) -> Any:
     import warnings
-
-    import torch
-
 
     enc_meta = cache.meta["encoder"]
     with warnings.catch_warnings():
@@ -204,9 +205,6 @@ def setup(config: TrainConfig, dist: Any = None) -> Setup:
 
     ``dist``: the rank's :class:`~rewarding_dino_gym.ddp.DistInfo` under torchrun (default: a single process).
     """
-    import torch
-
-    from . import ddp
 
     cache = FeatureCache(config.features)
     ds = Dataset(cache.meta["dataset"])
@@ -221,6 +219,34 @@ def setup(config: TrainConfig, dist: Any = None) -> Setup:
     missing = [t for t in tasks if t not in ds.tasks]
     if missing:
         raise ValueError(f"task(s) {missing} are not in the dataset; it has {ds.tasks}")
+    sampler, groups, val_batch, prompts, n_val = _samplers(config, ds, cache, tasks, second)
+    dist = dist or ddp.DistInfo()
+    device = ddp.device_for(dist, resolve_device(config.device))
+    model = _build_model(config, cache, second, device)
+    # through the model, so the head records the text encoder's fingerprint
+    goals = torch.from_numpy(model.text_encoder.embed([p for _, p in prompts])).to(device)
+    model.config.training, notes = _provenance(config, ds, cache, tasks, second, n_val)
+    model.config.metadata.update(notes)
+
+    dtype = compute_dtype(config.precision, device)
+    # a rank reads only its own tasks' rows: memory-mapped, not the whole cache resident on every rank
+    storage = "memmap" if dist.enabled and config.token_storage == "auto" else config.token_storage
+    batcher = TokenBatcher(cache, config.gripper_camera, second, device, dtype, storage)
+    val_batcher = TokenBatcher(cache, config.gripper_camera, second, device, torch.float32, "memmap", ring=1)
+
+    projection = cache_projection(cache)
+    if projection is not None:
+        model.config.metadata["compression"] = {k: cache.meta["compression"][k]
+                                                for k in ("method", "k", "full_dim", "slots", "explained_variance")}
+    ddp.init_process_group(dist, device)
+    return Setup(model, sampler, val_batch, batcher, goals, prompts, device, dtype, val_batcher, groups, dist,
+                 ddp.wrap(model.head, dist, device), projection)
+
+
+def _samplers(config: TrainConfig, ds: Dataset, cache: FeatureCache, tasks: list[str], second: list[str]
+              ) -> tuple[PairSampler, list[PairSampler], PairBatch | None, list[tuple[int, str]], int]:
+    """The training sampler (and its per-rank task groups), the fixed validation batch (held-out trajectories,
+    analytic pairs), the prompt list, and how many frames validation holds."""
     ix = ds.index
     in_cache = np.zeros(ds.num_frames, bool)
     in_cache[cache.rows] = True
@@ -240,34 +266,13 @@ def setup(config: TrainConfig, dist: Any = None) -> Setup:
                 if val_source.has_pairs(r := np.flatnonzero(in_cache & val & (ix["task"] == ds.tasks.index(t))))}
     val_batch = (PairSampler(val_source, task_of_row, val_rows, task_prompts, second)
                  .sample(config.val_pairs, np.random.default_rng([config.seed, 99])) if val_rows else None)
-    dist = dist or ddp.DistInfo()
-    device = ddp.device_for(dist, resolve_device(config.device))
-    model = _build_model(config, cache, second, device)
-    # through the model, so the head records the text encoder's fingerprint
-    goals = torch.from_numpy(model.text_encoder.embed([p for _, p in prompts])).to(device)
-    model.config.training, notes = _provenance(config, ds, cache, tasks, second, int(val.sum()))
-    model.config.metadata.update(notes)
-
-    dtype = compute_dtype(config.precision, device)
-    # a rank reads only its own tasks' rows: memory-mapped, not the whole cache resident on every rank
-    storage = "memmap" if dist.enabled and config.token_storage == "auto" else config.token_storage
-    batcher = TokenBatcher(cache, config.gripper_camera, second, device, dtype, storage)
-    val_batcher = TokenBatcher(cache, config.gripper_camera, second, device, torch.float32, "memmap", ring=1)
-
-    projection = cache_projection(cache)
-    if projection is not None:
-        model.config.metadata["compression"] = {k: cache.meta["compression"][k]
-                                                for k in ("method", "k", "full_dim", "slots", "explained_variance")}
-    ddp.init_process_group(dist, device)
-    return Setup(model, sampler, val_batch, batcher, goals, prompts, device, dtype, val_batcher, groups, dist,
-                 ddp.wrap(model.head, dist, device), projection)
+    return sampler, groups, val_batch, prompts, int(val.sum())
 
 
 def _provenance(config: TrainConfig, ds: Any, cache: Any, tasks: list[str], second: list[str],
                 n_val: int) -> tuple[Any, dict[str, Any]]:
     """The typed training record later stages read, and free-form notes for people."""
     from dataclasses import fields
-
 
     record = TrainingRecord(
         tasks=list(tasks), prompts={t: list(task_info(t).prompts) for t in tasks},
@@ -281,8 +286,6 @@ def _provenance(config: TrainConfig, ds: Any, cache: Any, tasks: list[str], seco
 
 # ------------------------------------------------------------------------------------------------- loop
 def _scores(s: Setup, batch: PairBatch, tokens: Any, autocast: bool = True) -> Any:
-    import torch
-
     goal = s.goals[torch.from_numpy(np.concatenate([batch.prompt, batch.prompt])).to(s.device)]
     head = s.forward if s.forward is not None and s.model.head.training else s.model.head
     with torch.autocast(s.device.type, dtype=torch.bfloat16, enabled=autocast and s.dtype == torch.bfloat16):
@@ -299,8 +302,6 @@ def validate(s: Setup, batch_size: int = 512) -> float | None:
     Scored as deployed: float32, from the cache's float16 tokens. bfloat16 scores (training's autocast) flip
     pairs whose reward differs by 1-2% and cost ~0.05 validation accuracy, although training itself is unharmed.
     """
-    import torch
-
     if s.val_batch is None:
         return None
     s.model.head.eval()
@@ -326,7 +327,6 @@ def learning_rate(config: TrainConfig, step: int, total: int) -> float:
 def train_epoch(s: Setup, config: TrainConfig, optimizer: Any, epoch: int) -> list[float]:
     from tqdm import tqdm
 
-
     rngs = partition_rngs(config.seed, epoch, config.task_partitions)  # per epoch: exact resume at epoch boundaries
     steps = config.pairs_per_epoch // config.batch_size
     mine = [s.dist.rank] if s.dist is not None and s.dist.enabled else range(config.task_partitions)
@@ -351,9 +351,6 @@ def _backward(s: Setup, batch: PairBatch, tokens: Any, parts: int, tau: float) -
     """Gradients of the mean loss over ``parts`` equal sub-batches (one per task partition), accumulated one
     sub-batch at a time: the same operations, on the same rows, as ``parts`` DDP ranks, so one process reproduces
     a torchrun run (Adam turns float noise in near-zero gradients into full steps, so the order matters)."""
-    import torch
-
-
     n = len(batch.better)
     per = n // parts
     total = 0.0
@@ -384,9 +381,6 @@ def train(config: TrainConfig, progress: bool = True) -> TrainResult:
 
     Under ``torchrun`` every rank runs this; see :mod:`rewarding_dino_gym.ddp`.
     """
-    import torch
-
-    from . import ddp
 
     dist = ddp.launched_by_torchrun()
     if dist.enabled and config.task_partitions not in (1, dist.world_size):
@@ -403,9 +397,7 @@ def train(config: TrainConfig, progress: bool = True) -> TrainResult:
 
 
 def _run_epochs(config: TrainConfig, s: Setup, progress: bool) -> TrainResult:
-    import torch
     from torch.utils.tensorboard import SummaryWriter
-
 
     main = s.dist.is_main
     if s.model.surrogate and main:

@@ -49,7 +49,6 @@ def restore(config: Any, s: Any, optimizer: Any) -> list[dict[str, Any]]:
     import torch
     from safetensors.torch import load_file
 
-
     state_path = config.out / "trainer_state.pt"
     if not (config.resume and state_path.is_file()):
         return []

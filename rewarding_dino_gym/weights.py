@@ -102,7 +102,6 @@ def publish(model_dir: Path, report_dir: Path | None, root: Path, name: str, mak
     """
     import torch
 
-
     _check_beats_baselines(report_dir)
     model = RewardModel.from_pretrained(model_dir)
     if report_dir is not None and (report_dir / CALIBRATION_NAME).is_file():
