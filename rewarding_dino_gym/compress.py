@@ -201,6 +201,27 @@ def compress(config: CompressConfig, progress: bool = True) -> Any:
     return FeatureCache(out)
 
 
+@dataclass
+class TrainingHead:
+    """The head a training run updates and the head it ships, in one object.
+
+    On a full cache they are the same head. On a PCA-compressed cache training updates a ``k``-dim head (its
+    ``head_config`` has ``token_dim = k``) and ships it folded with ``projection`` into a full-token head
+    (:func:`fold_into_head`), so a saved model always consumes full tokens.
+    """
+
+    head: Any  # RewardHead
+    projection: PCAProjection | None = None
+
+    @property
+    def compressed(self) -> bool:
+        return self.projection is not None
+
+    def deployable(self) -> Any:
+        """The full-token head to save and ship."""
+        return self.head if self.projection is None else fold_into_head(self.head, self.projection)
+
+
 def fold_into_head(head: Any, pca: PCAProjection) -> Any:
     """The head trained on ``k``-dim PCA tokens as a head on full ``D``-dim tokens computing the same scores.
 

@@ -3,10 +3,10 @@
 The flag is ``--field-name`` (``positional=`` fields are positional arguments; fields without a default are
 required); the help text is the field's entry in the class docstring's ``Attributes:`` section, with the default
 shown; ``Literal[...]`` types become ``choices``, ``bool`` a ``--x/--no-x`` pair, ``tuple``/``list`` types
-``nargs="+"``, ``dict`` a JSON object, ``X | None`` an optional ``X``. A field's ``metadata`` may add
-``flags`` (extra spellings, e.g. ``("--weights",)``) or ``help``. A nested dataclass field (``render``) is
-flattened: its own fields become flags (their defaults taken from the outer default), and
-:func:`config_from_args` rebuilds it.
+``nargs="+"``, ``dict`` a JSON object, ``X | None`` an optional ``X``. A field's ``metadata`` may add ``flags``
+(extra spellings, e.g. ``("--weights",)``), ``choices`` (computed ones, e.g. the preset names) or ``help``. A
+nested dataclass field (``render``) is flattened: its own fields become flags (their defaults taken from the outer
+default), and :func:`config_from_args` rebuilds it.
 
 Example:
     >>> from dataclasses import dataclass
@@ -129,6 +129,8 @@ def add_config_arguments(p: argparse.ArgumentParser, cls: type, positional: tupl
             add_config_arguments(p, _strip_optional(tp), skip=tuple(f.metadata.get("skip", ())), defaults=default)
             continue
         kw = _argparse_kwargs(tp)
+        if "choices" in f.metadata:
+            kw["choices"] = list(f.metadata["choices"])
         help_text = f.metadata.get("help") or docs.get(f.name, "")
         if isinstance(default, tuple):
             default = list(default)

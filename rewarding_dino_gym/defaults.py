@@ -1,4 +1,5 @@
-"""The one set of shaping defaults, used by every wrapper, registered id, vector helper and example.
+"""The one set of shaping defaults, used by every wrapper, registered id, vector helper and example; and the
+RankNet constants the training, pair sampling, metrics and reports share.
 
 A stdlib-only leaf, so the registry (imported by ``import rewarding_dino_gym``) can read it without loading
 MuJoCo or torch.
@@ -20,3 +21,8 @@ DEFAULT_BASE_REWARD = "success"
 
 #: ``"success"``, ``"env"`` or ``f(obs, env_reward, info) -> float``.
 BaseReward = str | Callable[[Any, float, dict], float]
+
+#: RankNet's temperature: P(a > b) = sigmoid((s_a - s_b) / tau); the paper trains with 2.
+DEFAULT_TAU = 2.0
+#: Pairs are ordered by the analytic reward only when their normalised rewards differ by at least this.
+DEFAULT_MIN_DELTA = 0.01

@@ -25,7 +25,7 @@ import numpy as np
 
 from .config_cli import add_config_arguments, config_from_args
 from .dataset import Dataset
-from .encoders import DEFAULT_ENCODER, ImageEncoder, choose_encoder_weights, resolve_device
+from .encoders import DEFAULT_ENCODER, EncoderSpec, choose_encoder_weights, resolve_device
 from .precision import Precision, check_precision, resolve_precision, uses_bf16
 
 CACHE_NAME = "cache.json"
@@ -109,8 +109,13 @@ class FeatureCache:
         return done.is_file() and bool(np.load(done).all())
 
     @property
+    def encoder_spec(self) -> EncoderSpec:
+        """The encoder the cache was made with."""
+        return EncoderSpec.from_dict(self.meta["encoder"])
+
+    @property
     def fingerprint(self) -> str:
-        return str(self.meta["encoder"]["fingerprint"])
+        return str(self.encoder_spec.fingerprint)
 
     @property
     def cameras(self) -> list[str]:
@@ -242,9 +247,9 @@ class CacheWriter:
 def build_encoder(config: EmbedConfig, ds: Dataset) -> Any:
     """The image encoder the config names, at the dataset's render size."""
 
-    return ImageEncoder(config.encoder_name, config.encoder_weights, ds.render.width, seed=config.seed,
-                        device=config.device, bf16=config.bf16(resolve_device(config.device)),
-                        model_kwargs=config.encoder_kwargs)
+    spec = EncoderSpec(config.encoder_name, config.encoder_weights, ds.render.width, config.seed,
+                       dict(config.encoder_kwargs))
+    return spec.build(config.device, config.bf16(resolve_device(config.device)))
 
 
 def open_cache_writer(config: EmbedConfig) -> CacheWriter:

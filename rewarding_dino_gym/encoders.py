@@ -28,6 +28,7 @@ import logging
 import os
 import warnings
 from collections.abc import Sequence
+from dataclasses import asdict, dataclass, field, fields
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
@@ -67,6 +68,53 @@ def check_images(images: np.ndarray, name: str = "images") -> np.ndarray:
     if images.ndim != 4 or images.shape[-1] != 3:
         raise ValueError(f"{name} must be (N, H, W, 3) RGB, got shape {images.shape}")
     return images
+
+
+@dataclass(frozen=True)
+class EncoderSpec:
+    """An image encoder's identity, as every derived artifact records it (feature caches' ``encoder`` entry):
+    what to build (``name``, ``weights``, ``image_size``, ``seed``, ``model_kwargs``) and what was built
+    (``fingerprint``, ``surrogate``, ``surrogate_recipe``, ``embed_dim``, ``patch_size``; None until built).
+
+    The one place an encoder is rebuilt from a record: :meth:`build`, which checks the fingerprint when the
+    record has one.
+
+    Example:
+        >>> spec = EncoderSpec(weights="random", image_size=32, model_kwargs={"depth": 1})
+        >>> EncoderSpec.from_dict(spec.to_dict()) == spec
+        True
+    """
+
+    name: str = DEFAULT_ENCODER
+    weights: str = "random"
+    image_size: int = 224
+    seed: int = 0
+    model_kwargs: dict[str, Any] = field(default_factory=dict)
+    fingerprint: str | None = None
+    surrogate: bool | None = None
+    surrogate_recipe: int | None = None
+    embed_dim: int | None = None
+    patch_size: int | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        return {k: (dict(v) if isinstance(v, dict) else v) for k, v in asdict(self).items()}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> EncoderSpec:
+        known = {f.name for f in fields(cls)}
+        return cls(**{k: v for k, v in d.items() if k in known})
+
+    def build(self, device: str | torch.device | None = "cpu", bf16: bool = False,
+              weights: str | None = None, check: bool = True) -> ImageEncoder:
+        """The encoder this spec names (``weights`` overrides the recorded source: this machine's copy); with
+        ``check`` and a recorded fingerprint, a rebuilt encoder with other weights is an error."""
+        enc = ImageEncoder(self.name, weights or self.weights, self.image_size, seed=self.seed, device=device,
+                           bf16=bf16, model_kwargs=self.model_kwargs)
+        if check and self.fingerprint and enc.fingerprint != self.fingerprint:
+            raise ValueError(f"the encoder rebuilt from its record ({enc.weights}) has fingerprint {enc.fingerprint}, "
+                             f"the record says {self.fingerprint}: the weights changed; re-embed (rdino embed) or "
+                             "point weights= at the recorded encoder's weights")
+        return enc
 
 
 class ImageEncoder:
@@ -173,12 +221,15 @@ class ImageEncoder:
         tokens = feats[:, self.num_prefix_tokens :].float()
         return tokens, self.grid(*images.shape[1:3])
 
+    @property
+    def spec(self) -> EncoderSpec:
+        """This encoder's identity (:class:`EncoderSpec`), fingerprint included."""
+        return EncoderSpec(self.name, self.weights, self.image_size, self.seed, dict(self.model_kwargs),
+                           self.fingerprint, self.surrogate, self.surrogate_recipe, self.embed_dim, self.patch_size)
+
     def describe(self) -> dict[str, Any]:
-        """What a derived artifact records about its encoder."""
-        return {"name": self.name, "weights": self.weights, "image_size": self.image_size, "seed": self.seed,
-                "model_kwargs": self.model_kwargs, "fingerprint": self.fingerprint, "surrogate": self.surrogate,
-                "surrogate_recipe": self.surrogate_recipe,
-                "embed_dim": self.embed_dim, "patch_size": self.patch_size}
+        """What a derived artifact records about its encoder (``spec.to_dict()``)."""
+        return self.spec.to_dict()
 
 
 def _hub_reachable(repo: str) -> bool:

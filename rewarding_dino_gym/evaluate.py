@@ -22,9 +22,9 @@ import numpy as np
 
 from .config_cli import add_config_arguments, config_from_args
 from .dataset import Dataset, run_relative
+from .defaults import DEFAULT_TAU
 from .embed import EmbedConfig, FeatureCache, embed
 from .hub import head_repo
-from .losses import DEFAULT_TAU
 from .metrics import (
     Calibrator,
     expected_calibration_error,

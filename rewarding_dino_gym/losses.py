@@ -5,8 +5,7 @@ from __future__ import annotations
 import torch
 import torch.nn.functional as F
 
-#: RankNet's temperature: P(a > b) = sigmoid((s_a - s_b) / tau); the paper trains with 2.
-DEFAULT_TAU = 2.0
+from .defaults import DEFAULT_MIN_DELTA, DEFAULT_TAU  # noqa: F401  (DEFAULT_TAU: also losses')
 
 
 def pairwise_logistic_loss(delta_s: torch.Tensor, y: torch.Tensor, tau: float = DEFAULT_TAU) -> torch.Tensor:
@@ -36,7 +35,7 @@ def ranknet_loss(
     r0: torch.Tensor,
     r1: torch.Tensor,
     tau: float = DEFAULT_TAU,
-    min_delta: float = 0.01,
+    min_delta: float = DEFAULT_MIN_DELTA,
 ) -> torch.Tensor:
     """RankNet loss from predicted scores and (normalised) ground-truth rewards.
 

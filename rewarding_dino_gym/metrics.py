@@ -10,6 +10,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .defaults import DEFAULT_MIN_DELTA
+
 DELTA_BINS = (0.01, 0.02, 0.04, 0.06, 0.1, 0.2, 0.3, 0.5, 0.7, 1.0 + 1e-9)
 
 
@@ -44,7 +46,7 @@ def kendall_tau_b(x: np.ndarray, y: np.ndarray) -> float:
 
 
 def sample_pairs(groups: np.ndarray, reward: np.ndarray, n: int, rng: np.random.Generator,
-                 min_delta: float = 0.01, oriented: bool = False) -> tuple[np.ndarray, np.ndarray]:
+                 min_delta: float = DEFAULT_MIN_DELTA, oriented: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """Up to n random pairs within the same group with |dr| >= min_delta (random order unless oriented)."""
     a_all, b_all = [], []
     for g in np.unique(groups):

@@ -21,6 +21,7 @@ import torch
 from .encoders import (
     DEFAULT_ENCODER,
     DEFAULT_TEXT_ENCODER,
+    EncoderSpec,
     ImageEncoder,
     TextEncoder,
     TextEncoderMismatchError,
@@ -135,6 +136,13 @@ class RewardModelConfig:
             raise ValueError(f"render size {self.render.width}x{self.render.height} differs from image_size="
                              f"{self.image_size}; render at the size the encoder sees")
 
+    @property
+    def encoder_spec(self) -> EncoderSpec:
+        """The image encoder this head is bound to."""
+        return EncoderSpec(self.encoder_name, self.encoder_weights, self.image_size, self.seed,
+                           dict(self.encoder_kwargs), self.encoder_fingerprint, self.surrogate,
+                           self.surrogate_recipe)
+
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
         d["render"] = self.render.to_dict()
@@ -182,8 +190,8 @@ class RewardModel:
     @staticmethod
     def build_image_encoder(config: RewardModelConfig, device: str | torch.device | None = "cpu",
                             bf16: bool = False, weights: str | None = None) -> ImageEncoder:
-        return ImageEncoder(config.encoder_name, weights or config.encoder_weights, config.image_size,
-                            seed=config.seed, device=device, bf16=bf16, model_kwargs=config.encoder_kwargs)
+        # no fingerprint check here: the head's binding check (below) refuses a mismatch with its own message
+        return config.encoder_spec.build(device, bf16, weights=weights, check=False)
 
     @classmethod
     def from_config(cls, config: RewardModelConfig, image_encoder: ImageEncoder | None = None,

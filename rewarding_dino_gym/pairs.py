@@ -23,6 +23,8 @@ from typing import Protocol
 
 import numpy as np
 
+from .defaults import DEFAULT_MIN_DELTA
+
 
 class PairSource(Protocol):
     name: str
@@ -54,7 +56,7 @@ def _rejection_pairs(rows: np.ndarray, n: int, rng: np.random.Generator, value: 
 @dataclass
 class AnalyticRewardSource:
     reward_norm: np.ndarray
-    min_delta: float = 0.01
+    min_delta: float = DEFAULT_MIN_DELTA
     name: str = "analytic"
 
     def has_pairs(self, rows: np.ndarray) -> bool:

@@ -11,16 +11,17 @@ from __future__ import annotations
 import argparse
 import json
 import time
-from dataclasses import asdict
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
 from .collect import CollectConfig, collect
+from .config_cli import add_config_arguments, config_from_args
 from .dataset import summary_text
 from .embed import EmbedConfig, embed
-from .encoders import ENCODER_WEIGHTS_ENV_VAR, choose_encoder_weights
+from .encoders import choose_encoder_weights
 from .evaluate import EvalConfig, evaluate
-from .precision import add_precision_argument
+from .precision import Precision
 from .presets import PRESETS, Preset
 from .registration import default_prompt
 from .render import RenderSpec
@@ -61,9 +62,34 @@ def dry_run_preset(p: Any) -> Any:
                      "note": "dry run of " + p.note})
 
 
-def run_quickstart(out: Path, preset_name: str = "cpu-small", weights: str | None = None, workers: int = 2,
-                   epochs: int | None = None, dry_run: bool = False, custom: Any = None,
-                   precision: str = "auto") -> Path:
+@dataclass
+class QuickstartConfig:
+    """What ``rdino quickstart`` runs (the arguments of :func:`run_quickstart`).
+
+    Attributes:
+        out: run directory: data/, run/, report/ and quickstart.json.
+        preset: the scale (presets.PRESETS); cpu-small takes minutes on 2 CPU cores.
+        weights: DINOv3 weights: hub, hf-hub:OWNER/NAME, FILE or DIR (default: $RDINO_DINOV3_WEIGHTS, else hub when
+            reachable, else the seeded surrogate).
+        workers: collection worker processes.
+        epochs: override the preset's epochs.
+        dry_run: the preset's settings with tiny counts (about a minute).
+        precision: every stage's: auto (bf16 autocast where the device runs it natively) | bf16 | fp32.
+    """
+
+    out: Path = Path("quickstart")
+    preset: str = field(default="cpu-small", metadata={"choices": sorted(PRESETS)})
+    weights: str | None = None
+    workers: int = 2
+    epochs: int | None = None
+    dry_run: bool = False
+    precision: Precision = "auto"
+
+
+def run_quickstart(out: Path = QuickstartConfig.out, preset_name: str = QuickstartConfig.preset,
+                   weights: str | None = QuickstartConfig.weights, workers: int = QuickstartConfig.workers,
+                   epochs: int | None = QuickstartConfig.epochs, dry_run: bool = QuickstartConfig.dry_run,
+                   custom: Any = None, precision: Precision = QuickstartConfig.precision) -> Path:
     """Collect, embed, train and evaluate at the preset's scale; returns the best model's directory.
 
     ``custom``: a :class:`~rewarding_dino_gym.presets.Preset` to run instead of the named one (benchmarks compare
@@ -162,18 +188,10 @@ Use it:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--out", type=Path, default=Path("quickstart"))
-
-    p.add_argument("--preset", default="cpu-small", choices=sorted(PRESETS))
-    p.add_argument("--weights", default=None, help="DINOv3 weights: hub, hf-hub:OWNER/NAME, FILE or DIR "
-                   f"(default ${ENCODER_WEIGHTS_ENV_VAR}, else hub when reachable, else the surrogate)")
-    p.add_argument("--workers", type=int, default=2)
-    p.add_argument("--epochs", type=int, default=None, help="override the preset's epochs")
-    p.add_argument("--dry-run", action="store_true", help="the preset's settings with tiny counts (about a minute)")
-    add_precision_argument(p)
+    add_config_arguments(p, QuickstartConfig)
 
 
 def run(args: argparse.Namespace) -> int:
-    run_quickstart(args.out, args.preset, args.weights, args.workers, args.epochs, args.dry_run,
-                   precision=args.precision)
+    c = config_from_args(QuickstartConfig, args)
+    run_quickstart(c.out, c.preset, c.weights, c.workers, c.epochs, c.dry_run, precision=c.precision)
     return 0

@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from .losses import DEFAULT_TAU
+from .defaults import DEFAULT_TAU
 from .plotting import subplots
 
 

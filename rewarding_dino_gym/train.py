@@ -16,22 +16,25 @@ import argparse
 import json
 import logging
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal, get_args
 
 import numpy as np
 import torch
 
 from . import ddp
 from .batches import TokenBatcher, compute_dtype, prefetch
-from .compress import PCAProjection, cache_projection
+from .compress import TrainingHead, cache_projection
+from .config_cli import add_config_arguments
+from .config_cli import config_from_args as _config_from_args
 from .dataset import Dataset, run_relative
 from .ddp import barrier, launched_by_torchrun, mean_across_ranks, partition_rngs
+from .defaults import DEFAULT_MIN_DELTA, DEFAULT_TAU
 from .embed import FeatureCache
-from .encoders import ImageEncoder, SurrogateEncoderWarning, resolve_device
+from .encoders import SurrogateEncoderWarning, resolve_device
 from .head import HeadConfig, RewardHead
-from .losses import DEFAULT_TAU, pairwise_logistic_loss
+from .losses import pairwise_logistic_loss
 from .model import RewardModel, RewardModelConfig
 from .pairs import (
     AnalyticRewardSource,
@@ -44,64 +47,109 @@ from .pairs import (
     concat_batches,
     split_trajectories,
 )
-from .precision import add_precision_argument
+from .precision import Precision
 from .presets import PRESETS, Preset, preset  # noqa: F401  (re-exported: train.preset is the public name)
 from .provenance import Recipe, TrainingRecord
 from .render import GRIPPER_CAMERA, RenderSpec
 from .tasks import held_out_tasks, task_info
-from .train_state import RESUME_KEYS, resolved_recipe, restore, save_checkpoint  # noqa: F401  (RESUME_KEYS re-exported)
+from .train_state import resolved_recipe, restore, resume_keys, save_checkpoint  # noqa: F401  (resume_keys re-exported)
 
 log = logging.getLogger(__name__)
 
 
+Supervision = Literal["analytic", "sparse", "demo", "preferences"]
+LrSchedule = Literal["constant", "cosine"]
+TokenStorage = Literal["auto", "resident", "memmap"]
+
+#: The preset whose recipe a run without one gets (library and CLI alike): the one default recipe.
+DEFAULT_PRESET = "cpu-small"
+
+
+def _resume(**metadata: Any) -> dict[str, Any]:
+    """Field metadata of a setting a resumed run must share with the run it continues (train_state.resume_keys)."""
+    return {"resume": True, **metadata}
+
+
 @dataclass
 class TrainConfig:
-    """What ``rdino train`` trains. Defaults are the paper's recipe except epochs (see presets)."""
+    """What ``rdino train`` trains.
+
+    Attributes:
+        features: feature cache directory (rdino embed).
+        out: run directory (re-run to resume).
+        epochs / pairs_per_epoch / batch_size / lr / lr_schedule: the recipe; None: the preset's.
+        weight_decay: AdamW weight decay (paper 0.03).
+        tau: RankNet temperature (paper 2).
+        min_delta: analytic pairs need |reward difference| >= this (normalised reward).
+        seed: seeds the head, the pairs and the validation split.
+        val_fraction: share of trajectories held out for validation (by trajectory, per task and policy kind).
+        val_pairs: validation pairs (fixed for the run).
+        supervision: analytic (paper) | sparse | demo | preferences (a CSV of labelled pairs).
+        preference_file: the CSV for supervision=preferences.
+        gripper_camera: the camera of view slot 0.
+        second_views: cameras view slot 1 is drawn from (default: every cached camera but the gripper camera).
+        tasks: tasks to train on (default: the preset's with --preset, else the dataset's tasks less held-out
+            ones; a held-out task is trained on only when named here).
+        film_hidden: width of the FiLM generator's hidden layer.
+        device: auto picks CUDA when present.
+        token_storage: resident (the cache as one 16-bit tensor on the device) | memmap (read per batch) | auto
+            (resident when it fits half the free memory).
+        precision: the head's autocast: auto (bf16 where the device runs it natively) | bf16 | fp32.
+        resume: continue the run in out if there is one.
+        preset: whose recipe fills the recipe fields left None (default cpu-small; rdino train --preset also
+            takes the preset's tasks).
+        task_partitions: task groups sampled with separate RNG streams (batch_size / task_partitions pairs each
+            per batch); under torchrun the world size, and a single process with the same value draws the same
+            global batches (see ddp.py).
+        metadata: free-form notes copied into the model config.
+    """
 
     features: Path
     out: Path
-    epochs: int = 12
-    pairs_per_epoch: int = 100_000
-    batch_size: int = 512
-    lr: float = 3e-4
-    weight_decay: float = 0.03
-    tau: float = DEFAULT_TAU
-    min_delta: float = 0.01
-    lr_schedule: str = "constant"  # constant (paper) | cosine (decays to 5% over the run; for short runs)
-    seed: int = 0
-    val_fraction: float = 0.2
+    epochs: int | None = field(default=None, metadata=_resume())
+    pairs_per_epoch: int | None = field(default=None, metadata=_resume())
+    batch_size: int | None = field(default=None, metadata=_resume())
+    lr: float | None = field(default=None, metadata=_resume())
+    lr_schedule: LrSchedule | None = field(default=None, metadata=_resume())
+    weight_decay: float = field(default=0.03, metadata=_resume())
+    tau: float = field(default=DEFAULT_TAU, metadata=_resume())
+    min_delta: float = field(default=DEFAULT_MIN_DELTA, metadata=_resume())
+    seed: int = field(default=0, metadata=_resume())
+    val_fraction: float = field(default=0.2, metadata=_resume())
     val_pairs: int = 4096
-    supervision: str = "analytic"  # analytic | sparse | demo | preferences
+    supervision: Supervision = field(default="analytic", metadata=_resume())
     preference_file: Path | None = None
-    gripper_camera: str = GRIPPER_CAMERA
-    second_views: tuple[str, ...] | None = None  # default: every cached camera but the gripper camera
-    tasks: tuple[str, ...] | None = None  # default: every task of the dataset
-    film_hidden: int = 128
+    gripper_camera: str = field(default=GRIPPER_CAMERA, metadata=_resume())
+    second_views: tuple[str, ...] | None = field(default=None, metadata=_resume())
+    tasks: tuple[str, ...] | None = field(default=None, metadata=_resume())
+    film_hidden: int = field(default=128, metadata=_resume())
     device: str = "auto"
-    token_storage: str = "auto"  # resident (one tensor on the device) | memmap | auto (resident when it fits)
-    precision: str = "auto"  # head autocast: bf16 on CUDA and CPUs with native bf16 | bf16 | fp32
+    token_storage: TokenStorage = "auto"
+    precision: Precision = "auto"
     resume: bool = True
-    preset: str | None = None
-    # Task groups sampled with separate RNG streams, batch_size / task_partitions pairs each per batch. Under
-    # torchrun it is the world size (one group per rank); a single process with the same value draws the same
-    # global batches (see ddp.py).
-    task_partitions: int = 1
+    preset: str | None = field(default=None, metadata={"choices": sorted(PRESETS)})
+    task_partitions: int = field(default=1, metadata=_resume())
     metadata: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         self.features, self.out = Path(self.features), Path(self.out)
+        self.preset = self.preset or DEFAULT_PRESET
+        recipe = preset(self.preset)
+        for name in PRESET_RECIPE:
+            if getattr(self, name) is None:
+                setattr(self, name, getattr(recipe, name))
         if self.task_partitions < 1 or self.batch_size % self.task_partitions:
             raise ValueError(f"batch_size {self.batch_size} must be a multiple of task_partitions "
                              f"{self.task_partitions} (the ranks under torchrun)")
-        if self.supervision not in ("analytic", "sparse", "demo", "preferences"):
-            raise ValueError(f"unknown supervision {self.supervision!r}; use analytic, sparse, demo or preferences")
+        if self.supervision not in get_args(Supervision):
+            raise ValueError(f"unknown supervision {self.supervision!r}; use one of {get_args(Supervision)}")
         if self.supervision == "preferences" and not self.preference_file:
             raise ValueError("supervision='preferences' needs preference_file (a CSV of labelled pairs)")
         if self.epochs < 1 or self.pairs_per_epoch < self.batch_size or self.batch_size < 1:
             raise ValueError(f"need epochs >= 1 and pairs_per_epoch >= batch_size >= 1, got {self.epochs}, "
                              f"{self.pairs_per_epoch}, {self.batch_size}")
-        if self.lr_schedule not in ("constant", "cosine"):
-            raise ValueError(f"unknown lr_schedule {self.lr_schedule!r}; use constant or cosine")
+        if self.lr_schedule not in get_args(LrSchedule):
+            raise ValueError(f"unknown lr_schedule {self.lr_schedule!r}; use one of {get_args(LrSchedule)}")
         if not 0 < self.val_fraction < 1:
             raise ValueError(f"val_fraction must be in (0, 1), got {self.val_fraction}")
 
@@ -110,6 +158,12 @@ class TrainConfig:
         for k in ("features", "out", "preference_file"):
             d[k] = str(d[k]) if d[k] is not None else None
         return d
+
+
+#: The recipe fields a preset fills (those a :class:`Preset` and a :class:`TrainConfig` share, tasks aside: a
+#: preset's tasks apply only when it is named).
+PRESET_RECIPE: tuple[str, ...] = tuple(f.name for f in fields(TrainConfig)
+                                       if f.name in {g.name for g in fields(Preset)} and f.name != "tasks")
 
 
 def make_source(config: TrainConfig, index: dict[str, np.ndarray]) -> PairSource:
@@ -140,7 +194,7 @@ class Setup:
     group_samplers: list[PairSampler] = field(default_factory=list)  # one per task partition
     dist: ddp.DistInfo | None = None
     forward: torch.nn.Module | None = None  # the head, or the head in DistributedDataParallel (what training calls)
-    projection: PCAProjection | None = None  # when the cache is PCA-compressed (model.head then takes k dims)
+    trained: TrainingHead | None = None  # model.head (k-dim on a compressed cache), its projection, its folded form
 
 
 def _task_prompts(tasks: list[str]) -> tuple[list[tuple[str, str]], dict[int, list[int]]]:
@@ -158,14 +212,9 @@ def _task_prompts(tasks: list[str]) -> tuple[list[tuple[str, str]], dict[int, li
 def _build_model(config: TrainConfig, cache: Any, second_views: list[str], device: Any) -> Any:
     import warnings
 
-    enc_meta = cache.meta["encoder"]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", SurrogateEncoderWarning)  # the cache already says surrogate; logged below
-        enc = ImageEncoder(enc_meta["name"], enc_meta["weights"], enc_meta["image_size"], seed=enc_meta["seed"],
-                           device="cpu", model_kwargs=enc_meta["model_kwargs"])
-    if enc.fingerprint != cache.fingerprint:
-        raise ValueError(f"the encoder rebuilt from the cache's record has fingerprint {enc.fingerprint}, the cache "
-                         f"was made with {cache.fingerprint}: the weights changed; re-run rdino embed")
+        enc = cache.encoder_spec.build("cpu")  # refuses weights whose fingerprint is not the cache's
     render = RenderSpec(**cache.meta["render"]).with_cameras([config.gripper_camera, second_views[0]])
     mcfg = RewardModelConfig(encoder_name=enc.name, encoder_weights=enc.weights, image_size=enc.image_size,
                              num_views=2, seed=config.seed, encoder_kwargs=enc.model_kwargs, render=render,
@@ -240,7 +289,7 @@ def setup(config: TrainConfig, dist: Any = None) -> Setup:
                                                 for k in ("method", "k", "full_dim", "slots", "explained_variance")}
     ddp.init_process_group(dist, device)
     return Setup(model, sampler, val_batch, batcher, goals, prompts, device, dtype, val_batcher, groups, dist,
-                 ddp.wrap(model.head, dist, device), projection)
+                 ddp.wrap(model.head, dist, device), TrainingHead(model.head, projection))
 
 
 def _samplers(config: TrainConfig, ds: Dataset, cache: FeatureCache, tasks: list[str], second: list[str]
@@ -280,7 +329,7 @@ def _provenance(config: TrainConfig, ds: Any, cache: Any, tasks: list[str], seco
         recipe=Recipe(**{f.name: getattr(config, f.name) for f in fields(Recipe)}), supervision=config.supervision)
     notes = {"dataset": run_relative(ds.root, config.out), "dataset_frames": ds.num_frames,
              "training_rows": int(len(cache.rows)) - n_val,
-             "surrogate_encoder": bool(cache.meta["encoder"]["surrogate"])}
+             "surrogate_encoder": bool(cache.encoder_spec.surrogate)}
     return record, notes
 
 
@@ -442,51 +491,15 @@ def _run_epochs(config: TrainConfig, s: Setup, progress: bool) -> TrainResult:
 
 # ------------------------------------------------------------------------------------------------- CLI
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("features", type=Path, help="feature cache directory (rdino embed)")
-    p.add_argument("--out", type=Path, required=True, help="run directory (re-run to resume)")
-    p.add_argument("--preset", choices=sorted(PRESETS), default=None,
-                   help="the preset's recipe and tasks (default: cpu-small's recipe on the dataset's training tasks)")
-    p.add_argument("--epochs", type=int, default=None)
-    p.add_argument("--pairs-per-epoch", type=int, default=None)
-    p.add_argument("--batch-size", type=int, default=None)
-    p.add_argument("--lr", type=float, default=None, help="default: the preset's (paper 3e-4, cpu-small 1e-3)")
-    p.add_argument("--weight-decay", type=float, default=TrainConfig.weight_decay)
-    p.add_argument("--tau", type=float, default=TrainConfig.tau)
-    p.add_argument("--lr-schedule", choices=["constant", "cosine"], default=None,
-                   help="default: the preset's (paper: constant, cpu-small: cosine)")
-    p.add_argument("--seed", type=int, default=TrainConfig.seed)
-    p.add_argument("--supervision", choices=["analytic", "sparse", "demo", "preferences"],
-                   default=TrainConfig.supervision)
-    p.add_argument("--preference-file", type=Path, default=None)
-    p.add_argument("--tasks", nargs="+", default=None,
-                   help="default: the preset's tasks with --preset, else the dataset's tasks less held-out ones "
-                        "(a held-out task is trained on only when named here)")
-    p.add_argument("--second-views", nargs="+", default=None)
-    p.add_argument("--device", default=TrainConfig.device)
-    p.add_argument("--token-storage", choices=["auto", "resident", "memmap"], default=TrainConfig.token_storage,
-                   help="resident: the cache as one 16-bit tensor on the device; memmap: read per batch; "
-                        "auto: resident when it fits half the free memory")
+    add_config_arguments(p, TrainConfig, positional=("features",), skip=("metadata",))
     p.add_argument("--in-ram", action="store_true", help="same as --token-storage resident")
-    add_precision_argument(p)
-    p.add_argument("--task-partitions", type=int, default=TrainConfig.task_partitions,
-                   help="task groups with their own RNG streams; under torchrun the world size (reproduce a "
-                        "torchrun run in one process with the same value)")
-    p.add_argument("--no-resume", action="store_true")
 
 
 def config_from_args(args: argparse.Namespace) -> TrainConfig:
-    pre = preset(args.preset or "cpu-small")
-    tasks = tuple(args.tasks) if args.tasks else (pre.tasks if args.preset else None)
-    return TrainConfig(features=args.features, out=args.out, epochs=args.epochs or pre.epochs,
-                       pairs_per_epoch=args.pairs_per_epoch or pre.pairs_per_epoch,
-                       batch_size=args.batch_size or pre.batch_size, lr=args.lr or pre.lr,
-                       weight_decay=args.weight_decay, tau=args.tau, lr_schedule=args.lr_schedule or pre.lr_schedule,
-                       seed=args.seed, supervision=args.supervision,
-                       preference_file=args.preference_file, tasks=tasks,
-                       second_views=tuple(args.second_views) if args.second_views else None, device=args.device,
-                       token_storage="resident" if args.in_ram else args.token_storage, precision=args.precision,
-                       resume=not args.no_resume, preset=args.preset or "cpu-small",
-                       task_partitions=args.task_partitions)
+    """The flags' config; a named ``--preset`` also supplies its tasks unless ``--tasks`` is given."""
+    tasks = tuple(args.tasks) if args.tasks else (preset(args.preset).tasks if args.preset else None)
+    return _config_from_args(TrainConfig, args, tasks=tasks,
+                             token_storage="resident" if args.in_ram else args.token_storage)
 
 
 def run(args: argparse.Namespace) -> int:

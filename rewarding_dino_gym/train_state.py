@@ -10,23 +10,25 @@ from __future__ import annotations
 import csv
 import json
 import logging
+from dataclasses import fields
 from typing import Any
 
-from .compress import fold_into_head
 from .model import HEAD_NAME, RewardModel
 
 log = logging.getLogger("rewarding_dino_gym.train")
 
-RESUME_KEYS = ("epochs", "pairs_per_epoch", "batch_size", "lr", "lr_schedule", "weight_decay", "tau", "min_delta",
-               "seed", "supervision", "tasks", "second_views", "gripper_camera", "val_fraction", "film_hidden",
-               "task_partitions")
+
+
+def resume_keys(config: Any) -> tuple[str, ...]:
+    """The settings a resumed run must share (the config's fields marked ``resume`` in their metadata)."""
+    return tuple(f.name for f in fields(config) if f.metadata.get("resume"))
 
 
 def resolved_recipe(config: Any, s: Any) -> dict[str, Any]:
     """What a resumed run must share with the run it continues (tasks and second views as resolved)."""
     d = {**config.to_dict(), "tasks": s.model.config.training.tasks,
          "second_views": s.model.config.training.second_view_choices}
-    return {k: list(d[k]) if isinstance(d[k], (list, tuple)) else d[k] for k in RESUME_KEYS}
+    return {k: list(d[k]) if isinstance(d[k], (list, tuple)) else d[k] for k in resume_keys(config)}
 
 
 def check_same_recipe(config: Any, s: Any) -> None:
@@ -37,8 +39,9 @@ def check_same_recipe(config: Any, s: Any) -> None:
         return
     now = resolved_recipe(config, s)
     defaults = {"task_partitions": 1}  # keys newer than some saved runs
-    was = {k: saved.get(k, defaults.get(k)) for k in RESUME_KEYS}
-    differ = {k: (was[k], now[k]) for k in RESUME_KEYS if was[k] != now[k]}
+    keys = resume_keys(config)
+    was = {k: saved.get(k, defaults.get(k)) for k in keys}
+    differ = {k: (was[k], now[k]) for k in keys if was[k] != now[k]}
     if differ:
         text = ", ".join(f"{k}: {a!r} -> {b!r}" for k, (a, b) in differ.items())
         raise ValueError(f"{config.out} holds a run with another recipe ({text}); resuming would mix the two. Use "
@@ -58,9 +61,10 @@ def restore(config: Any, s: Any, optimizer: Any) -> list[dict[str, Any]]:
         raise ValueError(f"{config.out} holds a run on encoder {saved.encoder_fingerprint}, this cache is "
                          f"{s.model.config.encoder_fingerprint}; use a new --out")
     state = torch.load(state_path, weights_only=True)
-    # a compressed run's checkpoints hold the folded full-token head; its k-dim training head is in the state
-    s.model.head.load_state_dict(state["train_head"] if s.projection is not None
-                                 else load_file(str(config.out / "last" / HEAD_NAME)))
+    # the training head (k-dim on a compressed cache) is in the state; runs saved before it was, for a full cache,
+    # restore it from last/ (the same head)
+    s.trained.head.load_state_dict(state["train_head"] if "train_head" in state
+                                   else load_file(str(config.out / "last" / HEAD_NAME)))
     optimizer.load_state_dict(state["optimizer"])
     history = json.loads(state["history"])
     log.info("resuming %s after epoch %d", config.out, history[-1]["epoch"] if history else 0)
@@ -72,17 +76,14 @@ def save_checkpoint(config: Any, s: Any, optimizer: Any, history: list[dict[str,
 
     # per-batch losses live in trainer_state.pt, not in the config.json that ships with a head
     s.model.config.metadata["history_tail"] = {k: v for k, v in history[-1].items() if k != "losses"}
-    deployable = s.model
-    if s.projection is not None:
-
-        deployable = RewardModel(s.model.config, s.model.image_encoder, fold_into_head(s.model.head, s.projection))
+    deployable = (RewardModel(s.model.config, s.model.image_encoder, s.trained.deployable())
+                  if s.trained.compressed else s.model)
     deployable.save_pretrained(config.out / "last")
     if best:
         deployable.save_pretrained(config.out / "best")
     tmp = config.out / "trainer_state.tmp.pt"
-    state = {"optimizer": optimizer.state_dict(), "history": json.dumps(history)}
-    if s.projection is not None:
-        state["train_head"] = s.model.head.state_dict()
+    state = {"optimizer": optimizer.state_dict(), "history": json.dumps(history),
+             "train_head": s.trained.head.state_dict()}
     torch.save(state, tmp)
     tmp.replace(config.out / "trainer_state.pt")
     with open(config.out / "metrics.csv", "w", newline="") as f:  # rewritten from history: never duplicated rows

@@ -91,7 +91,8 @@ def test_train_on_compressed_cache_saves_a_full_token_head(full_cache, tmp_path,
     rows = np.arange(0, len(big.rows), 7)
     x = np.stack([np.asarray(big.tokens["gripperPOV"][rows], np.float32),
                   np.asarray(big.tokens["corner"][rows], np.float32)], 1)
-    z = np.stack([s.projection.project(x[:, 0], "gripperPOV"), s.projection.project(x[:, 1], "corner")], 1)
+    pca = s.trained.projection
+    z = np.stack([pca.project(x[:, 0], "gripperPOV"), pca.project(x[:, 1], "corner")], 1)
     goal = s.goals[0]
     with torch.no_grad():
         want = s.model.head.eval()(torch.from_numpy(z.astype(np.float32)), goal)

@@ -17,12 +17,16 @@ from rewarding_dino_gym.compress import CompressConfig
 from rewarding_dino_gym.config_cli import add_config_arguments, config_from_args, field_docs
 from rewarding_dino_gym.embed import EmbedConfig
 from rewarding_dino_gym.evaluate import EvalConfig
+from rewarding_dino_gym.quickstart import QuickstartConfig
 from rewarding_dino_gym.render import RenderSpec
 from rewarding_dino_gym.score import ScoreConfig
+from rewarding_dino_gym.train import TrainConfig
 
 GENERATED = {"embed": (EmbedConfig, ["data"]), "compress": (CompressConfig, ["feats"]),
              "evaluate": (EvalConfig, ["m", "d", "--out", "o"]), "score": (ScoreConfig, ["m", "v", "--prompt", "p"]),
-             "collect": (CollectConfig, ["--out", "x"])}
+             "collect": (CollectConfig, ["--out", "x"]), "train": (TrainConfig, ["feats", "--out", "run"]),
+             "quickstart": (QuickstartConfig, [])}
+NO_FLAG = {"metadata"}  # free-form notes, not a setting
 
 
 def dests(parser: argparse.ArgumentParser, command: str) -> set[str]:
@@ -36,10 +40,12 @@ def test_every_field_has_a_flag_and_its_default(command):
     parser = build_parser([command])
     have = dests(parser, command)
     for f in dataclasses.fields(cls):
-        if dataclasses.is_dataclass(f.type if not isinstance(f.type, str) else None) or f.name == "render":
+        if f.name in ("render", *NO_FLAG):
             continue
         assert f.name in have, f"{cls.__name__}.{f.name} has no flag"
-    parsed = config_from_args(cls, parser.parse_args([command, *required]))
+    args = parser.parse_args([command, *required])
+    parsed = (config_from_args(cls, args) if command != "train" else
+              __import__("rewarding_dino_gym.train", fromlist=["x"]).config_from_args(args))
     defaults = cls(**{f.name: getattr(parsed, f.name) for f in dataclasses.fields(cls)
                       if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING})
     assert parsed == defaults  # the CLI's defaults are the dataclass's, written once
@@ -86,3 +92,19 @@ def test_types_choices_and_help():
         p.parse_args(["out", "--mode", "c"])
     assert field_docs(Cfg)["sizes"] == "two lists." and field_docs(Cfg)["mode"] == "the mode, a or b."
     assert "(default: a)" in p.format_help() and "--no-flag" in p.format_help()
+
+
+def test_one_default_recipe_for_library_and_cli():
+    """TrainConfig without a recipe and rdino train without flags both get cpu-small's; a preset fills only what
+    is left None, and the fields it fills are those Preset and TrainConfig share."""
+    from rewarding_dino_gym.train import DEFAULT_PRESET, PRESET_RECIPE, config_from_args, preset
+    from rewarding_dino_gym.train_state import resume_keys
+
+    lib = TrainConfig(features="f", out="o")
+    cli = config_from_args(build_parser(["train"]).parse_args(["train", "f", "--out", "o"]))
+    assert lib == cli and lib.preset == DEFAULT_PRESET
+    assert {k: getattr(lib, k) for k in PRESET_RECIPE} == {k: getattr(preset(DEFAULT_PRESET), k) for k in PRESET_RECIPE}
+    assert set(PRESET_RECIPE) == {"epochs", "pairs_per_epoch", "batch_size", "lr", "lr_schedule"}
+    paper = TrainConfig(features="f", out="o", preset="paper", lr=1e-4)
+    assert (paper.epochs, paper.lr, paper.lr_schedule) == (3000, 1e-4, "constant")
+    assert set(PRESET_RECIPE) <= set(resume_keys(lib)) and "device" not in resume_keys(lib)
