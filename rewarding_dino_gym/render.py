@@ -12,6 +12,9 @@ MuJoCo pitfalls handled here (see FACTS.md):
   :class:`BlankFrameError` instead of being stored or scored.
 * Meta-World's corner cameras render upside down; ``rotate180`` turns them upright.
 * shadows, reflections and MSAA off ("fast") renders a 224 px frame ~10x faster.
+
+Cameras are the model's named cameras, or :class:`VirtualCamera` s the spec defines (``virtual_cameras``) for envs
+without suitable named ones: a free camera (lookat, distance, azimuth, elevation) or one tracking a body.
 """
 
 from __future__ import annotations
@@ -37,6 +40,50 @@ class BlankFrameError(RuntimeError):
     """A rendered frame is constant (all black, typically the MuJoCo multi-renderer failure)."""
 
 
+@dataclass(frozen=True)
+class VirtualCamera:
+    """A camera the model does not name, recorded in the :class:`RenderSpec` like any other pixel setting.
+
+    Attributes:
+        lookat: the point looked at, world frame (m); ignored when ``track_body`` is set.
+        distance: from ``lookat`` (m).
+        azimuth / elevation: viewing angles (degrees, MuJoCo's free-camera convention).
+        track_body: follow this body's position (MuJoCo's tracking camera), keeping the viewing angles.
+
+    Example:
+        >>> VirtualCamera(lookat=(0.0, 0.6, 0.1), distance=1.2, azimuth=90, elevation=-30).lookat
+        (0.0, 0.6, 0.1)
+    """
+
+    lookat: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    distance: float = 1.0
+    azimuth: float = 90.0
+    elevation: float = -45.0
+    track_body: str | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "lookat", tuple(float(x) for x in self.lookat))
+        if len(self.lookat) != 3 or self.distance <= 0:
+            raise ValueError(f"a VirtualCamera needs a 3-d lookat and distance > 0, got {self.lookat}, "
+                             f"{self.distance}")
+
+    def mjv_camera(self, model: Any) -> Any:
+        """The ``mujoco.MjvCamera`` for ``model`` (a clear error when ``track_body`` is not one of its bodies)."""
+        import mujoco
+
+        cam = mujoco.MjvCamera()
+        cam.distance, cam.azimuth, cam.elevation = self.distance, self.azimuth, self.elevation
+        cam.lookat[:] = self.lookat
+        cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+        if self.track_body is not None:
+            body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, self.track_body)
+            if body < 0:
+                names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, i) for i in range(model.nbody)]
+                raise ValueError(f"track_body {self.track_body!r} is not a body of this model; it has {names}")
+            cam.type, cam.trackbodyid = mujoco.mjtCamera.mjCAMERA_TRACKING, body
+        return cam
+
+
 @dataclass
 class RenderSpec:
     """How frames are rendered. Stored in datasets and model configs.
@@ -52,6 +99,9 @@ class RenderSpec:
         mesh_keep: fraction of each visual mesh's triangles kept (1 = the full meshes, the paper's look; e.g. 0.2:
             quadric-decimated meshes, see :mod:`.meshes`). Rendering only: physics keeps the full meshes.
             Records written before this field existed have 1 (``to_dict`` leaves 1 out, so they stay equal).
+        virtual_cameras: camera name -> :class:`VirtualCamera`, for cameras the model does not name (a JSON
+            object on the command line, e.g. {"front": {"lookat": [0, 0.6, 0.1], "distance": 1.2}}); left out of
+            ``to_dict`` when empty, so older records stay equal.
 
     Example:
         >>> spec = RenderSpec(cameras=("gripperPOV", "corner2"), width=512, height=512)
@@ -68,10 +118,13 @@ class RenderSpec:
     jitter_pos: float = 0.0
     jitter_rot_deg: float = field(default=0.0, metadata={"flags": ("--jitter-rot",)})
     mesh_keep: float = 1.0
+    virtual_cameras: dict[str, VirtualCamera] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         self.cameras = tuple(self.cameras)
         self.rotate180 = tuple(self.rotate180)
+        self.virtual_cameras = {str(k): v if isinstance(v, VirtualCamera) else VirtualCamera(**v)
+                                for k, v in dict(self.virtual_cameras).items()}
         if not self.cameras:
             raise ValueError("RenderSpec.cameras must name at least one camera")
         if len(set(self.cameras)) != len(self.cameras):
@@ -88,11 +141,15 @@ class RenderSpec:
         d["cameras"], d["rotate180"] = list(self.cameras), list(self.rotate180)
         if d["mesh_keep"] == 1.0:  # the field's default: records from before it existed stay byte-equal
             del d["mesh_keep"]
+        if not self.virtual_cameras:
+            del d["virtual_cameras"]
+        else:
+            d["virtual_cameras"] = {k: {**asdict(v), "lookat": list(v.lookat)} for k, v in self.virtual_cameras.items()}
         return d
 
     def pixels_match(self, other: RenderSpec) -> list[str]:
         """Fields (other than camera choice and jitter bounds) whose values differ: [] if pixels agree."""
-        keys = ("width", "height", "fast", "rotate180", "mesh_keep")
+        keys = ("width", "height", "fast", "rotate180", "mesh_keep", "virtual_cameras")
         return [k for k in keys if getattr(self, k) != getattr(other, k)]
 
     def with_cameras(self, cameras: tuple[str, ...] | list[str]) -> RenderSpec:
@@ -210,9 +267,12 @@ class MultiViewRenderer:
     def check_cameras(self, env: Any) -> None:
         model, _ = mujoco_handles(env)
         names = camera_names(model)
-        unknown = [c for c in self.spec.cameras if c not in names]
+        unknown = [c for c in self.spec.cameras if c not in names and c not in self.spec.virtual_cameras]
         if unknown:
-            raise ValueError(f"unknown camera(s) {unknown}; this model has {names}")
+            raise ValueError(f"unknown camera(s) {unknown}; this model has {names}; define others in "
+                             "RenderSpec.virtual_cameras (a free or body-tracking camera)")
+        for v in self.spec.virtual_cameras.values():
+            v.mjv_camera(model)  # a track_body the model lacks fails here, not mid-episode
 
     def render(self, env: Any) -> list[np.ndarray]:
         import mujoco
@@ -224,8 +284,9 @@ class MultiViewRenderer:
         renderer = entry.renderer
         frames = []
         for cam in s.cameras:
+            virtual = s.virtual_cameras.get(cam)
             try:
-                renderer.update_scene(data, camera=cam)
+                renderer.update_scene(data, camera=virtual.mjv_camera(model) if virtual else cam)
             except (ValueError, KeyError) as e:
                 raise ValueError(f"unknown camera {cam!r}; this model has {camera_names(model)}") from e
             if s.fast:
@@ -252,6 +313,9 @@ class MultiViewRenderer:
         import mujoco
 
         model, _ = mujoco_handles(env)
+        if self.spec.gripper_camera in self.spec.virtual_cameras:
+            raise ValueError(f"gripper camera {self.spec.gripper_camera!r} is a virtual camera: pose jitter needs a "
+                             "named model camera (set jitter_pos = jitter_rot_deg = 0)")
         cam_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, self.spec.gripper_camera)
         if cam_id < 0:
             raise ValueError(f"gripper camera {self.spec.gripper_camera!r} not in {camera_names(model)}")

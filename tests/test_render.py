@@ -110,3 +110,38 @@ def test_simplified_meshes_render_close_to_full_and_are_deterministic():
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.split()[-1] == mesh_digest(light)
     env.close()
+
+
+def test_virtual_cameras_render_envs_without_named_ones_and_are_recorded():
+    from rewarding_dino_gym.render import VirtualCamera
+
+    env = PointMassEnv()
+    env.reset(seed=0)
+    spec = RenderSpec(cameras=("gripperPOV", "front", "follow"), width=32, height=32, rotate180=(),
+                      virtual_cameras={"front": VirtualCamera(lookat=(0, 0, 0), distance=2.0, azimuth=90,
+                                                              elevation=-30),
+                                       "follow": {"distance": 1.0, "elevation": -60, "track_body": "hand"}})
+    r = MultiViewRenderer(spec)
+    r.check_cameras(env)
+    first = r.render(env)
+    assert [f.shape for f in first] == [(32, 32, 3)] * 3 and not np.array_equal(first[1], first[2])
+    np.testing.assert_array_equal(MultiViewRenderer(spec).render(env)[1], first[1])  # deterministic
+    moved = RenderSpec(**{**spec.to_dict(), "virtual_cameras": {"front": {"lookat": (0.5, 0, 0), "distance": 2.0},
+                                                                  "follow": spec.virtual_cameras["follow"]}})
+    assert not np.array_equal(MultiViewRenderer(moved).render(env)[1], first[1])
+    for _ in range(5):
+        env.step(np.ones(2))
+    after = r.render(env)
+    assert not np.array_equal(after[2], first[2])  # the tracking camera follows the hand
+    # recorded like every pixel setting: round trip, compared by pixels_match, omitted when empty
+    assert RenderSpec(**spec.to_dict()) == spec and spec.pixels_match(moved) == ["virtual_cameras"]
+    assert "virtual_cameras" not in RenderSpec().to_dict()
+    bad = RenderSpec(cameras=("x",), virtual_cameras={"x": {"track_body": "nope"}})
+    with pytest.raises(ValueError, match="track_body 'nope' is not a body"):
+        MultiViewRenderer(bad).check_cameras(env)
+    with pytest.raises(ValueError, match="virtual_cameras"):
+        MultiViewRenderer(RenderSpec(cameras=("missing",))).check_cameras(env)
+    jittered = RenderSpec(cameras=("front",), gripper_camera="front", jitter_pos=0.01,
+                          virtual_cameras={"front": VirtualCamera()})
+    with pytest.raises(ValueError, match="virtual camera"):
+        MultiViewRenderer(jittered).jitter_gripper_camera(env, np.random.default_rng(0))
