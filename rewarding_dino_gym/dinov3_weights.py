@@ -132,7 +132,6 @@ def _zero_or_refuse(bias: torch.Tensor, key: str) -> None:
 def from_transformers(sd: dict[str, torch.Tensor], model: torch.nn.Module) -> tuple[dict, list[str]]:
     """transformers ``DINOv3ViTModel`` keys -> timm ``Eva`` keys (``model.`` prefix of transformers >= 5 or not)."""
     sd = {re.sub(r"^(model\.)?(dinov3\.)?", "", k): v for k, v in sd.items()}
-    sd = {k[len("model."):] if k.startswith("model.layer.") else k: v for k, v in sd.items()}
     has_qv_bias = _has_qv_bias(model)
     out = {"cls_token": sd.pop("embeddings.cls_token"), "patch_embed.proj.weight":
            sd.pop("embeddings.patch_embeddings.weight"), "patch_embed.proj.bias":

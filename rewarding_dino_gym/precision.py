@@ -16,7 +16,6 @@ Example:
 
 from __future__ import annotations
 
-import argparse
 import os
 from functools import cache
 from typing import Any, Literal, get_args
@@ -77,10 +76,3 @@ def resolve_precision(precision: str, device: Any) -> str:
 
 def uses_bf16(precision: str, device: Any) -> bool:
     return resolve_precision(precision, device) == "bf16"
-
-
-def add_precision_argument(p: argparse.ArgumentParser) -> None:
-    """``--precision auto|bf16|fp32`` (default auto), the same flag on every stage that computes."""
-    p.add_argument("--precision", choices=PRECISIONS, default="auto",
-                   help="bf16 autocast or fp32 (default auto: bf16 where the device runs it natively, CUDA or a CPU "
-                   "with AVX512-BF16/AMX; fp32 elsewhere, where emulated bf16 is slower)")
