@@ -210,7 +210,7 @@ class TrainingHead:
     (:func:`fold_into_head`), so a saved model always consumes full tokens.
     """
 
-    head: Any  # RewardHead
+    head: RewardHead
     projection: PCAProjection | None = None
 
     @property

@@ -24,6 +24,7 @@ from typing import Protocol
 import numpy as np
 
 from .defaults import DEFAULT_MIN_DELTA
+from .tasks import task_info
 
 
 class PairSource(Protocol):
@@ -213,3 +214,16 @@ def concat_batches(parts: list[PairBatch]) -> PairBatch:
     if len(parts) == 1:
         return parts[0]
     return PairBatch(*(np.concatenate([getattr(b, f) for b in parts]) for f in PairBatch.__dataclass_fields__))
+
+
+def task_prompts(tasks: list[str]) -> tuple[list[tuple[str, str]], dict[int, list[int]]]:
+    """The goal table a :class:`PairSampler` draws from: ``(task, prompt)`` rows over the tasks' *training*
+    prompts (held-out paraphrases stay unseen), and each task index's row numbers."""
+    prompts: list[tuple[str, str]] = []
+    per_task: dict[int, list[int]] = {}
+    for ti, task in enumerate(tasks):
+        per_task[ti] = []
+        for p in task_info(task).prompts:
+            per_task[ti].append(len(prompts))
+            prompts.append((task, p))
+    return prompts, per_task

@@ -16,6 +16,7 @@ import argparse
 import json
 import logging
 import time
+import warnings
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any, Literal, get_args
@@ -46,6 +47,7 @@ from .pairs import (
     SparseSuccessSource,
     concat_batches,
     split_trajectories,
+    task_prompts,
 )
 from .precision import Precision
 from .presets import PRESETS, Preset, preset  # noqa: F401  (re-exported: train.preset is the public name)
@@ -197,21 +199,7 @@ class Setup:
     trained: TrainingHead | None = None  # model.head (k-dim on a compressed cache), its projection, its folded form
 
 
-def _task_prompts(tasks: list[str]) -> tuple[list[tuple[str, str]], dict[int, list[int]]]:
-
-    prompts: list[tuple[str, str]] = []
-    per_task: dict[int, list[int]] = {}
-    for ti, task in enumerate(tasks):
-        per_task[ti] = []
-        for p in task_info(task).prompts:  # training prompts only; held-out paraphrases stay unseen
-            per_task[ti].append(len(prompts))
-            prompts.append((task, p))
-    return prompts, per_task
-
-
 def _build_model(config: TrainConfig, cache: Any, second_views: list[str], device: Any) -> Any:
-    import warnings
-
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", SurrogateEncoderWarning)  # the cache already says surrogate; logged below
         enc = cache.encoder_spec.build("cpu")  # refuses weights whose fingerprint is not the cache's
@@ -300,20 +288,20 @@ def _samplers(config: TrainConfig, ds: Dataset, cache: FeatureCache, tasks: list
     in_cache = np.zeros(ds.num_frames, bool)
     in_cache[cache.rows] = True
     val = split_trajectories(ix["traj"], ix["task"], ix["policy"], config.val_fraction, config.seed)
-    prompts, task_prompts = _task_prompts(tasks)
+    prompts, per_task_prompts = task_prompts(tasks)
     rows = {ti: np.flatnonzero(in_cache & ~val & (ix["task"] == ds.tasks.index(t))) for ti, t in enumerate(tasks)}
     task_of_row = np.full(ds.num_frames, -1)
     for ti, t in enumerate(tasks):
         task_of_row[ix["task"] == ds.tasks.index(t)] = ti
     source = make_source(config, ix)
-    sampler = PairSampler(source, task_of_row, rows, task_prompts, second)
+    sampler = PairSampler(source, task_of_row, rows, per_task_prompts, second)
     groups = [sampler] if config.task_partitions == 1 else [
-        PairSampler(source, task_of_row, {t: rows[t] for t in g}, task_prompts, second)
+        PairSampler(source, task_of_row, {t: rows[t] for t in g}, per_task_prompts, second)
         for g in ddp.task_groups(sorted(rows), config.task_partitions)]
     val_source = AnalyticRewardSource(ix["reward_norm"], config.min_delta)
     val_rows = {ti: r for ti, t in enumerate(tasks)
                 if val_source.has_pairs(r := np.flatnonzero(in_cache & val & (ix["task"] == ds.tasks.index(t))))}
-    val_batch = (PairSampler(val_source, task_of_row, val_rows, task_prompts, second)
+    val_batch = (PairSampler(val_source, task_of_row, val_rows, per_task_prompts, second)
                  .sample(config.val_pairs, np.random.default_rng([config.seed, 99])) if val_rows else None)
     return sampler, groups, val_batch, prompts, int(val.sum())
 

@@ -12,9 +12,9 @@ from rewarding_dino_gym.pairs import (
     PairSampler,
     PreferenceFileSource,
     SparseSuccessSource,
+    task_prompts,
 )
 from rewarding_dino_gym.tasks import task_info
-from rewarding_dino_gym.train import _task_prompts
 
 from .synthetic import TASKS, write_fake_dataset
 
@@ -25,7 +25,7 @@ def ds(tmp_path_factory):
 
 
 def sampler_for(ds, source, second=("corner", "corner2")):
-    prompts, per_task = _task_prompts(list(TASKS))
+    prompts, per_task = task_prompts(list(TASKS))
     rows = {ti: ds.task_rows(t) for ti, t in enumerate(TASKS)}
     return PairSampler(source, ds.index["task"], rows, per_task, list(second)), prompts
 
