@@ -44,11 +44,18 @@ class BlankFrameError(RuntimeError):
 class VirtualCamera:
     """A camera the model does not name, recorded in the :class:`RenderSpec` like any other pixel setting.
 
+    Three kinds: a free camera (``lookat``, ``distance``, ``azimuth``, ``elevation``); a camera tracking a body's
+    position (``track_body``, same angles); or a camera rigidly fixed to a body (``body``, at ``body_pos`` with
+    orientation ``body_quat`` in the body's frame, MuJoCo's camera convention: it looks along its -z axis, +y up; the
+    model's default field of view), e.g. a gripper view for an env that names none.
+
     Attributes:
-        lookat: the point looked at, world frame (m); ignored when ``track_body`` is set.
+        lookat: the point looked at, world frame (m); free cameras only.
         distance: from ``lookat`` (m).
         azimuth / elevation: viewing angles (degrees, MuJoCo's free-camera convention).
         track_body: follow this body's position (MuJoCo's tracking camera), keeping the viewing angles.
+        body: fix the camera to this body (position and orientation).
+        body_pos / body_quat: the camera's pose in the body's frame (m; w, x, y, z).
 
     Example:
         >>> VirtualCamera(lookat=(0.0, 0.6, 0.1), distance=1.2, azimuth=90, elevation=-30).lookat
@@ -60,12 +67,46 @@ class VirtualCamera:
     azimuth: float = 90.0
     elevation: float = -45.0
     track_body: str | None = None
+    body: str | None = None
+    body_pos: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    body_quat: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "lookat", tuple(float(x) for x in self.lookat))
-        if len(self.lookat) != 3 or self.distance <= 0:
-            raise ValueError(f"a VirtualCamera needs a 3-d lookat and distance > 0, got {self.lookat}, "
-                             f"{self.distance}")
+        for name in ("lookat", "body_pos", "body_quat"):
+            object.__setattr__(self, name, tuple(float(x) for x in getattr(self, name)))
+        if len(self.lookat) != 3 or len(self.body_pos) != 3 or len(self.body_quat) != 4 or self.distance <= 0:
+            raise ValueError(f"a VirtualCamera needs 3-d lookat/body_pos, a 4-d body_quat and distance > 0, got "
+                             f"{self.lookat}, {self.body_pos}, {self.body_quat}, {self.distance}")
+        if self.body is not None and self.track_body is not None:
+            raise ValueError("a VirtualCamera is fixed to a body or tracks one, not both")
+
+    @staticmethod
+    def _body_id(model: Any, name: str, what: str) -> int:
+        import mujoco
+
+        body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name)
+        if body < 0:
+            names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, i) for i in range(model.nbody)]
+            raise ValueError(f"{what} {name!r} is not a body of this model; it has {names}")
+        return body
+
+    def place(self, scene: Any, model: Any, data: Any) -> None:
+        """Put a body-fixed camera's pose into ``scene`` (after ``update_scene``): its world position, forward
+        (-z) and up (+y) axes from the body's current pose, and the headlight with it."""
+        import mujoco
+
+        if self.body is None:
+            return
+        b = self._body_id(model, self.body, "body")
+        rot = np.zeros(9)
+        mujoco.mju_quat2Mat(rot, np.asarray(self.body_quat))
+        xmat = data.xmat[b].reshape(3, 3) @ rot.reshape(3, 3)
+        pos = data.xpos[b] + data.xmat[b].reshape(3, 3) @ np.asarray(self.body_pos)
+        for cam in scene.camera:
+            cam.pos[:], cam.forward[:], cam.up[:] = pos, -xmat[:, 2], xmat[:, 1]
+        for i in range(scene.nlight):  # the headlight sits at the camera, as for a named camera
+            if scene.lights[i].headlight:
+                scene.lights[i].pos[:], scene.lights[i].dir[:] = pos, -xmat[:, 2]
 
     def mjv_camera(self, model: Any) -> Any:
         """The ``mujoco.MjvCamera`` for ``model`` (a clear error when ``track_body`` is not one of its bodies)."""
@@ -76,11 +117,10 @@ class VirtualCamera:
         cam.lookat[:] = self.lookat
         cam.type = mujoco.mjtCamera.mjCAMERA_FREE
         if self.track_body is not None:
-            body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, self.track_body)
-            if body < 0:
-                names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, i) for i in range(model.nbody)]
-                raise ValueError(f"track_body {self.track_body!r} is not a body of this model; it has {names}")
-            cam.type, cam.trackbodyid = mujoco.mjtCamera.mjCAMERA_TRACKING, body
+            cam.type = mujoco.mjtCamera.mjCAMERA_TRACKING
+            cam.trackbodyid = self._body_id(model, self.track_body, "track_body")
+        if self.body is not None:
+            self._body_id(model, self.body, "body")  # checked here; posed per frame by place()
         return cam
 
 
@@ -144,7 +184,9 @@ class RenderSpec:
         if not self.virtual_cameras:
             del d["virtual_cameras"]
         else:
-            d["virtual_cameras"] = {k: {**asdict(v), "lookat": list(v.lookat)} for k, v in self.virtual_cameras.items()}
+            d["virtual_cameras"] = {k: {**asdict(v), **{f: list(getattr(v, f)) for f in ("lookat", "body_pos",
+                                                                                        "body_quat")}}
+                                    for k, v in self.virtual_cameras.items()}
         return d
 
     def pixels_match(self, other: RenderSpec) -> list[str]:
@@ -289,6 +331,8 @@ class MultiViewRenderer:
                 renderer.update_scene(data, camera=virtual.mjv_camera(model) if virtual else cam)
             except (ValueError, KeyError) as e:
                 raise ValueError(f"unknown camera {cam!r}; this model has {camera_names(model)}") from e
+            if virtual is not None:
+                virtual.place(renderer.scene, model, data)
             if s.fast:
                 renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
                 renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0

@@ -145,3 +145,25 @@ def test_virtual_cameras_render_envs_without_named_ones_and_are_recorded():
                           virtual_cameras={"front": VirtualCamera()})
     with pytest.raises(ValueError, match="virtual camera"):
         MultiViewRenderer(jittered).jitter_gripper_camera(env, np.random.default_rng(0))
+
+
+def test_a_body_fixed_virtual_camera_equals_the_named_camera_it_copies():
+    """The fake env's gripperPOV is a camera at (0, 0, 0.3) in the hand's frame looking down its -z: a virtual
+    camera fixed to "hand" at that pose renders the same pixels, before and after the hand moves."""
+    from rewarding_dino_gym.render import VirtualCamera
+
+    env = PointMassEnv()
+    env.reset(seed=0)
+    spec = RenderSpec(cameras=("gripperPOV", "hand_cam"), width=32, height=32, rotate180=(),
+                      virtual_cameras={"hand_cam": VirtualCamera(body="hand", body_pos=(0, 0, 0.3))})
+    r = MultiViewRenderer(spec)
+    for _ in range(2):
+        named, virtual = r.render(env)
+        np.testing.assert_array_equal(virtual, named)  # same pose, same headlight: the same pixels
+        env.step(np.ones(2))
+    tilted = RenderSpec(**{**spec.to_dict(), "virtual_cameras": {
+        "hand_cam": {"body": "hand", "body_pos": (0, 0, 0.3), "body_quat": (0.966, 0.259, 0, 0)}}})
+    assert not np.array_equal(MultiViewRenderer(tilted).render(env)[1], r.render(env)[1])
+    assert RenderSpec(**tilted.to_dict()) == tilted
+    with pytest.raises(ValueError, match="not both"):
+        VirtualCamera(body="hand", track_body="hand")
