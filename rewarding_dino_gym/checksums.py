@@ -12,3 +12,8 @@ def sha256(path: Path) -> str:
         for block in iter(lambda: f.read(1 << 20), b""):
             h.update(block)
     return h.hexdigest()
+
+
+def mismatched(directory: Path, digests: dict[str, str]) -> list[str]:
+    """Names in ``digests`` (file name -> sha256) whose file in ``directory`` is missing or differs."""
+    return [f for f, d in digests.items() if not (Path(directory) / f).is_file() or sha256(Path(directory) / f) != d]

@@ -51,6 +51,15 @@ class SurrogateEncoderWarning(UserWarning):
     """Issued whenever the random-init surrogate stands in for pretrained DINOv3 weights."""
 
 
+def weights_fingerprint(module: torch.nn.Module, h: Any) -> str:
+    """16 hex digits of ``h`` (a sha256, possibly seeded with the build arguments) after every state-dict entry's
+    name and float32 bytes, in name order: the same weights give the same id from any copy or format."""
+    for key, value in sorted(module.state_dict().items()):
+        h.update(key.encode())
+        h.update(value.detach().to("cpu", torch.float32).contiguous().numpy().tobytes())
+    return h.hexdigest()[:16]
+
+
 def resolve_device(device: str | torch.device | None = None) -> torch.device:
     """``None``/"auto" picks CUDA when present, else CPU."""
     if device is None or str(device) == "auto":
@@ -193,10 +202,7 @@ class ImageEncoder:
         if self._fingerprint is None:
             h = hashlib.sha256()
             h.update(json.dumps([self.name.split(".")[0], self.model_kwargs, self.image_size], sort_keys=True).encode())
-            for key, value in sorted(self.model.state_dict().items()):
-                h.update(key.encode())
-                h.update(value.detach().to("cpu", torch.float32).contiguous().numpy().tobytes())
-            self._fingerprint = h.hexdigest()[:16]
+            self._fingerprint = weights_fingerprint(self.model, h)
         return self._fingerprint
 
     def grid(self, height: int, width: int) -> tuple[int, int]:
@@ -329,11 +335,7 @@ class TextEncoder:
     def fingerprint(self) -> str:
         """sha256 (16 hex digits) of the exact weights, whichever copy or path they were loaded from."""
         if self._fingerprint is None:
-            h = hashlib.sha256()
-            for key, value in sorted(self.model.state_dict().items()):
-                h.update(key.encode())
-                h.update(value.detach().to("cpu", torch.float32).contiguous().numpy().tobytes())
-            self._fingerprint = h.hexdigest()[:16]
+            self._fingerprint = weights_fingerprint(self.model, hashlib.sha256())
         return self._fingerprint
 
     def embed(self, prompts: Sequence[str] | str) -> np.ndarray:

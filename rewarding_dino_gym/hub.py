@@ -16,7 +16,7 @@ import os
 import re
 from pathlib import Path
 
-from .checksums import sha256
+from .checksums import mismatched
 from .dinov3_weights import HUB_PREFIX, hub_repo
 
 REGISTRY_ENTRY = "registry_entry.json"
@@ -64,7 +64,7 @@ def verify_pushed(path: Path) -> None:
     if len(entries) != 1:
         raise ValueError(f"{entry_path} must describe one head, found {sorted(entries)}")
     (name, entry), = entries.items()
-    bad = [f for f, digest in entry["sha256"].items() if not (path / f).is_file() or sha256(path / f) != digest]
+    bad = mismatched(path, entry["sha256"])
     if bad:
         raise ValueError(f"hub head {name!r} ({path}): checksum mismatch in {bad}; the download is corrupt or the "
                          "files were changed after the push: delete the cached snapshot and download again")

@@ -13,7 +13,7 @@ import shutil
 from pathlib import Path
 from typing import Any
 
-from .checksums import sha256
+from .checksums import mismatched, sha256
 from .dataset import run_relative
 from .encoders import DEFAULT_ENCODER
 from .evaluate import verdict
@@ -140,13 +140,8 @@ def publish(model_dir: Path, report_dir: Path | None, root: Path, name: str, mak
 def verify(root: Path) -> list[str]:
     """Names of registered files whose checksum does not match (empty when all match)."""
     reg = read_registry(root)
-    bad = []
-    for name, entry in reg["models"].items():
-        for fname, digest in entry["sha256"].items():
-            path = root / entry["path"] / fname
-            if not path.is_file() or sha256(path) != digest:
-                bad.append(f"{name}/{fname}")
-    return bad
+    return [f"{name}/{fname}" for name, entry in reg["models"].items()
+            for fname in mismatched(root / entry["path"], entry["sha256"])]
 
 
 def model_card(root: Path, name: str) -> str:
