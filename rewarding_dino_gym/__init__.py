@@ -35,6 +35,10 @@ _LAZY = {
     "ShapingDiagnostics": ("rewarding_dino_gym.diagnostics", "ShapingDiagnostics"),
     "PickCubeEnv": ("rewarding_dino_gym.pick_cube.env", "PickCubeEnv"),
     "PickCubeExpert": ("rewarding_dino_gym.pick_cube.expert", "PickCubeExpert"),
+    "TaskSpec": ("rewarding_dino_gym.task_spec", "TaskSpec"),
+    "get_task": ("rewarding_dino_gym.tasks", "get_task"),
+    "register_task": ("rewarding_dino_gym.registration", "register_task"),
+    "register_head_tasks": ("rewarding_dino_gym.registration", "register_head_tasks"),
 }
 
 __all__ = sorted(_LAZY)

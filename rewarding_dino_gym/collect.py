@@ -1,4 +1,5 @@
-"""``rdino collect``: Meta-World and pick-cube trajectories from random and expert policies, rendered from cameras.
+"""``rdino collect``: trajectories of any task (Meta-World, pick-cube, a user's own env given by a
+:class:`~.task_spec.TaskSpec`) from random and expert policies, rendered from cameras.
 
 Collection is split into chunks of episodes, one shard each. A chunk's content depends only on (seed, task,
 chunk number): its env, policy and camera-jitter RNGs are seeded from those, so a killed run resumes by redoing
@@ -30,9 +31,9 @@ from .dataset import (
     summary_text,
     write_shard,
 )
-from .envs import expert_policy, make_task_env, task_names, tcp_position
 from .render import GRIPPER_CAMERA, MultiViewRenderer, RenderSpec, release_renderers
-from .tasks import catalogue, training_tasks
+from .task_spec import TaskSpec
+from .tasks import catalogue, get_task, is_builtin, training_tasks
 
 use_headless_gl()
 
@@ -67,7 +68,8 @@ class RandomRepeatPolicy:
 class ExpertSwitchPolicy:
     """Scripted expert that hands over to a random policy while the task is solved, and back when it is not.
 
-    ``expert`` is any object with ``get_action(obs)`` (Meta-World's scripted policies). ``info["success"]`` of
+    ``expert`` is any object with ``get_action(obs)`` (Meta-World's scripted policies, or a task spec's expert:
+    :meth:`~.task_spec.TaskSpec.make_expert`). ``info["success"]`` of
     the last step decides who acts; the second return value says who did (1 expert, 0 random).
     """
 
@@ -93,8 +95,12 @@ class CollectConfig:
 
     Attributes:
         out: dataset directory (re-run the same command to resume).
-        tasks: Meta-World v3 task names and/or ``pick-cube``, or ``paper`` (the paper's 25 training tasks and the
-            held-out drawer-close).
+        tasks: Meta-World v3 task names and/or ``pick-cube``, tasks registered in this process
+            (:func:`~.registration.register_task`), or ``paper`` (the paper's 25 training tasks and the held-out
+            drawer-close).
+        task_files: task files (JSON :class:`~.task_spec.TaskSpec`, a user's own env); their tasks are collected
+            after ``tasks``, and their specs recorded in ``dataset.json``. A task's views (``cameras`` ...) replace
+            the render's; all tasks of one dataset must agree on them.
         random_episodes / expert_episodes: per task.
         max_steps: episode length cap (Meta-World truncates at 500).
         render: cameras, resolution, fast mode and gripper-camera jitter bounds.
@@ -105,10 +111,13 @@ class CollectConfig:
         ray / ray_address: run the chunks as Ray tasks instead (``ray_address`` None: a local cluster; see
             :mod:`.ray_jobs`); the shards' bytes equal a local run's.
         eps_c / eps_r: dedup bin sizes for TCP position (m) and normalised reward.
+        specs: every task's :class:`~.task_spec.TaskSpec`, resolved from ``tasks`` and ``task_files`` (no flag:
+            given here, e.g. to worker processes, they are used as they are).
     """
 
     out: Path
     tasks: list[str] = field(default_factory=lambda: ["drawer-open-v3"])
+    task_files: list[Path] = field(default_factory=list)
     random_episodes: int = 2
     expert_episodes: int = 2
     max_steps: int = 500
@@ -122,6 +131,7 @@ class CollectConfig:
     ray_address: str | None = None
     eps_c: float = 0.01
     eps_r: float = 0.01
+    specs: dict[str, TaskSpec] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         self.out = Path(self.out)
@@ -129,8 +139,18 @@ class CollectConfig:
             self.tasks = training_tasks() + [t for t in catalogue() if t not in training_tasks()]
         if isinstance(self.render, dict):
             self.render = RenderSpec(**self.render)
+        self.task_files = [Path(p) for p in self.task_files]
+        file_specs = [TaskSpec.from_file(p) for p in self.task_files]
+        if self.task_files and self.tasks == ["drawer-open-v3"] and not any(
+                s.name == "drawer-open-v3" for s in file_specs):
+            self.tasks = []  # the field's default stands for "nothing else" when task files are given
+        self.tasks = list(dict.fromkeys([*self.tasks, *(s.name for s in file_specs)]))
         if not self.tasks:
-            raise ValueError("no tasks given; pass e.g. --tasks drawer-open-v3")
+            raise ValueError("no tasks given; pass e.g. --tasks drawer-open-v3 or --task-files my_task.json")
+        given = {k: v if isinstance(v, TaskSpec) else TaskSpec.from_dict(v) for k, v in dict(self.specs).items()}
+        given.update({s.name: s for s in file_specs})
+        self.specs = {t: given[t] if t in given else get_task(t) for t in self.tasks}
+        self.render = _task_views(self.render, list(self.specs.values()))
         for name in ("random_episodes", "expert_episodes"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
@@ -139,12 +159,12 @@ class CollectConfig:
         if self.max_steps < 1 or self.episodes_per_chunk < 1 or self.workers < 1:
             raise ValueError("max_steps, episodes_per_chunk and workers must be >= 1")
 
-    def repeat_for(self, task: str) -> int:
+    def spec(self, task: str) -> TaskSpec:
+        """The spec ``task`` is collected with."""
+        return self.specs[task]
 
-        if self.action_repeat is not None:
-            return self.action_repeat
-        info = catalogue().get(task)
-        return info.action_repeat if info else 10
+    def repeat_for(self, task: str) -> int:
+        return self.action_repeat if self.action_repeat is not None else self.spec(task).action_repeat
 
     def num_chunks(self) -> int:
         return -(-(self.random_episodes + self.expert_episodes) // self.episodes_per_chunk)
@@ -154,7 +174,21 @@ class CollectConfig:
                 "random_episodes": self.random_episodes, "expert_episodes": self.expert_episodes,
                 "max_steps": self.max_steps, "episodes_per_chunk": self.episodes_per_chunk, "seed": self.seed,
                 "action_repeat": {t: self.repeat_for(t) for t in self.tasks}, "eps_c": self.eps_c,
-                "eps_r": self.eps_r, "num_chunks": self.num_chunks()}
+                "eps_r": self.eps_r, "num_chunks": self.num_chunks(),
+                # a user's own tasks only, so datasets of catalogue tasks keep their bytes
+                **({"task_specs": custom} if (custom := {t: self.spec(t).to_dict() for t in self.tasks
+                                                         if not is_builtin(t)}) else {})}
+
+
+def _task_views(render: RenderSpec, specs: list[TaskSpec]) -> RenderSpec:
+    """``render`` with the views the tasks fix (:meth:`~.task_spec.TaskSpec.render_overrides`); they must agree."""
+    views = {s.name: s.render_overrides() for s in specs if s.render_overrides()}
+    if not views:
+        return render
+    if len({json.dumps(v, sort_keys=True) for v in views.values()}) > 1:
+        raise ValueError(f"the tasks' views differ ({views}); one dataset has one set of cameras: collect these "
+                         "tasks into separate datasets, or give their task files the same cameras")
+    return replace(render, **next(iter(views.values())))
 
 
 def chunk_seed(seed: int, task: str, chunk: int) -> int:
@@ -171,7 +205,7 @@ def run_episode(env: Any, policy: Callable, renderer: MultiViewRenderer, max_ste
     for _ in range(max_steps):
         action, acting = policy(obs, info)
         obs, reward, terminated, truncated, info = env.step(action)
-        rec["reward"].append(float(reward))
+        rec["reward"].append(float(info.get("rdino/label", reward)))  # the spec's label, if not the reward
         rec["success"].append(bool(info.get("success", False)))
         rec["tcp"].append(tcp_fn(env))
         rec["action"].append(np.asarray(action, np.float32))
@@ -184,11 +218,12 @@ def run_episode(env: Any, policy: Callable, renderer: MultiViewRenderer, max_ste
 
 
 def collect_chunk(config: CollectConfig, task: str, chunk: int) -> int:
-    """Collect one chunk of episodes and write its shard; returns the number of frames."""
+    """Collect one chunk of episodes of ``task`` and write its shard; returns the number of frames."""
 
     c = config
+    spec = c.spec(task)
     rng = np.random.default_rng(chunk_seed(c.seed, task, chunk))
-    env = make_task_env(task, seed=int(rng.integers(2**31)))
+    env = spec.make_env(seed=int(rng.integers(2**31)))
     try:
         renderer = MultiViewRenderer(c.render)
         renderer.check_cameras(env)
@@ -201,10 +236,10 @@ def collect_chunk(config: CollectConfig, task: str, chunk: int) -> int:
         for ep in episodes:
             rand = RandomRepeatPolicy(low, high, c.repeat_for(task), rng)
             expert = ep >= c.random_episodes
-            policy = ExpertSwitchPolicy(expert_policy(task), rand, low, high) if expert else rand
+            policy = ExpertSwitchPolicy(_expert(spec), rand, low, high) if expert else rand
             jitter = (renderer.jitter_gripper_camera(env, rng) if c.render.jitter_pos or c.render.jitter_rot_deg
                       else np.zeros(6, np.float32))
-            rec = run_episode(env, policy, renderer, c.max_steps, tcp_position)
+            rec = run_episode(env, policy, renderer, c.max_steps, spec.tcp_fn())
             n = len(rec["reward"])
             for k in ("reward", "success", "tcp", "action", "state", "acting"):
                 cols[k].extend(rec[k])
@@ -226,8 +261,15 @@ def collect_chunk(config: CollectConfig, task: str, chunk: int) -> int:
     return len(arrays["reward"])
 
 
+def _expert(spec: TaskSpec) -> Any:
+    expert = spec.make_expert()
+    if expert is None:
+        raise ValueError(f"task {spec.name!r} has no expert (TaskSpec.expert): collect it with --expert-episodes 0")
+    return expert
+
+
 def _worker(job: tuple[dict, str, int]) -> tuple[str, int, int]:
-    cfg_dict, task, chunk = job
+    cfg_dict, task, chunk = job  # the specs travel by value: a task registered in the parent is unknown here
     return task, chunk, collect_chunk(CollectConfig(**cfg_dict), task, chunk)
 
 
@@ -261,6 +303,7 @@ def collect(config: CollectConfig, progress: bool = True) -> dict[str, Any]:
     t0, frames = time.perf_counter(), 0
     bar = tqdm(total=total, initial=total - len(todo), unit="chunk", desc="collect", disable=not progress)
     cfg_dict = {**asdict(config), "render": config.render.to_dict(), "out": str(config.out)}
+    cfg_dict.update(task_files=[], specs={t: s.to_dict() for t, s in config.specs.items()})
     jobs = [(cfg_dict, t, c) for t, c in todo]
     pool = None
     if config.ray:
@@ -290,7 +333,7 @@ def collect(config: CollectConfig, progress: bool = True) -> dict[str, Any]:
 
 # ------------------------------------------------------------------------------------------------- CLI
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    add_config_arguments(p, CollectConfig)
+    add_config_arguments(p, CollectConfig, skip=("specs",))
     p.add_argument("--size", type=int, default=None, help="square render resolution: sets --width and --height")
 
 
@@ -303,11 +346,7 @@ def config_from_args(args: argparse.Namespace) -> CollectConfig:
 
 def run(args: argparse.Namespace) -> int:
 
-    config = config_from_args(args)
-    unknown = [t for t in config.tasks if t not in task_names()]
-    if unknown:
-        raise ValueError(f"unknown task(s) {unknown}: give Meta-World v3 tasks (e.g. drawer-open-v3), pick-cube, "
-                         "or 'paper'")
+    config = config_from_args(args)  # an unknown task fails here, naming the fix (tasks.get_task)
     stats = collect(config)
     print(summary_text(config.out))
     print(f"collected {stats['collected_frames']} new frames in {stats['seconds']:.0f} s")

@@ -33,6 +33,8 @@ import numpy as np
 
 from .plotting import subplots
 from .render import RenderSpec
+from .task_spec import TaskSpec
+from .tasks import get_task
 
 FORMAT_VERSION = 1
 POLICY_KINDS = ("random", "expert")
@@ -124,6 +126,12 @@ class Dataset:
     @property
     def cameras(self) -> tuple[str, ...]:
         return self.render.cameras
+
+    def task_spec(self, task: str) -> TaskSpec:
+        """The spec ``task`` was collected with: recorded in ``dataset.json`` for a user's own task, else the
+        catalogue's (:func:`~.tasks.get_task`)."""
+        recorded = self.meta.get("task_specs", {})
+        return TaskSpec.from_dict(recorded[task]) if task in recorded else get_task(task)
 
     @property
     def num_frames(self) -> int:

@@ -1,7 +1,8 @@
-"""Task envs: Meta-World MT1 envs and the pick-cube Franka env, their TCP positions and scripted experts.
+"""Task envs: Meta-World MT1 envs, the pick-cube Franka env and any :class:`~.task_spec.TaskSpec`'s env, their
+TCP positions and experts.
 
-:func:`make_task_env` and :func:`expert_policy` dispatch on the catalogue's ``suite`` of a task, so collection,
-shaping and registration treat both suites alike.
+:func:`make_task_env` and :func:`expert_policy` read a task's spec (:func:`~.tasks.get_task`), so collection,
+shaping and registration treat the catalogue's tasks and a user's own alike.
 """
 
 from __future__ import annotations
@@ -12,11 +13,9 @@ import gymnasium as gym
 import numpy as np
 
 from ._compat import use_headless_gl
-from .pick_cube import (
-    PICK_CUBE_ENV_ID,  # importing it registers the plain pick-cube env
-    PickCubeExpert,
-)
-from .tasks import catalogue
+from .pick_cube import PICK_CUBE_ENV_ID  # importing it registers the plain pick-cube env
+from .task_spec import TaskSpec
+from .tasks import catalogue, get_task, registered_tasks
 
 use_headless_gl()
 
@@ -52,7 +51,7 @@ def make_metaworld_env(task: str, seed: int | None = 0, max_episode_steps: int |
 CANONICAL_VARIANTS_SEED = 0
 
 
-class MetaWorldSeeding(gym.Wrapper):
+class MetaWorldSeeding(gym.Wrapper, gym.utils.RecordConstructorArgs):
     """Makes ``reset(seed=s)`` of a Meta-World MT1 env pick its object/goal layout from ``s``, as gymnasium envs do.
 
     Meta-World 3.1.1 ignores ``reset(seed=)`` (``SawyerXYZEnv.reset``): its layout is one of the benchmark's 50
@@ -67,6 +66,10 @@ class MetaWorldSeeding(gym.Wrapper):
         >>> goal(1) == goal(1), goal(1) != goal(2)
         (True, True)
     """
+
+    def __init__(self, env: gym.Env) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self)  # so env.spec.make() remakes the chain, as gymnasium's do
+        super().__init__(env)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[Any, dict]:
         if seed is not None:
@@ -89,28 +92,33 @@ def without_episode_statistics(env: Any) -> Any:
 
 
 
-def suite_of(task: str) -> str:
-    """``"pick_cube"`` for the catalogue's pick-cube task, else ``"metaworld"``."""
-
-    info = catalogue().get(task)
-    return info.suite if info else "metaworld"
+def suite_of(task: str | TaskSpec) -> str:
+    """The task's family: ``"metaworld"``, ``"pick_cube"``, or ``"custom"`` for a user's registered task."""
+    return get_task(task).suite
 
 
 def task_names() -> list[str]:
-    """Every task an env can be made for: Meta-World v3's and the catalogue's own (pick-cube)."""
+    """Every task an env can be made for: Meta-World v3's, the catalogue's own (pick-cube) and registered ones."""
 
-    return metaworld_task_names() + sorted(t for t, i in catalogue().items() if i.suite != "metaworld")
+    return metaworld_task_names() + sorted({t for t, i in catalogue().items() if i.suite != "metaworld"}
+                                           | set(registered_tasks()))
 
 
-def make_task_env(task: str, seed: int | None = 0, max_episode_steps: int | None = None, **kwargs: Any) -> Any:
-    """The env of any catalogue or Meta-World task, its randomness fixed by ``seed``.
+def make_task_env(task: str | TaskSpec, seed: int | None = 0, max_episode_steps: int | None = None,
+                  **kwargs: Any) -> Any:
+    """The env of any task (a name :func:`~.tasks.get_task` knows, or a :class:`~.task_spec.TaskSpec`), its
+    randomness fixed by ``seed``: :meth:`TaskSpec.make_env <.task_spec.TaskSpec.make_env>`.
 
-    Meta-World tasks: :func:`make_metaworld_env`. ``pick-cube``: ``gym.make(PICK_CUBE_ENV_ID)`` (500 steps unless
-    ``max_episode_steps``), reset once with ``seed`` so later unseeded resets continue one seeded stream, as a
-    Meta-World env's do.
+    Meta-World tasks: :func:`make_metaworld_env`. ``pick-cube``: :func:`make_pick_cube_env`.
     """
-    if suite_of(task) == "metaworld":
-        return make_metaworld_env(task, seed=seed, max_episode_steps=max_episode_steps, **kwargs)
+    if max_episode_steps is not None:
+        kwargs["max_episode_steps"] = max_episode_steps
+    return get_task(task).make_env(seed=seed, **kwargs)
+
+
+def make_pick_cube_env(seed: int | None = 0, max_episode_steps: int | None = None, **kwargs: Any) -> Any:
+    """``gym.make(PICK_CUBE_ENV_ID)`` (500 steps unless ``max_episode_steps``), reset once with ``seed`` so later
+    unseeded resets continue one seeded stream, as a Meta-World env's do."""
     kwargs.pop("record_episode_statistics", None)  # the pick-cube env never adds one
     env = gym.make(PICK_CUBE_ENV_ID, max_episode_steps=max_episode_steps, **kwargs)
     env.reset(seed=None if seed is None else int(seed))
@@ -129,11 +137,18 @@ def tcp_position(env: Any) -> np.ndarray:
     return np.asarray(env.unwrapped.tcp_center, dtype=np.float64).copy()
 
 
-def expert_policy(task: str) -> Any:
-    """The task's scripted expert: an object with ``get_action(obs)`` (Meta-World's policies' interface)."""
-    if suite_of(task) == "pick_cube":
+def expert_policy(task: str | TaskSpec) -> Any:
+    """The task's expert: an object with ``get_action(obs)`` (Meta-World's policies' interface)."""
+    expert = get_task(task).make_expert()
+    if expert is None:
+        name = getattr(task, "name", task)
+        raise ValueError(f"task {name!r} has no expert: set its TaskSpec.expert, or collect random episodes only "
+                         "(--expert-episodes 0)")
+    return expert
 
-        return PickCubeExpert()
+
+def metaworld_expert(task: str) -> Any:
+    """Meta-World's scripted policy of ``task``."""
     from metaworld.policies import ENV_POLICY_MAP
 
     if task not in ENV_POLICY_MAP:

@@ -36,7 +36,6 @@ from .metrics import (
 from .model import CALIBRATION_NAME, RewardModel
 from .precision import Precision, check_precision
 from .report import write_plots, write_report
-from .tasks import task_info
 
 BASELINES = ("policy_kind", "step_index", "policy_then_step")
 
@@ -160,7 +159,7 @@ def evaluate_task(model: Any, cache: Any, ds: Any, task: str, config: EvalConfig
     ix = ds.index
     rows = ds.task_rows(task)
     rows = rows[np.isin(rows, cache.rows)]
-    info = task_info(task)
+    info = ds.task_spec(task)
     seconds = [c for c in (model.config.training.second_view_choices or model.config.render.cameras[1:])
                if c in cache.cameras]
     r = ix["reward_norm"][rows]

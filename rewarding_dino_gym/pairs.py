@@ -19,11 +19,13 @@ from __future__ import annotations
 import csv
 from dataclasses import dataclass
 from pathlib import Path
+from collections.abc import Sequence
 from typing import Protocol
 
 import numpy as np
 
 from .defaults import DEFAULT_MIN_DELTA
+from .task_spec import TaskSpec
 from .tasks import task_info
 
 
@@ -216,14 +218,15 @@ def concat_batches(parts: list[PairBatch]) -> PairBatch:
     return PairBatch(*(np.concatenate([getattr(b, f) for b in parts]) for f in PairBatch.__dataclass_fields__))
 
 
-def task_prompts(tasks: list[str]) -> tuple[list[tuple[str, str]], dict[int, list[int]]]:
+def task_prompts(tasks: Sequence[str | TaskSpec]) -> tuple[list[tuple[str, str]], dict[int, list[int]]]:
     """The goal table a :class:`PairSampler` draws from: ``(task, prompt)`` rows over the tasks' *training*
-    prompts (held-out paraphrases stay unseen), and each task index's row numbers."""
+    prompts (held-out paraphrases stay unseen), and each task index's row numbers (tasks: names or specs)."""
     prompts: list[tuple[str, str]] = []
     per_task: dict[int, list[int]] = {}
     for ti, task in enumerate(tasks):
         per_task[ti] = []
-        for p in task_info(task).prompts:
+        spec = task_info(task)
+        for p in spec.prompts:
             per_task[ti].append(len(prompts))
-            prompts.append((task, p))
+            prompts.append((spec.name, p))
     return prompts, per_task

@@ -14,6 +14,8 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field, fields
 from typing import Any
 
+from .task_spec import TaskSpec
+
 CONFIG_FORMAT_VERSION = 2
 # format-1 metadata keys that became TrainingRecord fields
 _V1_KEYS = ("tasks", "prompts", "held_out_prompts", "second_view_choices", "score_percentiles", "recipe",
@@ -47,6 +49,9 @@ class TrainingRecord:
         recipe: the resolved training recipe (tau is the RankNet temperature evaluation calibrates from).
         supervision: analytic | sparse | demo | preferences.
         val_accuracy: best validation pairwise accuracy.
+        task_specs: the :class:`~.task_spec.TaskSpec` of each training task outside the catalogue (a user's own
+            env), so the head can make its env and success test again (:func:`~.registration.register_task`);
+            left out of ``to_dict`` when empty, so older records stay byte-equal.
     """
 
     tasks: list[str] = field(default_factory=list)
@@ -57,8 +62,11 @@ class TrainingRecord:
     recipe: Recipe = field(default_factory=Recipe)
     supervision: str | None = None
     val_accuracy: float | None = None
+    task_specs: dict[str, TaskSpec] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
+        self.task_specs = {k: v if isinstance(v, TaskSpec) else TaskSpec.from_dict(v)
+                           for k, v in dict(self.task_specs).items()}
         if isinstance(self.recipe, dict):
             known = {f.name for f in fields(Recipe)}
             self.recipe = Recipe(**{k: v for k, v in self.recipe.items() if k in known})
@@ -69,7 +77,11 @@ class TrainingRecord:
             self.score_percentiles = p
 
     def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
+        d = asdict(self)
+        del d["task_specs"]
+        if self.task_specs:
+            d["task_specs"] = {k: v.to_dict() for k, v in self.task_specs.items()}
+        return d
 
 
 def upgrade_config(d: dict[str, Any]) -> dict[str, Any]:

@@ -12,6 +12,7 @@ Each shaped id's entry point carries a docstring saying which shipped head cover
 
 from __future__ import annotations
 
+import json
 import os
 from collections.abc import Callable, Sequence
 from functools import lru_cache, partial
@@ -25,7 +26,8 @@ from .defaults import DEFAULT_BASE_REWARD, DEFAULT_GAMMA, DEFAULT_SCALE, BaseRew
 from .pick_cube import PICK_CUBE_ENV_ID
 from .precision import uses_bf16
 from .registry import PACKAGE_WEIGHTS, read_registry
-from .tasks import metaworld_v3_tasks
+from .task_spec import TaskSpec
+from .tasks import add_task, get_task, is_builtin, metaworld_v3_tasks
 
 NAMESPACE = "RewardingDINO"
 HEAD_WEIGHTS_ENV_VAR = "RDINO_WEIGHTS"
@@ -104,27 +106,28 @@ def coverage_note(task: str) -> str:
             "weights=DIR (a head trained on this task: rdino collect/embed/train) or potential='analytic'.")
 
 
-def default_prompt(task: str) -> str:
-    """The task's first catalogue prompt; for a task outside the catalogue, its name in words ("bin picking").
+def default_prompt(task: str | TaskSpec) -> str:
+    """The task's first prompt (:func:`~.tasks.get_task`); a Meta-World task outside the catalogue has its name in
+    words ("bin picking").
 
     No head knows a task outside the catalogue, so that prompt only lets the id be made; it warns when used
     (:func:`~rewarding_dino_gym.shaping.warn_outside_training`).
     """
-    from .tasks import catalogue
-
-    info = catalogue().get(task)
-    if info is None:
-        return task.removesuffix("-v3").replace("-", " ")
-    return info.prompts[0]
+    return get_task(task).prompts[0]
 
 
-class SparseSuccessReward(gym.Wrapper):
-    """Reward = the binary success (Meta-World or pick-cube); the env's reward stays in ``info["original_env_rew"]``.
+class SparseSuccessReward(gym.Wrapper, gym.utils.RecordConstructorArgs):
+    """Reward = the binary success (``info["success"]``: Meta-World's, pick-cube's, or a task spec's success test);
+    the env's reward stays in ``info["original_env_rew"]``.
 
     Example:
         >>> import gymnasium as gym, rewarding_dino_gym  # doctest: +SKIP
         >>> env = gym.make("RewardingDINO/window-close-sparse-v3")  # doctest: +SKIP
     """
+
+    def __init__(self, env: gym.Env) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self)  # so env.spec.make() remakes the chain, as gymnasium's do
+        super().__init__(env)
 
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict]:
         obs, reward, terminated, truncated, info = self.env.step(action)
@@ -132,7 +135,7 @@ class SparseSuccessReward(gym.Wrapper):
         return obs, float(info["success"]), terminated, truncated, info
 
 
-def model_for_task(task: str, weights: str | os.PathLike | None = None, device: str = "cpu",
+def model_for_task(task: str | TaskSpec, weights: str | os.PathLike | None = None, device: str = "cpu",
                    precision: str = "auto", encoder_weights: str | None = None) -> Any:
     """The reward model to shape ``task`` with (``weights``, else :func:`default_weights`), loaded once per process.
 
@@ -142,17 +145,19 @@ def model_for_task(task: str, weights: str | os.PathLike | None = None, device: 
     """
     from .shaping import warn_outside_training
 
+    task = get_task(task).name
     model = load_model(str(weights or default_weights()), device, precision, encoder_weights)
     default_head = weights is None and not os.environ.get(HEAD_WEIGHTS_ENV_VAR)
     warn_outside_training(model, task=task, note=coverage_note(task) if default_head else None)
     return model
 
 
-def make_shaped(task: str, weights: str | os.PathLike | None = None, prompt: str | None = None,
+def make_shaped(task: str | TaskSpec, weights: str | os.PathLike | None = None, prompt: str | None = None,
                 potential: str = "model", gamma: float = DEFAULT_GAMMA, scale: float = DEFAULT_SCALE,
                 base_reward: BaseReward = DEFAULT_BASE_REWARD, seed: int | None = None, device: str = "cpu",
                 precision: str = "auto", encoder_weights: str | None = None, **env_kwargs: Any) -> gym.Env:
-    """``task`` (Meta-World or pick-cube) with success reward + PBRS; ``potential="analytic"``: the oracle potential.
+    """``task`` (a name or a :class:`~.task_spec.TaskSpec`) with success reward + PBRS; ``potential="analytic"``:
+    the oracle potential.
 
     Shaping defaults (``gamma``, ``scale``, ``base_reward``) are :mod:`.defaults`', shared by every wrapper; scale
     10 is the one at which shaping solved window-close-v3 with PPO. ``seed`` fixes the env's randomness at make
@@ -180,7 +185,7 @@ def check_potential(potential: str) -> None:
         raise ValueError(f"potential must be 'model' or 'analytic', got {potential!r}")
 
 
-def make_shaped_vector(task: str, num_envs: int = 1, weights: str | os.PathLike | None = None,
+def make_shaped_vector(task: str | TaskSpec, num_envs: int = 1, weights: str | os.PathLike | None = None,
                        prompt: str | None = None, potential: str = "model", gamma: float = DEFAULT_GAMMA,
                        scale: float = DEFAULT_SCALE, base_reward: BaseReward = DEFAULT_BASE_REWARD,
                        seed: int | None = None, device: str = "cpu", precision: str = "auto",
@@ -209,6 +214,7 @@ def make_shaped_vector(task: str, num_envs: int = 1, weights: str | os.PathLike 
     if vector_strategy not in ("sync", "async"):
         raise ValueError(f"vector_strategy must be 'sync' or 'async', got {vector_strategy!r}")
     seeds = [None if seed is None else int(seed) + i for i in range(int(num_envs))]
+    task = get_task(task)  # by value: async workers do not know tasks registered in this process
     mode = AutoresetMode(autoreset_mode)
     shaping = {"gamma": gamma, "scale": scale, "base_reward": base_reward}
     if potential == "analytic":
@@ -224,7 +230,7 @@ def make_shaped_vector(task: str, num_envs: int = 1, weights: str | os.PathLike 
                                   autoreset_mode=mode, context=context, **shaping)
 
 
-def _sub_env(make: Callable[..., gym.Env], task: str, seed: int | None,
+def _sub_env(make: Callable[..., gym.Env], task: str | TaskSpec, seed: int | None,
              wrappers: tuple[Callable[[gym.Env], gym.Env], ...], kwargs: dict[str, Any]) -> gym.Env:
     env = make(task, seed=seed, **kwargs)
     for wrap in wrappers:
@@ -232,22 +238,23 @@ def _sub_env(make: Callable[..., gym.Env], task: str, seed: int | None,
     return env
 
 
-def make_sparse(task: str, seed: int | None = None, **env_kwargs: Any) -> gym.Env:
+def make_sparse(task: str | TaskSpec, seed: int | None = None, **env_kwargs: Any) -> gym.Env:
     """``task`` with the binary success as its reward (the sparse baseline); seeded as :func:`make_shaped`."""
     from .envs import make_task_env
 
     return SparseSuccessReward(make_task_env(task, seed=seed, **env_kwargs))
 
 
-def make_dense(task: str, seed: int | None = None, **env_kwargs: Any) -> gym.Env:
-    """``task`` with its analytic dense reward (the dense baseline), seeded as :func:`make_shaped`.
+def make_dense(task: str | TaskSpec, seed: int | None = None, **env_kwargs: Any) -> gym.Env:
+    """``task`` with its analytic dense reward (the dense baseline: a task spec's label), seeded as
+    :func:`make_shaped`.
 
     Unlike a raw ``gym.make("Meta-World/MT1")``, ``reset(seed=s)`` reseeds the layout and no inner
     ``RecordEpisodeStatistics`` is left (a user's own one records this env's return).
     """
     from .envs import make_task_env
 
-    return make_task_env(task, seed=seed, **env_kwargs)
+    return make_task_env(task, seed=seed, label_reward=True, **env_kwargs)
 
 
 class ShapedEntryPoint:
@@ -304,8 +311,9 @@ REWARDS = ("shaped", "sparse", "dense")
 
 
 def env_id(task: str, sparse: bool = False, reward: str | None = None) -> str:
-    """The registered id of ``task``: ``RewardingDINO/drawer-open-v3`` / ``-sparse-v3`` / ``-dense-v3``, and
-    pick-cube's ``-v0`` ids (its dense env is ``RewardingDINO/FrankaPickCube-v0``).
+    """The registered id of ``task``: ``RewardingDINO/drawer-open-v3`` / ``-sparse-v3`` / ``-dense-v3``; pick-cube's
+    and a registered task's ``-v0`` ids (``RewardingDINO/lift-v0`` ...; pick-cube's dense env is
+    ``RewardingDINO/FrankaPickCube-v0``).
 
     ``reward``: ``"shaped"`` (default), ``"sparse"`` (same as ``sparse=True``) or ``"dense"``.
     """
@@ -314,20 +322,56 @@ def env_id(task: str, sparse: bool = False, reward: str | None = None) -> str:
         raise ValueError(f"reward must be one of {REWARDS}, got {reward!r}")
     if task == PICK_CUBE_TASK and reward == "dense":
         return PICK_CUBE_ENV_ID
-    name, version = (PICK_CUBE_TASK, "v0") if task == PICK_CUBE_TASK else (task.removesuffix("-v3"), "v3")
+    name, version = (task.removesuffix("-v3"), "v3") if task in metaworld_v3_tasks() else (task, "v0")
     return f"{NAMESPACE}/{name}-{'' if reward == 'shaped' else reward + '-'}{version}"
+
+
+def _register_ids(task: str, dense: bool = True) -> None:
+    gym.register(env_id(task), entry_point=ShapedEntryPoint(task), vector_entry_point=ShapedVectorEntryPoint(task),
+                 disable_env_checker=True)
+    gym.register(env_id(task, sparse=True), entry_point="rewarding_dino_gym.registration:make_sparse",
+                 kwargs={"task": task}, disable_env_checker=True)
+    if dense:
+        gym.register(env_id(task, reward="dense"), entry_point="rewarding_dino_gym.registration:make_dense",
+                     kwargs={"task": task}, disable_env_checker=True)
 
 
 def register_envs() -> None:
     for task in [*metaworld_v3_tasks(), PICK_CUBE_TASK]:
-        if env_id(task) in gym.registry:
-            continue
-        gym.register(env_id(task), entry_point=ShapedEntryPoint(task),
-                     vector_entry_point=ShapedVectorEntryPoint(task), disable_env_checker=True)
-        gym.register(env_id(task, sparse=True),
-                     entry_point="rewarding_dino_gym.registration:make_sparse", kwargs={"task": task},
-                     disable_env_checker=True)
-        if task != PICK_CUBE_TASK:
-            gym.register(env_id(task, reward="dense"),
-                         entry_point="rewarding_dino_gym.registration:make_dense", kwargs={"task": task},
-                         disable_env_checker=True)
+        if env_id(task) not in gym.registry:
+            _register_ids(task, dense=task != PICK_CUBE_TASK)
+
+
+def register_task(spec: TaskSpec | str | os.PathLike) -> list[str]:
+    """Make a user's own task (a :class:`~.task_spec.TaskSpec` or a task file) known in this process and register
+    its ids ``RewardingDINO/<name>-v0`` (shaped), ``-sparse-v0`` and ``-dense-v0`` (its label as the reward), as
+    the catalogue's; returns them. Registering the same spec again is a no-op; another spec of that name is
+    refused.
+
+    Example:
+        >>> import gymnasium as gym
+        >>> from rewarding_dino_gym import TaskSpec, register_task
+        >>> register_task(TaskSpec(name="point-reach", env="tests.fake_envs:PointMassEnv", seed_kwarg=None,
+        ...                        prompts=("reach the green ball",), cameras=("gripperPOV", "corner")))
+        ['RewardingDINO/point-reach-v0', 'RewardingDINO/point-reach-sparse-v0', 'RewardingDINO/point-reach-dense-v0']
+        >>> env = gym.make("RewardingDINO/point-reach-sparse-v0", seed=0)
+    """
+    spec = spec if isinstance(spec, TaskSpec) else TaskSpec.from_file(spec)
+    if is_builtin(spec.name):
+        raise ValueError(f"{spec.name!r} is a catalogue/Meta-World task, registered already; name your task otherwise")
+    add_task(spec)
+    if env_id(spec.name) not in gym.registry:
+        _register_ids(spec.name)
+    return [env_id(spec.name, reward=r) for r in REWARDS]
+
+
+def register_head_tasks(weights: str | os.PathLike) -> list[str]:
+    """Register every user task a head recorded (``config.json``'s ``training.task_specs``): its ids then make
+    the env it was trained on. Returns the shaped ids."""
+    from .hub import resolve_head
+
+    path = resolve_head(str(weights)) / "config.json"
+    if not path.is_file():
+        raise FileNotFoundError(f"weights={str(weights)!r} is not a model directory (no config.json)")
+    specs = json.loads(path.read_text()).get("training", {}).get("task_specs", {})
+    return [register_task(TaskSpec.from_dict(d))[0] for d in specs.values()]

@@ -197,6 +197,30 @@ def base_reward_value(kind: BaseReward, obs: Any, env_reward: float, info: dict)
     raise ValueError(f"unknown base_reward {kind!r}; use 'success', 'env' or a callable (obs, reward, info)")
 
 
+class Shared:
+    """A constructor argument recorded by reference in ``env.spec`` (a reward model, a potential object).
+
+    gymnasium deep-copies a wrapper's recorded arguments into every ``env.spec`` and, on ``env.spec.make()``,
+    compares them with the remade env's: a deep-copied model is another object, never equal, so remaking failed,
+    and copying a model per spec is waste. ``Shared`` copies as itself and compares by identity of what it holds.
+    """
+
+    def __init__(self, obj: Any) -> None:
+        self.obj = obj
+
+    def __deepcopy__(self, memo: dict) -> Shared:
+        return self
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, Shared) and other.obj is self.obj
+
+    def __hash__(self) -> int:
+        return id(self.obj)
+
+    def __repr__(self) -> str:
+        return f"Shared({type(self.obj).__name__})"
+
+
 class PBRSRewardWrapper(gym.Wrapper[ObsType, ActType, ObsType, ActType], gym.utils.RecordConstructorArgs):
     """Shape an env's reward with a potential: ``base + scale * (gamma * phi(s') - phi(s))``.
 
@@ -227,8 +251,9 @@ class PBRSRewardWrapper(gym.Wrapper[ObsType, ActType, ObsType, ActType], gym.uti
     def __init__(self, env: gym.Env, potential: Any = None, prompt: str | None = None, gamma: float = DEFAULT_GAMMA,
                  scale: float = DEFAULT_SCALE, base_reward: BaseReward = DEFAULT_BASE_REWARD,
                  prompt_schedule: Callable[[int, dict], str] | None = None) -> None:
-        gym.utils.RecordConstructorArgs.__init__(self, potential=potential, prompt=prompt, gamma=gamma, scale=scale,
-                                                 base_reward=base_reward, prompt_schedule=prompt_schedule)
+        potential = potential.obj if isinstance(potential, Shared) else potential
+        gym.utils.RecordConstructorArgs.__init__(self, potential=Shared(potential), prompt=prompt, gamma=gamma,
+                                                 scale=scale, base_reward=base_reward, prompt_schedule=prompt_schedule)
         gym.Wrapper.__init__(self, env)
         self.gamma = check_gamma(gamma)
         self.potential = make_potential(potential, prompt)

@@ -53,7 +53,7 @@ from .precision import Precision
 from .presets import PRESETS, Preset, preset  # noqa: F401  (re-exported: train.preset is the public name)
 from .provenance import Recipe, TrainingRecord
 from .render import GRIPPER_CAMERA, RenderSpec
-from .tasks import held_out_tasks, task_info
+from .tasks import held_out_tasks, is_builtin
 from .train_state import resolved_recipe, restore, resume_keys, save_checkpoint  # noqa: F401  (resume_keys re-exported)
 
 log = logging.getLogger(__name__)
@@ -218,19 +218,21 @@ def _build_model(config: TrainConfig, cache: Any, second_views: list[str], devic
     return model
 
 
-def training_task_list(asked: tuple[str, ...] | None, dataset_tasks: list[str]) -> list[str]:
-    """The tasks to train on: those asked for by name, else the dataset's tasks less the catalogue's held-out ones.
+def training_task_list(asked: tuple[str, ...] | None, dataset_tasks: list[str],
+                       held_out: set[str] | None = None) -> list[str]:
+    """The tasks to train on: those asked for by name, else the dataset's tasks less the held-out ones
+    (``held_out``: the tasks whose spec's split is ``held_out``; default: the catalogue's).
 
     A held-out task (drawer-close-v3) is trained on only when named: a dataset collected with ``--tasks paper``
     holds it for evaluation, and training on it by default would leave the report without a held-out section.
     """
-
+    held_out = set(held_out_tasks()) if held_out is None else held_out
     if asked:
-        named = [t for t in asked if t in held_out_tasks()]
+        named = [t for t in asked if t in held_out]
         if named:
             log.warning("training on held-out task(s) %s because they were named in tasks", named)
         return list(asked)
-    tasks = [t for t in dataset_tasks if t not in held_out_tasks()]
+    tasks = [t for t in dataset_tasks if t not in held_out]
     if not tasks:
         raise ValueError(f"the dataset holds only held-out tasks {dataset_tasks}; name them in --tasks to train on "
                          "them anyway")
@@ -252,7 +254,7 @@ def setup(config: TrainConfig, dist: Any = None) -> Setup:
     second = list(config.second_views or [c for c in cache.cameras if c != config.gripper_camera])
     for c in second:
         cache.check_camera(c)
-    tasks = training_task_list(config.tasks, ds.tasks)
+    tasks = training_task_list(config.tasks, ds.tasks, {t for t in ds.tasks if ds.task_spec(t).split == "held_out"})
     missing = [t for t in tasks if t not in ds.tasks]
     if missing:
         raise ValueError(f"task(s) {missing} are not in the dataset; it has {ds.tasks}")
@@ -288,7 +290,7 @@ def _samplers(config: TrainConfig, ds: Dataset, cache: FeatureCache, tasks: list
     in_cache = np.zeros(ds.num_frames, bool)
     in_cache[cache.rows] = True
     val = split_trajectories(ix["traj"], ix["task"], ix["policy"], config.val_fraction, config.seed)
-    prompts, per_task_prompts = task_prompts(tasks)
+    prompts, per_task_prompts = task_prompts([ds.task_spec(t) for t in tasks])
     rows = {ti: np.flatnonzero(in_cache & ~val & (ix["task"] == ds.tasks.index(t))) for ti, t in enumerate(tasks)}
     task_of_row = np.full(ds.num_frames, -1)
     for ti, t in enumerate(tasks):
@@ -311,10 +313,12 @@ def _provenance(config: TrainConfig, ds: Any, cache: Any, tasks: list[str], seco
     """The typed training record later stages read, and free-form notes for people."""
     from dataclasses import fields
 
+    specs = {t: ds.task_spec(t) for t in tasks}
     record = TrainingRecord(
-        tasks=list(tasks), prompts={t: list(task_info(t).prompts) for t in tasks},
-        held_out_prompts={t: list(task_info(t).held_out_prompts) for t in tasks}, second_view_choices=list(second),
-        recipe=Recipe(**{f.name: getattr(config, f.name) for f in fields(Recipe)}), supervision=config.supervision)
+        tasks=list(tasks), prompts={t: list(specs[t].prompts) for t in tasks},
+        held_out_prompts={t: list(specs[t].held_out_prompts) for t in tasks}, second_view_choices=list(second),
+        recipe=Recipe(**{f.name: getattr(config, f.name) for f in fields(Recipe)}), supervision=config.supervision,
+        task_specs={t: s for t, s in specs.items() if not is_builtin(t)})
     notes = {"dataset": run_relative(ds.root, config.out), "dataset_frames": ds.num_frames,
              "training_rows": int(len(cache.rows)) - n_val,
              "surrogate_encoder": bool(cache.encoder_spec.surrogate)}

@@ -105,3 +105,20 @@ class ScriptedSuccessEnv(gym.Env):
         success = self.script[self._t]
         self._t += 1
         return np.zeros(3, np.float32), float(success), False, self._t >= len(self.script), {"success": success}
+
+
+class PointMassExpert:
+    """Drives the point mass straight to the goal (the fake task's expert, from the observation only)."""
+
+    def get_action(self, obs: np.ndarray) -> np.ndarray:
+        return np.clip(4.0 * (GOAL - obs[:2]) - 0.5 * obs[2:4], -1, 1).astype(np.float32)
+
+
+def point_progress(env: gym.Env) -> float:
+    """The fake task's label, a callable of the env: minus the distance to the goal."""
+    return -float(np.linalg.norm(env.unwrapped.data.qpos[:2] - GOAL))
+
+
+def point_near_goal(env: gym.Env) -> bool:
+    """The fake task's success test, a callable of the env (stricter than the env's own 0.1 m)."""
+    return bool(np.linalg.norm(env.unwrapped.data.qpos[:2] - GOAL) < 0.05)

@@ -162,3 +162,18 @@ def test_encoder_weights_point_a_head_at_this_machines_copy(tmp_path, text_encod
     with pytest.raises(EncoderMismatchError, match="trained on encoder"):
         gym.make("RewardingDINO/window-close-v3", weights=str(tmp_path / "head"),
                  encoder_weights=str(tmp_path / "other.safetensors"), seed=0)
+
+
+@pytest.mark.parametrize("env_id_, kwargs", [
+    ("RewardingDINO/window-close-v3", {"potential": "analytic"}), ("RewardingDINO/window-close-sparse-v3", {}),
+    ("RewardingDINO/window-close-dense-v3", {}), ("RewardingDINO/pick-cube-sparse-v0", {}),
+])
+def test_env_spec_make_remakes_the_env(env_id_, kwargs):
+    """``env.spec.make()`` (gymnasium's way to remake an env, used by its checker) rebuilds the same env: every
+    wrapper an entry point adds records its arguments."""
+    env = gym.make(env_id_, seed=3, **kwargs)
+    again = env.spec.make()
+    assert type(again.unwrapped) is type(env.unwrapped)
+    assert np.array_equal(env.reset(seed=1)[0], again.reset(seed=1)[0])
+    a = env.action_space.sample()
+    assert env.step(a)[1] == again.step(a)[1]
