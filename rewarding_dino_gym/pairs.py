@@ -17,9 +17,9 @@ one second view drawn from the alternatives), shared by both frames of the pair.
 from __future__ import annotations
 
 import csv
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from collections.abc import Sequence
 from typing import Protocol
 
 import numpy as np

@@ -124,7 +124,7 @@ class TaskSpec:
             raise ValueError(f"task {self.name!r}: label={self.label!r}; use 'reward' or 'module:callable'")
         if not (self.success.startswith("info:") or _is_import_path(self.success)):
             raise ValueError(f"task {self.name!r}: success={self.success!r}; use 'info:<key>' or 'module:callable'")
-        if not self.tcp.split(":")[0] in ("attr", "site", "body") and not _is_import_path(self.tcp):
+        if self.tcp.split(":")[0] not in ("attr", "site", "body") and not _is_import_path(self.tcp):
             raise ValueError(f"task {self.name!r}: tcp={self.tcp!r}; use 'attr:<name>', 'site:<name>', "
                              "'body:<name>' or 'module:callable'")
         if self.expert is not None and not (self.expert.startswith("sb3:") or _is_import_path(self.expert)):
