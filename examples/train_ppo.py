@@ -55,6 +55,7 @@ RESUMABLE = ("steps", "out")
 @dataclass
 class Args:
     task: str = "window-close-v3"
+    task_file: str | None = None  # a TaskSpec JSON (your own env, e.g. examples/robosuite/lift.json); sets task
     mode: str = "dense"
     seed: int = 0
     steps: int = 1_000_000
@@ -72,6 +73,10 @@ class Args:
     out: Path = Path("runs/ppo")
 
     def __post_init__(self) -> None:
+        if self.task_file:
+            from rewarding_dino_gym.task_spec import TaskSpec
+
+            self.task = TaskSpec.from_file(self.task_file).name
         if self.mode not in MODES:
             raise ValueError(f"unknown mode {self.mode!r}; choose from {MODES}")
         if self.vec_env not in VEC_ENVS:
@@ -184,6 +189,10 @@ def train(a: Args) -> list[dict]:
     from rewarding_dino_gym.diagnostics import ShapingDiagnostics
     from rewarding_dino_gym.registration import env_id
 
+    if a.task_file:
+        from rewarding_dino_gym.registration import register_task
+
+        register_task(a.task_file)  # its ids, made like the catalogue's (sub-envs get the spec by value)
     if a.mode != "shaped":
         torch.set_num_threads(1)  # a 64-unit MLP runs fastest on one thread; leaves the other core free
     run = a.run

@@ -1,16 +1,13 @@
 """rewarding_dino_gym: learned, language-conditioned, image-based dense rewards (Rewarding DINO) for Gymnasium.
 
-Heavy dependencies (torch, timm, sentence-transformers, SB3) load only when a class that needs them is used,
-so ``import rewarding_dino_gym`` stays fast.
+Heavy dependencies (torch, timm, sentence-transformers, SB3, MuJoCo) load only when a class that needs them is
+used, so ``import rewarding_dino_gym`` stays fast and does nothing but register the ids (the MuJoCo/triton
+setup of :mod:`._compat` runs when a module that renders is first imported).
 """
 
 from __future__ import annotations
 
 from typing import Any
-
-from ._compat import keep_triton_out
-
-keep_triton_out()
 
 __version__ = "0.1.0"
 

@@ -25,9 +25,13 @@ def keep_triton_out() -> bool:
 
 
 def use_headless_gl() -> None:
-    """Default MuJoCo to headless EGL (``MUJOCO_GL=egl``) unless the user chose a backend.
+    """Default MuJoCo to headless EGL (``MUJOCO_GL=egl``) unless the user chose a backend, and keep triton out
+    where MuJoCo will render through Mesa (:func:`keep_triton_out`).
 
-    Called by the modules that import MuJoCo or Meta-World (they read the variable once, at import); a value set
-    by the user (``glfw``, ``osmesa``) is left alone.
+    Called by the modules that render or import MuJoCo or Meta-World (they read the variable once, at import),
+    and so before a reward model is built (its config module imports the renderer's): the one place both
+    conflicting libraries meet. ``import rewarding_dino_gym`` alone (the ids' registration) changes neither.
+    A value set by the user (``glfw``, ``osmesa``) is left alone.
     """
     os.environ.setdefault("MUJOCO_GL", "egl")
+    keep_triton_out()

@@ -37,7 +37,7 @@ from .config_cli import add_config_arguments, config_from_args
 from .dataset import run_relative
 from .embed import CACHE_NAME, FeatureCache, _open_tokens, _save_atomic, check_disk
 from .head import HeadConfig, RewardHead
-from .render import GRIPPER_CAMERA
+from .render import RenderSpec
 
 PCA_NAME = "pca.safetensors"
 
@@ -52,7 +52,7 @@ class CompressConfig:
         out: the compressed cache directory (default ``<features>-pca<k>``).
         sample_rows: cache rows per camera sampled (seeded) to fit the PCA; every token of a sampled row is used.
         seed: seeds the row sample.
-        gripper_camera: the camera of view slot 0; all other cameras share slot 1.
+        gripper_camera: the camera of view slot 0 (default: the dataset's); all other cameras share slot 1.
         chunk_rows: rows read per step (bounds memory).
     """
 
@@ -61,7 +61,7 @@ class CompressConfig:
     out: Path | None = None
     sample_rows: int = 2048
     seed: int = 0
-    gripper_camera: str = GRIPPER_CAMERA
+    gripper_camera: str | None = None
     chunk_rows: int = 512
 
     def __post_init__(self) -> None:
@@ -174,7 +174,7 @@ def compress(config: CompressConfig, progress: bool = True) -> Any:
     src = FeatureCache(config.features)
     if src.meta.get("compression"):
         raise ValueError(f"{src.root} is already compressed (k={src.meta['compression']['k']}); compress a full cache")
-    slots = view_slots(src.cameras, config.gripper_camera)
+    slots = view_slots(src.cameras, config.gripper_camera or RenderSpec(**src.meta["render"]).gripper_camera)
     pca = fit_pca(src.tokens, slots, config.k, config.sample_rows, config.seed, config.chunk_rows)
     out = config.out
     out.mkdir(parents=True, exist_ok=True)

@@ -79,6 +79,15 @@ class TaskSpec:
         held_out_prompts: paraphrases never used in training.
         split: ``"train"`` or ``"held_out"``.
         suite: which family the task belongs to (``metaworld``, ``pick_cube``, ``custom`` ...), informational.
+
+    Example:
+        >>> spec = TaskSpec(name="point-reach", env="tests.fake_envs:PointMassEnv", seed_kwarg=None,
+        ...                 prompts=("reach the green ball",), success="tests.fake_envs:point_near_goal",
+        ...                 tcp="body:hand", cameras=("gripperPOV", "corner"))
+        >>> env = spec.make_env(seed=0)
+        >>> obs, info = env.reset(seed=0)
+        >>> info["success"], spec.tcp_fn()(env).shape, spec.render_overrides()["cameras"]
+        (False, (3,), ('gripperPOV', 'corner'))
     """
 
     name: str

@@ -52,7 +52,7 @@ from .pairs import (
 from .precision import Precision
 from .presets import PRESETS, Preset, preset  # noqa: F401  (re-exported: train.preset is the public name)
 from .provenance import Recipe, TrainingRecord
-from .render import GRIPPER_CAMERA, RenderSpec
+from .render import RenderSpec
 from .tasks import held_out_tasks, is_builtin
 from .train_state import resolved_recipe, restore, resume_keys, save_checkpoint  # noqa: F401  (resume_keys re-exported)
 
@@ -88,7 +88,8 @@ class TrainConfig:
         val_pairs: validation pairs (fixed for the run).
         supervision: analytic (paper) | sparse | demo | preferences (a CSV of labelled pairs).
         preference_file: the CSV for supervision=preferences.
-        gripper_camera: the camera of view slot 0.
+        gripper_camera: the camera of view slot 0 (default: the dataset's, its RenderSpec.gripper_camera:
+            gripperPOV for Meta-World and pick-cube, a task spec's own for a user's env).
         second_views: cameras view slot 1 is drawn from (default: every cached camera but the gripper camera).
         tasks: tasks to train on (default: the preset's with --preset, else the dataset's tasks less held-out
             ones; a held-out task is trained on only when named here).
@@ -121,7 +122,7 @@ class TrainConfig:
     val_pairs: int = 4096
     supervision: Supervision = field(default="analytic", metadata=_resume())
     preference_file: Path | None = None
-    gripper_camera: str = field(default=GRIPPER_CAMERA, metadata=_resume())
+    gripper_camera: str | None = field(default=None, metadata=_resume())
     second_views: tuple[str, ...] | None = field(default=None, metadata=_resume())
     tasks: tuple[str, ...] | None = field(default=None, metadata=_resume())
     film_hidden: int = field(default=128, metadata=_resume())
@@ -199,11 +200,11 @@ class Setup:
     trained: TrainingHead | None = None  # model.head (k-dim on a compressed cache), its projection, its folded form
 
 
-def _build_model(config: TrainConfig, cache: Any, second_views: list[str], device: Any) -> Any:
+def _build_model(config: TrainConfig, cache: Any, grip: str, second_views: list[str], device: Any) -> Any:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", SurrogateEncoderWarning)  # the cache already says surrogate; logged below
         enc = cache.encoder_spec.build("cpu")  # refuses weights whose fingerprint is not the cache's
-    render = RenderSpec(**cache.meta["render"]).with_cameras([config.gripper_camera, second_views[0]])
+    render = RenderSpec(**cache.meta["render"]).with_cameras([grip, second_views[0]])
     mcfg = RewardModelConfig(encoder_name=enc.name, encoder_weights=enc.weights, image_size=enc.image_size,
                              num_views=2, seed=config.seed, encoder_kwargs=enc.model_kwargs, render=render,
                              head=HeadConfig(film_hidden=config.film_hidden))
@@ -250,8 +251,9 @@ def setup(config: TrainConfig, dist: Any = None) -> Setup:
     if ds.num_frames != cache.meta["dataset_frames"]:
         raise ValueError(f"dataset {ds.root} changed since it was embedded ({ds.num_frames} vs "
                          f"{cache.meta['dataset_frames']} frames); re-run rdino embed")
-    cache.check_camera(config.gripper_camera)
-    second = list(config.second_views or [c for c in cache.cameras if c != config.gripper_camera])
+    grip = config.gripper_camera or RenderSpec(**cache.meta["render"]).gripper_camera
+    cache.check_camera(grip)
+    second = list(config.second_views or [c for c in cache.cameras if c != grip])
     for c in second:
         cache.check_camera(c)
     tasks = training_task_list(config.tasks, ds.tasks, {t for t in ds.tasks if ds.task_spec(t).split == "held_out"})
@@ -261,7 +263,7 @@ def setup(config: TrainConfig, dist: Any = None) -> Setup:
     sampler, groups, val_batch, prompts, n_val = _samplers(config, ds, cache, tasks, second)
     dist = dist or ddp.DistInfo()
     device = ddp.device_for(dist, resolve_device(config.device))
-    model = _build_model(config, cache, second, device)
+    model = _build_model(config, cache, grip, second, device)
     # through the model, so the head records the text encoder's fingerprint
     goals = torch.from_numpy(model.text_encoder.embed([p for _, p in prompts])).to(device)
     model.config.training, notes = _provenance(config, ds, cache, tasks, second, n_val)
@@ -270,8 +272,8 @@ def setup(config: TrainConfig, dist: Any = None) -> Setup:
     dtype = compute_dtype(config.precision, device)
     # a rank reads only its own tasks' rows: memory-mapped, not the whole cache resident on every rank
     storage = "memmap" if dist.enabled and config.token_storage == "auto" else config.token_storage
-    batcher = TokenBatcher(cache, config.gripper_camera, second, device, dtype, storage)
-    val_batcher = TokenBatcher(cache, config.gripper_camera, second, device, torch.float32, "memmap", ring=1)
+    batcher = TokenBatcher(cache, grip, second, device, dtype, storage)
+    val_batcher = TokenBatcher(cache, grip, second, device, torch.float32, "memmap", ring=1)
 
     projection = cache_projection(cache)
     if projection is not None:

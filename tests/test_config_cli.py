@@ -26,7 +26,7 @@ GENERATED = {"embed": (EmbedConfig, ["data"]), "compress": (CompressConfig, ["fe
              "evaluate": (EvalConfig, ["m", "d", "--out", "o"]), "score": (ScoreConfig, ["m", "v", "--prompt", "p"]),
              "collect": (CollectConfig, ["--out", "x"]), "train": (TrainConfig, ["feats", "--out", "run"]),
              "quickstart": (QuickstartConfig, [])}
-NO_FLAG = {"metadata"}  # free-form notes, not a setting
+NO_FLAG = {"metadata", "specs"}  # free-form notes; the task specs collect resolves from --tasks and --task-files
 
 
 def dests(parser: argparse.ArgumentParser, command: str) -> set[str]:

@@ -12,7 +12,7 @@ import rewarding_dino_gym
 
 DOCTEST_MODULES = ["head", "losses", "shaping", "model", "encoders", "render", "vec_shaping", "dataset", "embed",
                    "vector", "diagnostics", "compress", "pick_cube.env", "pick_cube.expert", "registration", "envs",
-                   "sb3", "meshes"]
+                   "sb3", "meshes", "task_spec", "tasks"]
 
 
 @pytest.mark.parametrize("name", DOCTEST_MODULES)

@@ -4,10 +4,9 @@ Importing this package registers the plain env, :data:`PICK_CUBE_ENV_ID` (its ow
 shaped and sparse ids of the task are registered with every other task's in :mod:`rewarding_dino_gym.registration`.
 """
 
-import gymnasium as gym
+from typing import Any
 
-from .env import PickCubeEnv
-from .expert import PickCubeExpert
+import gymnasium as gym
 
 PICK_CUBE_ENV_ID = "RewardingDINO/FrankaPickCube-v0"
 
@@ -15,3 +14,16 @@ if PICK_CUBE_ENV_ID not in gym.registry:
     gym.register(PICK_CUBE_ENV_ID, entry_point="rewarding_dino_gym.pick_cube.env:PickCubeEnv", max_episode_steps=500)
 
 __all__ = ["PICK_CUBE_ENV_ID", "PickCubeEnv", "PickCubeExpert"]
+
+
+def __getattr__(name: str) -> Any:
+    # the env and expert import MuJoCo; loaded on first use, so registering the id imports neither
+    if name == "PickCubeEnv":
+        from .env import PickCubeEnv
+
+        return PickCubeEnv
+    if name == "PickCubeExpert":
+        from .expert import PickCubeExpert
+
+        return PickCubeExpert
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
