@@ -23,6 +23,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from ._compat import use_headless_gl
 from .task_spec import TaskSpec
@@ -73,7 +74,7 @@ class RobosuiteEnv(gym.Env[np.ndarray, np.ndarray]):
 
     def __init__(self, task: str = "Lift", seed: int | None = None, horizon: int = 200, robots: str = "Panda",
                  control_freq: int = 20, **robosuite_kwargs: Any) -> None:
-        import robosuite
+        import robosuite  # the optional extra; its import costs seconds (numba), so only when an env is made
 
         self.task, self.horizon = task, int(horizon)
         self._slices = obs_slices(task)
@@ -141,8 +142,6 @@ def _move(delta: np.ndarray, gripper: float, gain: float = 12.0, yaw_deg: float 
 
 
 def _yaw_deg(quat_xyzw: np.ndarray) -> float:
-    from scipy.spatial.transform import Rotation
-
     return float(Rotation.from_quat(quat_xyzw).as_euler("xyz", degrees=True)[2])
 
 

@@ -233,7 +233,7 @@ class TaskSpec:
 
 
 def _mujoco_position(env: Any, kind: str, name: str) -> np.ndarray:
-    import mujoco
+    import mujoco  # MuJoCo only where a TCP is read from the model: importing a spec (the ids) stays light
 
     from .render import mujoco_handles
 
@@ -264,7 +264,7 @@ class SB3Expert:
     @classmethod
     def load(cls, ref: str) -> SB3Expert:
         _, algo, path = (ref.split(":", 2) + ["", ""])[:3]
-        import stable_baselines3
+        import stable_baselines3  # heavy (torch), and only for SB3 experts
 
         if not hasattr(stable_baselines3, algo) or not path:
             raise ValueError(f"expert={ref!r}: write 'sb3:<ALGO>:<path.zip>' with an SB3 algorithm (PPO, SAC, ...)")

@@ -57,8 +57,6 @@ from .tasks import held_out_tasks, is_builtin
 from .train_state import resolved_recipe, restore, resume_keys, save_checkpoint  # noqa: F401  (resume_keys re-exported)
 
 log = logging.getLogger(__name__)
-
-
 Supervision = Literal["analytic", "sparse", "demo", "preferences"]
 LrSchedule = Literal["constant", "cosine"]
 TokenStorage = Literal["auto", "resident", "memmap"]
@@ -221,12 +219,9 @@ def _build_model(config: TrainConfig, cache: Any, grip: str, second_views: list[
 
 def training_task_list(asked: tuple[str, ...] | None, dataset_tasks: list[str],
                        held_out: set[str] | None = None) -> list[str]:
-    """The tasks to train on: those asked for by name, else the dataset's tasks less the held-out ones
-    (``held_out``: the tasks whose spec's split is ``held_out``; default: the catalogue's).
-
-    A held-out task (drawer-close-v3) is trained on only when named: a dataset collected with ``--tasks paper``
-    holds it for evaluation, and training on it by default would leave the report without a held-out section.
-    """
+    """The tasks to train on: those asked for by name, else the dataset's less the held-out ones (``held_out``;
+    default: the catalogue's). A held-out task (drawer-close-v3) is trained on only when named: a ``--tasks paper``
+    dataset holds it for evaluation, and training on it would leave the report without a held-out section."""
     held_out = set(held_out_tasks()) if held_out is None else held_out
     if asked:
         named = [t for t in asked if t in held_out]
@@ -497,7 +492,6 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
 
 
 def run(args: argparse.Namespace) -> int:
-
     result = train(config_from_args(args))
     if not launched_by_torchrun().is_main:
         return 0
