@@ -4,7 +4,7 @@ The RL grid asks its head for Kendall tau >= 0.3 on random trajectories of each 
 images, so it can at best recover the simulator state; but some Meta-World rewards also read the *action* (door-open
 v3: ``2 * hamacher(ready_to_open(s), grab_effort(a))`` with ``grab_effort = (a[3] + 1) / 2``), which no potential
 phi(s) can see. This script measures that ceiling from a collected dataset, without images: a gradient-boosted
-regressor on the exact 39-dim Meta-World state (far more than 64 px pixels carry) is fitted to the normalised
+regressor on the exact simulator state (Meta-World's 39 dims; any env's observation) (far more than 64 px pixels carry) is fitted to the normalised
 analytic reward of a task's training frames and scored like the head (Kendall tau-b per random trajectory of the
 evaluation split, and in 5-fold cross-validation over the training split's random trajectories, grouped by
 trajectory). The same regressor given the action too shows how much of the ranking the action carries.
@@ -34,12 +34,14 @@ def task_frames(ds: Dataset, task: str) -> dict[str, np.ndarray]:
     """State, action, normalised reward, trajectory id, policy kind and step of every frame of ``task``."""
     rows = ds.task_rows(task)
     ix = ds.index
-    state = np.empty((len(rows), 39), np.float32)
-    action = np.empty((len(rows), 4), np.float32)
+    state = action = None  # sized from the first shard: Meta-World's 39 + 4 dims, or any env's own
     shard, frame = ix["shard"][rows], ix["frame"][rows]
     for s in np.unique(shard):
         sel = shard == s
         with np.load(ds.shards[int(s)].path, allow_pickle=False) as z:
+            if state is None:
+                state = np.empty((len(rows), z["state"].shape[1]), np.float32)
+                action = np.empty((len(rows), z["action"].shape[1]), np.float32)
             state[sel], action[sel] = z["state"][frame[sel]], z["action"][frame[sel]]
     return {"state": state, "action": action, "reward": ix["reward_norm"][rows], "traj": ix["traj"][rows],
             "random": ix["policy"][rows] == 0, "step": ix["step"][rows]}
@@ -104,11 +106,12 @@ def main() -> None:
     meta = {"about": __doc__.split("\n\n")[0], "train": Path(args.train).name, "eval": Path(args.eval).name,
             "regressor": "sklearn HistGradientBoostingRegressor(max_iter=300, random_state=0)", "tasks": results}
     out.with_suffix(".json").write_text(json.dumps(meta, indent=1))
-    lines = ["| task | state-only tau, eval (3 traj.) | state-only tau, 5-fold CV | state+action tau, eval | "
+    lines = ["| task | state-only tau, eval | state-only tau, 5-fold CV | state+action tau, eval | "
              "state+action, CV | head tau random |", "|---|---|---|---|---|---|"]
     for task, r in results.items():
         h = "" if r["head_tau_random"] is None else f"{r['head_tau_random']:.3f}"
-        lines.append(f"| {task} | {r['state']['eval_mean']:.3f} | {r['state']['cv_mean']:.3f} "
+        lines.append(f"| {task} | {r['state']['eval_mean']:.3f} ({len(r['state']['eval'])} traj.) | "
+                     f"{r['state']['cv_mean']:.3f} "
                      f"({len(r['state']['cv'])} traj.) | {r['state_action']['eval_mean']:.3f} | "
                      f"{r['state_action']['cv_mean']:.3f} | {h} |")
     out.with_suffix(".md").write_text("\n".join(lines) + "\n")
