@@ -351,10 +351,10 @@ def register_task(spec: TaskSpec | str | os.PathLike) -> list[str]:
     Example:
         >>> import gymnasium as gym
         >>> from rewarding_dino_gym import TaskSpec, register_task
-        >>> register_task(TaskSpec(name="point-reach", env="tests.fake_envs:PointMassEnv", seed_kwarg=None,
+        >>> register_task(TaskSpec(name="doc-reach", env="tests.fake_envs:PointMassEnv", seed_kwarg=None,
         ...                        prompts=("reach the green ball",), cameras=("gripperPOV", "corner")))
-        ['RewardingDINO/point-reach-v0', 'RewardingDINO/point-reach-sparse-v0', 'RewardingDINO/point-reach-dense-v0']
-        >>> env = gym.make("RewardingDINO/point-reach-sparse-v0", seed=0)
+        ['RewardingDINO/doc-reach-v0', 'RewardingDINO/doc-reach-sparse-v0', 'RewardingDINO/doc-reach-dense-v0']
+        >>> env = gym.make("RewardingDINO/doc-reach-sparse-v0", seed=0)
     """
     spec = spec if isinstance(spec, TaskSpec) else TaskSpec.from_file(spec)
     if is_builtin(spec.name):

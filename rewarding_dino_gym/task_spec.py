@@ -81,7 +81,7 @@ class TaskSpec:
         suite: which family the task belongs to (``metaworld``, ``pick_cube``, ``custom`` ...), informational.
 
     Example:
-        >>> spec = TaskSpec(name="point-reach", env="tests.fake_envs:PointMassEnv", seed_kwarg=None,
+        >>> spec = TaskSpec(name="doc-point", env="tests.fake_envs:PointMassEnv", seed_kwarg=None,
         ...                 prompts=("reach the green ball",), success="tests.fake_envs:point_near_goal",
         ...                 tcp="body:hand", cameras=("gripperPOV", "corner"))
         >>> env = spec.make_env(seed=0)
