@@ -94,15 +94,11 @@ def registered_tasks() -> dict[str, TaskSpec]:
 
 
 def task_info(name: str | TaskSpec) -> TaskSpec:
-    """A catalogue or registered task's spec (an error names the known ones)."""
-    if isinstance(name, TaskSpec):
-        return name
-    if name in _REGISTERED:
-        return _REGISTERED[name]
-    cat = catalogue()
-    if name not in cat:
-        raise ValueError(f"task {name!r} is not in the catalogue; known tasks: {sorted(cat)}")
-    return cat[name]
+    """A catalogue or registered task's spec; a Meta-World task outside the catalogue (no prompts of its own) is
+    refused, naming the known ones."""
+    if isinstance(name, str) and name not in _REGISTERED and name not in catalogue():
+        raise ValueError(f"task {name!r} is not in the catalogue; known tasks: {sorted(catalogue())}")
+    return get_task(name)
 
 
 def training_tasks() -> list[str]:
