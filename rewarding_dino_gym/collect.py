@@ -31,6 +31,7 @@ from .dataset import (
     summary_text,
     write_shard,
 )
+from .envs import expert_policy
 from .render import GRIPPER_CAMERA, MultiViewRenderer, RenderSpec, release_renderers
 from .task_spec import TaskSpec
 from .tasks import catalogue, get_task, is_builtin, training_tasks
@@ -236,7 +237,7 @@ def collect_chunk(config: CollectConfig, task: str, chunk: int) -> int:
         for ep in episodes:
             rand = RandomRepeatPolicy(low, high, c.repeat_for(task), rng)
             expert = ep >= c.random_episodes
-            policy = ExpertSwitchPolicy(_expert(spec), rand, low, high) if expert else rand
+            policy = ExpertSwitchPolicy(expert_policy(spec), rand, low, high) if expert else rand
             jitter = (renderer.jitter_gripper_camera(env, rng) if c.render.jitter_pos or c.render.jitter_rot_deg
                       else np.zeros(6, np.float32))
             rec = run_episode(env, policy, renderer, c.max_steps, spec.tcp_fn())
@@ -259,13 +260,6 @@ def collect_chunk(config: CollectConfig, task: str, chunk: int) -> int:
     arrays.update({f"img_{cam}": np.stack(v) for cam, v in images.items()})
     write_shard(c.out, task, chunk, arrays)
     return len(arrays["reward"])
-
-
-def _expert(spec: TaskSpec) -> Any:
-    expert = spec.make_expert()
-    if expert is None:
-        raise ValueError(f"task {spec.name!r} has no expert (TaskSpec.expert): collect it with --expert-episodes 0")
-    return expert
 
 
 def _worker(job: tuple[dict, str, int]) -> tuple[str, int, int]:
