@@ -1,6 +1,7 @@
 """Pipeline presets: one scale of the whole pipeline (collect -> embed -> train -> evaluate) each.
 
-``paper`` is the paper's recipe; ``cpu-small`` is what ``rdino quickstart`` runs on a 2-core CPU.
+``paper`` is the paper's recipe; ``cpu-quick`` is what ``rdino quickstart`` runs on a 2-core CPU (``cpu-small``:
+the same at 224 px).
 """
 
 from __future__ import annotations
@@ -69,13 +70,22 @@ PRESETS: dict[str, Preset] = {
     "paper": Preset(image_size=512, tasks=(), epochs=3000, pairs_per_epoch=100_000, batch_size=512,
                     random_episodes=16, expert_episodes=16, max_steps=500, eval_episodes=10, lr_schedule="constant",
                     note="paper scale: 25 tasks at 512 px, 3000 epochs of 100k pairs; for a GPU machine"),
-    # ~23 minutes on 2 CPU cores. Embedding is the costly stage, so one scene camera (not two) and the time goes to
+    # ~23 minutes on 2 CPU cores with native bf16 (~60 without). Embedding is the costly stage, so one scene camera (not two) and the time goes to
     # more, more varied episodes (16 + 16 per task: more object placements); with 2000x fewer pairs than the paper,
     # lr 1e-3 with a cosine decay converges where 3e-4 does not (see README, "What the quickstart trades").
     "cpu-small": Preset(image_size=224, tasks=("drawer-open-v3", "door-open-v3", "button-press-topdown-v3"),
                         epochs=16, pairs_per_epoch=32768, batch_size=512, random_episodes=16, expert_episodes=16,
                         max_steps=150, eval_episodes=3, lr_schedule="cosine", cameras=(GRIPPER_CAMERA, "corner"),
                         lr=1e-3, note="minutes on 2 CPU cores: 3 tasks at 224 px, 2 cameras, 16 epochs of 32k pairs"),
+    # What `rdino quickstart` runs (issue 22): cpu-small's tasks, data and recipe at 64 px. At 224 px the embedding
+    # alone takes ~40 min on a 2-core CPU without native bf16 (fp32, ~8 img/s); at 64 px the full-depth ViT-S/16
+    # embeds ~14x faster and the head trains on 16 tokens per view, so the whole run fits ~25 min on either CPU
+    # kind. The trade is resolution (README, "What the quickstart trades"); cpu-small stays for the 224 px look.
+    "cpu-quick": Preset(image_size=64, tasks=("drawer-open-v3", "door-open-v3", "button-press-topdown-v3"),
+                        epochs=16, pairs_per_epoch=32768, batch_size=512, random_episodes=16, expert_episodes=16,
+                        max_steps=150, eval_episodes=3, lr_schedule="cosine", cameras=(GRIPPER_CAMERA, "corner"),
+                        lr=1e-3, note="rdino quickstart: cpu-small's 3 tasks and recipe at 64 px, ~25 min on any "
+                                      "2-core CPU"),
     # Learned-potential PPO on a 2-core CPU (issue 12): at 64 px a shaped step is dominated by MuJoCo rendering
     # (~5 ms per view on llvmpipe at any size up to 224 px), so the encoder is cut to 4 blocks (2.2 ms per env step
     # batched over 8 envs vs 5.7 for 12 blocks) and 8 SubprocVecEnv workers render in parallel. NOT the product's

@@ -68,7 +68,7 @@ class QuickstartConfig:
 
     Attributes:
         out: run directory: data/, run/, report/ and quickstart.json.
-        preset: the scale (presets.PRESETS); cpu-small takes minutes on 2 CPU cores.
+        preset: the scale (presets.PRESETS); cpu-quick (64 px) takes ~25 min on 2 CPU cores of either kind.
         weights: DINOv3 weights: hub, hf-hub:OWNER/NAME, FILE or DIR (default: $RDINO_DINOV3_WEIGHTS, else hub when
             reachable, else the seeded surrogate).
         workers: collection worker processes.
@@ -78,7 +78,7 @@ class QuickstartConfig:
     """
 
     out: Path = Path("quickstart")
-    preset: str = field(default="cpu-small", metadata={"choices": sorted(PRESETS)})
+    preset: str = field(default="cpu-quick", metadata={"choices": sorted(PRESETS)})
     weights: str | None = None
     workers: int = 2
     epochs: int | None = None
