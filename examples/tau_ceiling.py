@@ -1,13 +1,15 @@
-"""How well could *any* state potential rank a task's random trajectories? A ceiling for the head's Kendall tau.
+"""How well can a potential of the exact state rank a task's random trajectories, learnt from the same data?
 
 The RL grid asks its head for Kendall tau >= 0.3 on random trajectories of each task (issue 20). A head sees
 images, so it can at best recover the simulator state; but some Meta-World rewards also read the *action* (door-open
 v3: ``2 * hamacher(ready_to_open(s), grab_effort(a))`` with ``grab_effort = (a[3] + 1) / 2``), which no potential
-phi(s) can see. This script measures that ceiling from a collected dataset, without images: a gradient-boosted
-regressor on the exact simulator state (Meta-World's 39 dims; any env's observation) (far more than 64 px pixels carry) is fitted to the normalised
-analytic reward of a task's training frames and scored like the head (Kendall tau-b per random trajectory of the
-evaluation split, and in 5-fold cross-validation over the training split's random trajectories, grouped by
-trajectory). The same regressor given the action too shows how much of the ranking the action carries.
+phi(s) can see. This script measures, from a collected dataset and without images, what a gradient-boosted
+regressor on the exact simulator state (Meta-World's 39 dims; any env's observation; far more than 64 px carry)
+reaches when fitted to the normalised analytic reward of a task's training frames and scored like the head (Kendall
+tau-b per random trajectory of the evaluation split, and in 5-fold cross-validation over the training split's random
+trajectories, grouped by trajectory). The same regressor given the action too shows how much of the ranking the
+action carries. Where the reward is a function of the state alone, this is a reference for what the data teach, not
+a bound: the reward itself would rank perfectly; where it reads the action, state-only and state+action differ.
 
   python examples/tau_ceiling.py --train runs/cpu-rl-24task/data/train --eval runs/cpu-rl-24task/data/eval \
       --out examples/results/rl-grid/head-candidates/tau_ceiling

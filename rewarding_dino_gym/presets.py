@@ -70,9 +70,10 @@ PRESETS: dict[str, Preset] = {
     "paper": Preset(image_size=512, tasks=(), epochs=3000, pairs_per_epoch=100_000, batch_size=512,
                     random_episodes=16, expert_episodes=16, max_steps=500, eval_episodes=10, lr_schedule="constant",
                     note="paper scale: 25 tasks at 512 px, 3000 epochs of 100k pairs; for a GPU machine"),
-    # ~23 minutes on 2 CPU cores with native bf16 (~60 without). Embedding is the costly stage, so one scene camera (not two) and the time goes to
-    # more, more varied episodes (16 + 16 per task: more object placements); with 2000x fewer pairs than the paper,
-    # lr 1e-3 with a cosine decay converges where 3e-4 does not (see README, "What the quickstart trades").
+    # ~23 minutes on 2 CPU cores with native bf16 (the embedding alone ~40 without). Embedding is the costly stage,
+    # so one scene camera (not two) and the time goes to more, more varied episodes (16 + 16 per task: more object
+    # placements); with 2000x fewer pairs than the paper, lr 1e-3 with a cosine decay converges where 3e-4 does not
+    # (see README, "What the quickstart trades").
     "cpu-small": Preset(image_size=224, tasks=("drawer-open-v3", "door-open-v3", "button-press-topdown-v3"),
                         epochs=16, pairs_per_epoch=32768, batch_size=512, random_episodes=16, expert_episodes=16,
                         max_steps=150, eval_episodes=3, lr_schedule="cosine", cameras=(GRIPPER_CAMERA, "corner"),

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib.util
+import json
 import os
 import re
 import subprocess
@@ -163,3 +164,19 @@ def test_rl_grid_runs_in_parts_and_checks_its_head(tmp_path):
     assert (tmp_path / "results" / "checkpoints" / "window-close-v3_sparse_s0.zip").is_file()
     grid_mod.run_grid(tmp_path / "grid.json", ["sparse"], tmp_path / "fresh", tmp_path / "results")
     assert [int(r["steps"]) for r in csv_rows(copied)] == [64, 128]  # resumed at 64, not restarted
+
+
+def test_action_repeat_probe_measures_how_far_the_random_policy_moves_the_label(tmp_path, monkeypatch, capsys):
+    probe = load_example("action_repeat_probe")
+    flat, ramp = np.full(11, 0.5), np.linspace(0.0, 1.0, 11)
+    stats = probe.span_stats([flat, ramp], 0.0, 1.0, 0.01)
+    assert stats["min_span"] == 0.0 and stats["median_span"] == 0.5 and stats["trajs_span_ge_0.05"] == 0.5
+    assert stats["pairs_ge_min_delta"] == 0.5  # the flat trajectory has no trainable pair, the ramp only
+    out = tmp_path / "probe.json"
+    monkeypatch.setattr(sys, "argv", ["probe", "--task", "window-close-v3", "--repeats", "1", "10", "--episodes", "2",
+                                      "--expert-episodes", "1", "--max-steps", "40", "--out", str(out)])
+    probe.main()
+    rows = json.loads(out.read_text())["rows"]
+    assert [r["action_repeat"] for r in rows] == [1, 10]
+    assert all(0.0 <= r["pairs_ge_min_delta"] <= 1.0 and r["min_span"] <= r["median_span"] for r in rows)
+    assert "| action repeat |" in capsys.readouterr().out
