@@ -34,9 +34,15 @@ def verdict_lines(v: dict[str, Any] | None) -> list[str]:
     if not v:
         return []
     g, c = v["goals"], v["checks"]
-    head = ("**Beats every trivial baseline** by the goals below." if v["beats_baselines"] else
-            "**Does NOT beat every trivial baseline**: " + "; ".join(
-                k.replace("_", " ") for k, ok in c.items() if not ok) + ".")
+    failed = "; ".join(k.replace("_", " ") for k, ok in c.items() if not ok)
+    # The tau goals are absolute (the paper's, set on Meta-World), not baselines: a model that beats every
+    # baseline's accuracy and misses only them is not said to lose to a baseline.
+    if v["beats_baselines"]:
+        head = "**Beats every trivial baseline** by the goals below."
+    elif c["overall_margin"] and c["small_bins"]:
+        head = f"**Beats every trivial baseline's accuracy, but misses the tau goals**: {failed}."
+    else:
+        head = f"**Does NOT beat every trivial baseline**: {failed}."
     mark = {True: "yes", False: "**no**"}
     lines = ["## Verdict", "", head, "",
              f"- overall accuracy minus the best baseline ({v['best_baseline'].replace('_', ' ')}): "

@@ -8,8 +8,9 @@ import shutil
 import numpy as np
 import pytest
 
-from rewarding_dino_gym.evaluate import EvalConfig, evaluate
+from rewarding_dino_gym.evaluate import EvalConfig, evaluate, verdict
 from rewarding_dino_gym.model import RewardModel
+from rewarding_dino_gym.report import verdict_lines
 from rewarding_dino_gym.train import TrainConfig, train
 
 from .synthetic import write_fake_dataset, write_synthetic_cache
@@ -126,8 +127,6 @@ def test_score_rows_feeds_the_head_on_the_models_device(trained, tiny_encoder, t
 
 
 def test_verdict_names_where_the_model_loses():
-    from rewarding_dino_gym.evaluate import verdict
-
     def block(model, bins):
         return {"accuracy": model, "pairs": 10,
                 "stratified": [{"lo": lo, "hi": hi, "pairs": 5, "accuracy": a} for lo, hi, a, _ in bins],
@@ -141,3 +140,11 @@ def test_verdict_names_where_the_model_loses():
     bad = verdict(block(0.84, [(0.01, 0.02, 0.5, 0.55), (0.06, 0.1, 0.7, 0.65)]))
     assert not bad["beats_baselines"] and bad["failing_bins"] == ["[0.01, 0.02)"]
     assert not bad["checks"]["overall_margin"] and bad["checks"]["tau_random"]
+    assert verdict_lines(bad)[2].startswith("**Does NOT beat every trivial baseline**: overall margin; small bins")
+    low_tau = block(0.86, [(0.01, 0.02, 0.6, 0.55)])
+    low_tau["tau_mean"] = {"random": 0.2, "expert": 0.7}
+    only_tau = verdict(low_tau)
+    assert not only_tau["beats_baselines"]  # the tau goals still count in the verdict...
+    assert verdict_lines(only_tau)[2] == ("**Beats every trivial baseline's accuracy, but misses the tau goals**: "
+                                          "tau random.")  # ...but are not called a baseline
+    assert verdict_lines(good)[2] == "**Beats every trivial baseline** by the goals below."
