@@ -54,9 +54,13 @@ DRY_RUN_ENCODER_KWARGS = {"depth": 1}
 
 def dry_run_preset(p: Any) -> Any:
     """The preset's resolution, cameras and recipe, with tiny counts and a 1-block encoder (unless the preset sets
-    its own encoder arguments): checks the whole path in about a minute on any CPU."""
+    its own encoder arguments): checks the whole path in about a minute on any CPU.
 
-    return Preset(**{**asdict(p), "tasks": p.tasks[:2], "epochs": 1, "pairs_per_epoch": 512, "batch_size": 256,
+    At 512 px the head's first Linear is 8192 x 4096 (33.5M weights), so even one batch costs seconds on 2 cores:
+    the dry run trains 2 batches of 64 pairs and validates on 128.
+    """
+
+    return Preset(**{**asdict(p), "tasks": p.tasks[:2], "epochs": 1, "pairs_per_epoch": 128, "batch_size": 64,
                      "random_episodes": 2, "expert_episodes": 2, "max_steps": 6, "eval_episodes": 1,
                      "encoder_kwargs": dict(p.encoder_kwargs) or dict(DRY_RUN_ENCODER_KWARGS),
                      "note": "dry run of " + p.note})
@@ -131,7 +135,7 @@ def run_quickstart(out: Path = QuickstartConfig.out, preset_name: str = Quicksta
     run_dir = out / "run"
     result = train(TrainConfig(features=cache.root, out=run_dir, epochs=epochs or p.epochs,
                                pairs_per_epoch=p.pairs_per_epoch, batch_size=p.batch_size, lr=p.lr,
-                               val_pairs=512 if dry_run else 4096, lr_schedule=p.lr_schedule, preset=preset_name,
+                               val_pairs=128 if dry_run else 4096, lr_schedule=p.lr_schedule, preset=preset_name,
                                tasks=tuple(p.tasks), precision=precision))
     stage("evaluate", "evaluate on the evaluation set (embeds it first)")
     model_dir = run_dir / "best"
