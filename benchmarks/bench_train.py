@@ -30,6 +30,7 @@ from common import machine, table  # noqa: E402
 
 from rewarding_dino_gym.dataset import Dataset  # noqa: E402
 from rewarding_dino_gym.embed import EmbedConfig, FeatureCache, embed  # noqa: E402
+from rewarding_dino_gym.precision import resolve_precision  # noqa: E402
 from rewarding_dino_gym.train import TrainConfig, setup, train_epoch  # noqa: E402
 
 
@@ -129,17 +130,19 @@ def previous_loop_pairs_per_s(s: object, steps: int, batch: int) -> float:
     return steps * batch / (time.perf_counter() - t)
 
 
-def embed_vs_bare(features: Path, batch: int, n_images: int) -> tuple[float, float]:
+def embed_vs_bare(features: Path, batch: int, n_images: int) -> tuple[float, float, str]:
+    """(rdino embed img/s, bare timm img/s, the precision both ran in: ``rdino embed``'s ``auto`` on this CPU)."""
     import torch
 
     from rewarding_dino_gym.encoders import ImageEncoder
 
     meta = FeatureCache(features).meta
     ds = Dataset(meta["dataset"])
-    enc = ImageEncoder(weights="random", image_size=ds.render.width, bf16=True)
+    precision = resolve_precision("auto", "cpu")  # the same for both sides, or the ratio compares precisions
+    enc = ImageEncoder(weights="random", image_size=ds.render.width, bf16=precision == "bf16")
     imgs = ds.load_images(0, ds.cameras[0])[:batch]
     x = enc.preprocess(imgs)
-    with torch.inference_mode(), torch.autocast("cpu", dtype=torch.bfloat16):
+    with torch.inference_mode(), torch.autocast("cpu", dtype=torch.bfloat16, enabled=precision == "bf16"):
         enc.model.forward_features(x)
         t = time.perf_counter()
         reps = max(1, n_images // batch)
@@ -152,7 +155,8 @@ def embed_vs_bare(features: Path, batch: int, n_images: int) -> tuple[float, flo
     for shard in ds.shards[:2]:
         (sub / "shards" / shard.task).mkdir(parents=True, exist_ok=True)
         shutil.copy(shard.path, sub / "shards" / shard.task / shard.path.name)
-    cfg = EmbedConfig(dataset=sub, out=out, encoder_weights="random", cameras=(ds.cameras[0],), batch_size=batch)
+    cfg = EmbedConfig(dataset=sub, out=out, encoder_weights="random", cameras=(ds.cameras[0],), batch_size=batch,
+                      precision=precision)
     n = Dataset(sub).num_frames
     _ = enc.fingerprint  # a one-off hash of the weights per encoder, not a per-image cost
     t = time.perf_counter()
@@ -160,7 +164,7 @@ def embed_vs_bare(features: Path, batch: int, n_images: int) -> tuple[float, flo
     lib = n / (time.perf_counter() - t)
     shutil.rmtree(out)
     shutil.rmtree(sub)
-    return lib, bare
+    return lib, bare, precision
 
 
 def training_rows(features: Path, steps: int, batch: int, device: str) -> list[list[object]]:
@@ -191,8 +195,8 @@ def main() -> None:
     warnings.simplefilter("ignore")
     rows = training_rows(args.features, args.steps, args.batch, args.device)
     if not args.no_embed:
-        lib, bare = embed_vs_bare(args.features, args.embed_batch, 96)
-        rows.append([f"embed img/s, rdino embed (batch {args.embed_batch}, bf16)", f"{lib:.1f}",
+        lib, bare, precision = embed_vs_bare(args.features, args.embed_batch, 96)
+        rows.append([f"embed img/s, rdino embed (batch {args.embed_batch}, {precision})", f"{lib:.1f}",
                      f"{bare:.1f} (bare timm)", f"{lib / bare:.2f}", ">= 0.85"])
     print(f"# Training / embedding throughput — {machine()}\n")
     print(table(["measure", "pairs/s or img/s", "reference", "ratio", "goal"], rows))
