@@ -129,7 +129,8 @@ def head_table(report_path: Path, tasks: list[str], tau_exempt: dict[str, str] |
     """Markdown rows of a head's evaluation report on ``tasks`` and whether it meets the grid's criteria.
 
     ``tau_exempt`` (the grid file's ``tau_exempt``: task -> why) lists tasks whose random-trajectory tau is reported
-    but not required, because no state potential reaches it (``examples/tau_ceiling.py`` measures that)."""
+    but not required, because a state potential barely reaches it (``examples/tau_ceiling.py`` measures what a
+    regressor on the exact state reaches)."""
     tau_exempt = tau_exempt or {}
     report = json.loads(report_path.read_text())
     by_task = {t["task"]: t for t in report["tasks"]}
