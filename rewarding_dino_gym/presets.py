@@ -80,13 +80,14 @@ PRESETS: dict[str, Preset] = {
                         lr=1e-3, note="minutes on 2 CPU cores: 3 tasks at 224 px, 2 cameras, 16 epochs of 32k pairs"),
     # What `rdino quickstart` runs (issue 22): cpu-small's tasks, data and recipe at 64 px. At 224 px the embedding
     # alone takes ~40 min on a 2-core CPU without native bf16 (fp32, ~8 img/s); at 64 px the full-depth ViT-S/16
-    # embeds ~14x faster and the head trains on 16 tokens per view, so the whole run fits ~25 min on either CPU
-    # kind. The trade is resolution (README, "What the quickstart trades"); cpu-small stays for the 224 px look.
+    # embeds ~14x faster and the head trains on 16 tokens per view: the whole run took 6.6 min natively (bf16)
+    # and 9.2 min emulating a CPU without native bf16 (fp32), same verdict. The trade is resolution (README, "What
+    # the quickstart trades"); cpu-small stays for the 224 px look.
     "cpu-quick": Preset(image_size=64, tasks=("drawer-open-v3", "door-open-v3", "button-press-topdown-v3"),
                         epochs=16, pairs_per_epoch=32768, batch_size=512, random_episodes=16, expert_episodes=16,
                         max_steps=150, eval_episodes=3, lr_schedule="cosine", cameras=(GRIPPER_CAMERA, "corner"),
-                        lr=1e-3, note="rdino quickstart: cpu-small's 3 tasks and recipe at 64 px, ~25 min on any "
-                                      "2-core CPU"),
+                        lr=1e-3, note="rdino quickstart: cpu-small's 3 tasks and recipe at 64 px, 7-10 min on 2 CPU "
+                                      "cores of either kind"),
     # Learned-potential PPO on a 2-core CPU (issue 12): at 64 px a shaped step is dominated by MuJoCo rendering
     # (~5 ms per view on llvmpipe at any size up to 224 px), so the encoder is cut to 4 blocks (2.2 ms per env step
     # batched over 8 envs vs 5.7 for 12 blocks) and 8 SubprocVecEnv workers render in parallel. NOT the product's

@@ -72,7 +72,7 @@ class QuickstartConfig:
 
     Attributes:
         out: run directory: data/, run/, report/ and quickstart.json.
-        preset: the scale (presets.PRESETS); cpu-quick (64 px) takes ~25 min on 2 CPU cores of either kind.
+        preset: the scale (presets.PRESETS); cpu-quick (64 px) takes 7-10 min on 2 CPU cores of either kind.
         weights: DINOv3 weights: hub, hf-hub:OWNER/NAME, FILE or DIR (default: $RDINO_DINOV3_WEIGHTS, else hub when
             reachable, else the seeded surrogate).
         workers: collection worker processes.
