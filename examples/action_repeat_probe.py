@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rewarding_dino_gym.collect import ExpertSwitchPolicy, RandomRepeatPolicy
+from rewarding_dino_gym.collect import ExpertSwitchPolicy, RandomRepeatPolicy, run_episode
 from rewarding_dino_gym.defaults import DEFAULT_MIN_DELTA
 from rewarding_dino_gym.envs import expert_policy
 from rewarding_dino_gym.task_spec import TaskSpec
@@ -29,19 +29,10 @@ from rewarding_dino_gym.tasks import get_task
 
 
 def rollout(spec: TaskSpec, policy: object, seed: int, max_steps: int) -> np.ndarray:
-    """The label along one episode of ``policy`` (the env's reward, or the spec's label callable)."""
-    env = spec.make_env(seed=seed, label_reward=True)
+    """The label along one episode of ``policy``, read as collection reads it (``collect.run_episode``, no renders)."""
+    env = spec.make_env(seed=seed)
     try:
-        obs, info = env.reset(seed=seed)
-        getattr(policy, "reset", lambda: None)()
-        rewards = []
-        for _ in range(max_steps):
-            action, _ = policy(obs, info)
-            obs, r, term, trunc, info = env.step(action)
-            rewards.append(float(r))
-            if term or trunc:
-                break
-        return np.asarray(rewards)
+        return np.asarray(run_episode(env, policy, None, max_steps, spec.tcp_fn())["reward"])
     finally:
         env.close()
 

@@ -197,9 +197,11 @@ def chunk_seed(seed: int, task: str, chunk: int) -> int:
 
 
 # ------------------------------------------------------------------------------------------------- episodes
-def run_episode(env: Any, policy: Callable, renderer: MultiViewRenderer, max_steps: int,
+def run_episode(env: Any, policy: Callable, renderer: MultiViewRenderer | None, max_steps: int,
                 tcp_fn: Callable[[Any], np.ndarray]) -> dict[str, list]:
-    """Roll one episode; record the state after every step (reward, success, TCP, action, state, images)."""
+    """Roll one episode; record the state after every step (reward, success, TCP, action, state, images).
+
+    ``renderer`` None: no images (``examples/action_repeat_probe.py`` reads the labels alone)."""
     rec: dict[str, list] = {k: [] for k in ("reward", "success", "tcp", "action", "state", "acting", "images")}
     obs, info = env.reset()
     policy.reset()
@@ -212,7 +214,8 @@ def run_episode(env: Any, policy: Callable, renderer: MultiViewRenderer, max_ste
         rec["action"].append(np.asarray(action, np.float32))
         rec["state"].append(np.asarray(obs, np.float32))
         rec["acting"].append(acting)
-        rec["images"].append(renderer.render(env))
+        if renderer is not None:
+            rec["images"].append(renderer.render(env))
         if terminated or truncated:
             break
     return rec
