@@ -180,3 +180,57 @@ def test_action_repeat_probe_measures_how_far_the_random_policy_moves_the_label(
     assert [r["action_repeat"] for r in rows] == [1, 10]
     assert all(0.0 <= r["pairs_ge_min_delta"] <= 1.0 and r["min_span"] <= r["median_span"] for r in rows)
     assert "| action repeat |" in capsys.readouterr().out
+
+
+def test_phi_probe_breaks_the_potential_reward_agreement_down_by_component_and_phase(tmp_path, monkeypatch,
+                                                                                     tiny_weights):
+    probe = load_example("phi_probe")
+    steps = np.arange(10.0)
+    success = (steps >= 6).astype(float)
+    # phi follows the object's progress and saturates at success; the reward's reach term then falls
+    in_place = np.minimum(steps, 6.0) / 6.0
+    reward = np.where(success > 0, 10.0 - steps, steps)
+    ep = {"phi": in_place.copy(), "reward": reward, "in_place": in_place, "obj_to_target": 1.0 - in_place,
+          "tcp_to_obj": np.full(10, 0.1), "grasp": np.full(10, np.nan), "success": success}
+    s = probe.episode_summary(ep)
+    assert s["first_success"] == 6 and s["success_share"] == 0.4
+    assert s["rho_in_place"] == pytest.approx(1.0) and s["rho_neg_obj_to_target"] == pytest.approx(1.0)
+    assert s["rho_reward_before_success"] == pytest.approx(1.0)
+    assert np.isnan(s["rho_reward_after_success"])  # phi is flat there: no ranking, not a fake zero
+    assert np.isnan(s["rho_grasp"]) and np.isnan(s["rho_neg_tcp_to_obj"])
+    assert s["phi_high_share"] == 0.4 and s["reward_at_phi_high"] == 2.5  # phi 1 at rewards 4, 3, 2, 1
+    # end to end on a tiny shaped run's checkpoint, through the registered id and the head it names
+    ppo = load_example("train_ppo")
+    results = tmp_path / "results"
+    args = ppo.Args(task="window-close-v3", mode="shaped", steps=64, eval_freq=64, eval_episodes=1, n_steps=32,
+                    batch_size=32, n_envs=2, out=results, weights=str(tiny_weights))
+    ppo.train(args)
+    out = tmp_path / "probe"
+    argv = ["probe", "--results", str(results), "--runs", args.run, "--episodes", "2", "--max-steps", "12",
+            "--out", str(out)]
+    monkeypatch.setattr(sys, "argv", argv)
+    probe.main()
+    (run,) = probe.read_traces(out / "traces.csv.gz")
+    assert run["checkpoint_steps"] == 64 and run["task"] == "window-close-v3"
+    assert [(e["policy"], e["seed"]) for e in run["episodes"]] == [
+        ("stochastic", probe.SEED0), ("stochastic", probe.SEED0 + 1),
+        ("deterministic", probe.SEED0), ("deterministic", probe.SEED0 + 1)]
+    assert all(len(e["trace"]["phi"]) == 12 for e in run["episodes"])
+    first, second, det_first = (e["trace"] for e in run["episodes"][:3])
+    # two layouts, seeded apart; the same layouts for both policy kinds (one step of a different action apart)
+    assert abs(first["tcp_to_obj"][0] - second["tcp_to_obj"][0]) > 0.01, (first["tcp_to_obj"][0],
+                                                                          second["tcp_to_obj"][0])
+    assert det_first["tcp_to_obj"][0] == pytest.approx(first["tcp_to_obj"][0], abs=0.002)
+    md = (out / "phi_probe.md").read_text()
+    assert "| stochastic | 2 |" in md and (out / "phi_probe.png").is_file()
+    with pytest.raises(FileExistsError, match="--from-traces"):
+        probe.main()  # never overwrites a probe
+    (out / "phi_probe.md").unlink()
+    monkeypatch.setattr(sys, "argv", ["probe", "--from-traces", "--out", str(out)])
+    probe.main()
+    assert (out / "phi_probe.md").read_text() == md  # regenerated from the traces alone
+    sparse = ppo.Args(task="window-close-v3", mode="sparse", steps=32, eval_freq=32, eval_episodes=1,
+                      n_steps=32, batch_size=32, out=results)
+    ppo.train(sparse)
+    with pytest.raises(ValueError, match="pass a shaped run"):
+        probe.probe_run(sparse.run, results, 1)
