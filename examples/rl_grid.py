@@ -176,8 +176,12 @@ def main() -> None:
         print("\n".join(lines) + f"\n\n{path}: {'meets' if ok else 'does NOT meet'} the grid's criteria")
         sys.exit(0 if ok else 1)
     if a.save_partial:
+        grid, results = json.loads(a.grid.read_text()), a.results or a.grid.parent
         for run in a.save_partial:
-            print("\n".join(str(f) for f in save_partial(run, a.out, a.results or a.grid.parent)))
+            print("\n".join(str(f) for f in save_partial(run, a.out, results)))
+            settings = results / f"{run}.json"
+            if settings.is_file():  # a run in flight names its head by this machine's path until it ends
+                record_head(settings, grid["heads"].get(json.loads(settings.read_text())["mode"]))
         return
     if not a.modes:
         p.error("--modes is required (or --check-head, --save-partial)")

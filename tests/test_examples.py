@@ -234,3 +234,31 @@ def test_phi_probe_breaks_the_potential_reward_agreement_down_by_component_and_p
     ppo.train(sparse)
     with pytest.raises(ValueError, match="pass a shaped run"):
         probe.probe_run(sparse.run, results, 1)
+
+
+def test_committed_results_name_no_absolute_path():
+    import zipfile
+
+    from rewarding_dino_gym.weights import absolute_paths
+
+    for root in (ROOT / "examples" / "results", ROOT / "benchmarks"):
+        for f in sorted(root.rglob("*.json")):
+            assert absolute_paths(json.loads(f.read_text())) == [], f
+    for z in sorted((ROOT / "examples" / "results").rglob("*.zip")):  # SB3 checkpoints: their settings
+        assert absolute_paths(json.loads(zipfile.ZipFile(z).read("data"))) == [], z
+
+
+def test_rl_grid_save_partial_names_the_head_as_the_grid_does(tmp_path, monkeypatch):
+    grid_mod = load_example("rl_grid")
+    grid = json.loads((ROOT / "examples" / "results" / "rl-grid" / "grid.json").read_text())
+    run = "window-close-v3_shaped_s0_x10"
+    (tmp_path / "out").mkdir()
+    in_flight = {"task": "window-close-v3", "mode": "shaped", "weights": "/some/machine/weights/head"}
+    (tmp_path / "out" / f"{run}.json").write_text(json.dumps(in_flight))
+    (tmp_path / "out" / f"{run}.csv").write_text("task,steps\nwindow-close-v3,25000\n")
+    monkeypatch.setattr(sys, "argv", ["rl_grid", "--save-partial", run, "--out", str(tmp_path / "out"),
+                                      "--results", str(tmp_path / "results")])
+    grid_mod.main()
+    saved = json.loads((tmp_path / "results" / f"{run}.json").read_text())
+    assert saved["weights"] == grid["heads"]["shaped"]  # a registry name, not this machine's path
+    assert (tmp_path / "results" / f"{run}.csv").is_file()
