@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import functools
 import importlib.util
 import json
 import shutil
@@ -28,6 +29,7 @@ ROOT = Path(__file__).resolve().parent
 GRID = ROOT / "results" / "rl-grid" / "grid.json"
 
 
+@functools.cache
 def load_train_ppo() -> Any:
     spec = importlib.util.spec_from_file_location("train_ppo", ROOT / "train_ppo.py")
     mod = importlib.util.module_from_spec(spec)
@@ -44,12 +46,7 @@ def runs(grid: dict, modes: list[str]) -> list[dict]:
 
 def head_path(head: str | None) -> str | None:
     """A grid's head: a shipped head's registry name (``rdino weights list``) or a model directory."""
-    if head is None:
-        return None
-    from rewarding_dino_gym.registration import PACKAGE_WEIGHTS, shipped_weights
-    from rewarding_dino_gym.weights import read_registry
-
-    return str(shipped_weights(head)) if head in read_registry(PACKAGE_WEIGHTS)["models"] else head
+    return load_train_ppo().resolve_weights(head)
 
 
 def finished(path: Path, steps: int) -> bool:
@@ -160,6 +157,9 @@ def main() -> None:
     p.add_argument("--modes", nargs="+", default=None, help="which of the grid's reward modes to run")
     p.add_argument("--save-partial", nargs="+", default=None, metavar="RUN",
                    help="copy these runs' CSVs and last checkpoints from --out to the results (runs in flight)")
+    p.add_argument("--restore-partial", nargs="+", default=None, metavar="RUN",
+                   help="copy these committed partial runs into --out, for a checkout whose rl_grid.py predates "
+                   "restoring them itself (the baselines' cdb78e6)")
     p.add_argument("--check-head", type=Path, default=None, help="a shipped head's name, a head directory or its "
                    "report.json: print its "
                    "table on the grid's tasks and whether it meets the criteria (accuracy above the best baseline, "
@@ -183,8 +183,14 @@ def main() -> None:
             if settings.is_file():  # a run in flight names its head by this machine's path until it ends
                 record_head(settings, grid["heads"].get(json.loads(settings.read_text())["mode"]))
         return
+    if a.restore_partial:
+        for run in a.restore_partial:
+            restore_partial(run, a.results or a.grid.parent, a.out)
+            there = (a.out / "checkpoints" / f"{run}.zip").is_file()
+            print(f"{run}: {'a checkpoint in' if there else 'no checkpoint to restore into'} {a.out}")
+        return
     if not a.modes:
-        p.error("--modes is required (or --check-head, --save-partial)")
+        p.error("--modes is required (or --check-head, --save-partial, --restore-partial)")
     run_grid(a.grid, a.modes, a.out, a.results or a.grid.parent)
 
 

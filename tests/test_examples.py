@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import importlib.util
 import json
 import os
@@ -262,3 +263,29 @@ def test_rl_grid_save_partial_names_the_head_as_the_grid_does(tmp_path, monkeypa
     saved = json.loads((tmp_path / "results" / f"{run}.json").read_text())
     assert saved["weights"] == grid["heads"]["shaped"]  # a registry name, not this machine's path
     assert (tmp_path / "results" / f"{run}.csv").is_file()
+    # and back onto a fresh machine's --out, for a checkout whose rl_grid.py cannot restore it itself
+    (tmp_path / "out" / "checkpoints").mkdir()
+    (tmp_path / "out" / "checkpoints" / f"{run}.zip").write_bytes(b"zip")
+    grid_mod.save_partial(run, tmp_path / "out", tmp_path / "results")
+    monkeypatch.setattr(sys, "argv", ["rl_grid", "--restore-partial", run, "--out", str(tmp_path / "fresh"),
+                                      "--results", str(tmp_path / "results")])
+    grid_mod.main()
+    assert (tmp_path / "fresh" / "checkpoints" / f"{run}.zip").read_bytes() == b"zip"
+    assert (tmp_path / "fresh" / f"{run}.csv").read_text() == (tmp_path / "out" / f"{run}.csv").read_text()
+
+
+def test_train_ppo_resumes_a_run_whose_settings_name_the_shipped_head(tmp_path):
+    ppo = load_example("train_ppo")
+    name = "rdino-surrogate-v2-s16d4-64m02-24task"
+    path = ppo.resolve_weights(name)
+    assert Path(path).is_dir() and ppo.resolve_weights("runs/my-head") == "runs/my-head"
+    a = ppo.Args(task="window-close-v3", mode="shaped", steps=128, weights=path, out=tmp_path)
+    ckpt, csv_path, args_path = tmp_path / "ckpt.zip", tmp_path / "run.csv", tmp_path / "run.json"
+    ckpt.write_bytes(b"")
+    csv_path.write_text("task,mode,seed,scale,steps,solved_fraction,seconds\nwindow-close-v3,shaped,0,10,64,0.0,1\n")
+    saved = {k: v for k, v in dataclasses.asdict(a).items() if k not in ("steps", "out", "resume")}
+    args_path.write_text(json.dumps({**saved, "weights": name}))  # as a committed partial run names its head
+    assert [r["steps"] for r in ppo._resume_state(a, csv_path, ckpt, args_path)] == [64]
+    args_path.write_text(json.dumps({**saved, "weights": "rdino-surrogate-v2-s16-64-24task"}))  # another head
+    with pytest.raises(ValueError, match="settings differ"):
+        ppo._resume_state(a, csv_path, ckpt, args_path)
