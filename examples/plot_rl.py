@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import json
 from collections import defaultdict
 from pathlib import Path
 
@@ -23,11 +24,31 @@ def load_runs(folder: Path) -> dict[str, list[list[dict]]]:
             continue  # per-rollout shaping diagnostics, plotted by plot_diagnostics
         rows = list(csv.DictReader(open(path)))
         if rows:
-            mode = rows[0]["mode"] + (f" x{float(rows[0]['scale']):g}" if rows[0]["mode"].startswith("shaped") else "")
+            mode = rows[0]["mode"]
+            if mode.startswith("shaped"):
+                mode += f" x{float(rows[0]['scale']):g}" + encoder_note(path.with_suffix(".json"))
             runs[mode].append(rows)
     if not runs:
         raise ValueError(f"no train_ppo.py CSVs in {folder}")
     return runs
+
+
+def encoder_note(settings: Path) -> str:
+    """", surrogate encoder" for a run whose head was trained on the seeded random-init surrogate, not DINOv3
+    (read from the head's config.json through the run's settings), so no figure passes it off as DINOv3."""
+    if not settings.is_file():
+        return ""
+    weights = json.loads(settings.read_text()).get("weights")
+    if not weights:
+        return ""
+    from rewarding_dino_gym.registration import PACKAGE_WEIGHTS, shipped_weights
+    from rewarding_dino_gym.weights import read_registry
+
+    head = shipped_weights(weights) if weights in read_registry(PACKAGE_WEIGHTS)["models"] else Path(weights)
+    config = Path(head) / "config.json"
+    if config.is_file() and json.loads(config.read_text()).get("surrogate"):
+        return ", surrogate encoder"
+    return ""
 
 
 def solved_curve(run: list[dict], grid: np.ndarray) -> np.ndarray:

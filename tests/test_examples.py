@@ -112,6 +112,13 @@ def test_plot_rl(tmp_path):
     assert set(plot.load_runs(tmp_path)) == {"dense", "sparse"}  # diagnostics CSVs are not runs
     figure = plot.plot_diagnostics(tmp_path / "t_shaped_s0_x10_diagnostics.csv", tmp_path / "d.png", "t")
     assert figure.stat().st_size > 10_000
+    # a learned run's head trained on the surrogate encoder is labelled so; its settings name the head
+    (tmp_path / "t_shaped_s0_x10.csv").write_text("task,mode,seed,scale,steps,solved_fraction,seconds\n"
+                                                 "t,shaped,0,10.0,50000,1.0,1\n")
+    (tmp_path / "t_shaped_s0_x10.json").write_text(json.dumps({"weights": "rdino-surrogate-v2-s16-64-24task"}))
+    assert set(plot.load_runs(tmp_path)) == {"dense", "sparse", "shaped x10, surrogate encoder"}
+    (tmp_path / "t_shaped_s0_x10.json").write_text(json.dumps({"weights": None}))
+    assert "shaped x10" in plot.load_runs(tmp_path)
 
 
 def readme_snippets() -> list[str]:
