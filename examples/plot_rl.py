@@ -41,11 +41,9 @@ def encoder_note(settings: Path) -> str:
     weights = json.loads(settings.read_text()).get("weights")
     if not weights:
         return ""
-    from rewarding_dino_gym.registration import PACKAGE_WEIGHTS, shipped_weights
-    from rewarding_dino_gym.weights import read_registry
+    from rewarding_dino_gym.registration import shipped_or_path
 
-    head = shipped_weights(weights) if weights in read_registry(PACKAGE_WEIGHTS)["models"] else Path(weights)
-    config = Path(head) / "config.json"
+    config = Path(shipped_or_path(weights)) / "config.json"
     if config.is_file() and json.loads(config.read_text()).get("surrogate"):
         return ", surrogate encoder"
     return ""

@@ -164,12 +164,9 @@ def evaluate(model, env: gym.Env, episodes: int) -> float:
 
 def resolve_weights(weights: str | None) -> str | None:
     """A shipped head's registry name (``rdino weights list``) as this checkout's path to it; else as given."""
-    if weights is None:
-        return None
-    from rewarding_dino_gym.registration import PACKAGE_WEIGHTS, shipped_weights
-    from rewarding_dino_gym.weights import read_registry
+    from rewarding_dino_gym.registration import shipped_or_path
 
-    return str(shipped_weights(weights)) if weights in read_registry(PACKAGE_WEIGHTS)["models"] else weights
+    return shipped_or_path(weights)
 
 
 def _resume_state(a: Args, csv_path: Path, ckpt: Path, args_path: Path) -> list[dict]:

@@ -41,6 +41,13 @@ def default_weights() -> Path:
     return shipped_weights()
 
 
+def shipped_or_path(weights: str | None) -> str | None:
+    """A shipped head's registry name (``rdino weights list``) as its folder here; anything else as given."""
+    if weights is None:
+        return None
+    return str(shipped_weights(weights)) if weights in read_registry(PACKAGE_WEIGHTS)["models"] else weights
+
+
 def shipped_weights(name: str | None = None) -> Path:
     """The folder of a shipped checkpoint (default: the registry's default), from the package data."""
     try:
