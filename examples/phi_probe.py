@@ -99,7 +99,7 @@ def probe_run(run: str, results: Path, episodes: int, max_steps: int | None = No
     """Roll out a grid run's checkpoint ``episodes`` times per policy kind; the rows of its trace."""
     from stable_baselines3 import PPO
 
-    from rewarding_dino_gym.registration import env_id
+    from rewarding_dino_gym.registration import env_id, shipped_or_path
 
     settings = json.loads((results / f"{run}.json").read_text())
     if not settings["mode"].startswith("shaped"):
@@ -112,7 +112,7 @@ def probe_run(run: str, results: Path, episodes: int, max_steps: int | None = No
     with open(results / f"{run}.csv", newline="") as f:
         steps = int(list(csv.DictReader(f))[-1]["steps"])  # the checkpoint is written with the last row
     model = PPO.load(ckpt, device="cpu")
-    weights = load_rl_grid().head_path(settings["weights"])
+    weights = shipped_or_path(settings["weights"])  # the grid's settings name a shipped head by registry name
     # the batched drop-in path (one encoder pass per vector step), as the grid's runs were trained through
     envs = gym.make_vec(env_id(settings["task"]), num_envs=episodes, weights=weights, scale=settings["scale"],
                         prompt=settings["prompt"])
@@ -126,18 +126,6 @@ def probe_run(run: str, results: Path, episodes: int, max_steps: int | None = No
     finally:
         envs.close()
     return rows
-
-
-def load_rl_grid() -> Any:
-    import importlib.util
-    import sys
-
-    path = Path(__file__).resolve().parent / "rl_grid.py"
-    spec = importlib.util.spec_from_file_location("rl_grid", path)
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules["rl_grid"] = mod
-    spec.loader.exec_module(mod)
-    return mod
 
 
 def append_traces(path: Path, rows: list[dict[str, Any]]) -> None:
