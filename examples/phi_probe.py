@@ -18,9 +18,10 @@ deterministically (as it is evaluated), and breaks that number down per episode:
 
 Writes ``<out>/traces.csv.gz`` (the raw record: one row per step of every episode, appended after each run, so a
 crash loses no finished run), and from it ``<out>/phi_probe.md`` (a table per run and policy) and
-``<out>/phi_probe.png`` (φ and the reward along one stochastic episode of each run). ``--from-traces``
-regenerates those two from the traces alone. Episodes run the full time limit (500 steps), as the training
-episodes the diagnostics summarise do (success does not end a Meta-World episode).
+``<out>/phi_probe.png`` (φ and the reward along one stochastic episode of each run) and
+``<out>/phi_probe_episodes.md`` (the same columns per episode). ``--from-traces`` regenerates these from the traces
+alone. Episodes run the full time limit (500 steps), as the training episodes the diagnostics summarise do (success
+does not end a Meta-World episode).
 """
 
 from __future__ import annotations
@@ -95,8 +96,10 @@ def episode_summary(ep: dict[str, np.ndarray]) -> dict[str, float]:
             "reward_max": float(reward.max()), "phi_max": float(phi.max())}
 
 
-def probe_run(run: str, results: Path, episodes: int, max_steps: int | None = None) -> list[dict[str, Any]]:
-    """Roll out a grid run's checkpoint ``episodes`` times per policy kind; the rows of its trace."""
+def probe_run(run: str, results: Path, episodes: int, max_steps: int | None = None,
+              seed: int = SEED0) -> list[dict[str, Any]]:
+    """Roll out a grid run's checkpoint ``episodes`` times per policy kind (episode i on layout ``seed + i``); the
+    rows of its trace."""
     from stable_baselines3 import PPO
 
     from rewarding_dino_gym.registration import env_id, shipped_or_path
@@ -119,10 +122,10 @@ def probe_run(run: str, results: Path, episodes: int, max_steps: int | None = No
     rows: list[dict[str, Any]] = []
     try:
         for policy in ("stochastic", "deterministic"):
-            for i, ep in enumerate(rollouts(model, envs, SEED0, policy == "deterministic", max_steps)):
+            for i, ep in enumerate(rollouts(model, envs, seed, policy == "deterministic", max_steps)):
                 for t in range(len(ep["phi"])):
                     rows.append({"run": run, "task": settings["task"], "checkpoint_steps": steps, "policy": policy,
-                                 "seed": SEED0 + i, "step": t, **{k: f"{ep[k][t]:.5g}" for k in SIGNALS}})
+                                 "seed": seed + i, "step": t, **{k: f"{ep[k][t]:.5g}" for k in SIGNALS}})
     finally:
         envs.close()
     return rows
@@ -176,6 +179,20 @@ def table(probes: list[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
+def episode_table(probes: list[dict[str, Any]]) -> str:
+    """One row per episode: where a run's mean hides a mix (episodes that succeed and episodes that stall)."""
+    cols = ("first_success", *COLUMNS)
+    lines = ["| run | policy | seed | first success | " + " | ".join(HEADERS) + " |", "|" + "---|" * (4 + len(COLUMNS))]
+    for p in probes:
+        for e in sorted(p["episodes"], key=lambda e: (e["policy"] != "stochastic", e["seed"])):
+            s = episode_summary(e["trace"])
+            cells = [f"{s[c]:.0f}" if c == "first_success" else f"{s[c]:.2f}" if np.isfinite(s[c]) else "-"
+                     for c in cols]
+            lines.append(f"| {p['run']} ({p['checkpoint_steps'] // 1000}k) | {e['policy']} | {e['seed']} | "
+                         + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def plot(probes: list[dict[str, Any]], path: Path) -> None:
     """φ and the analytic reward / 10 (Meta-World's range) along each run's stochastic episode with the most
     success steps (the first on a tie); success steps shaded."""
@@ -210,6 +227,7 @@ def report(traces: Path, out: Path) -> str:
     probes = read_traces(traces)
     md = table(probes)
     (out / "phi_probe.md").write_text(md + "\n")
+    (out / "phi_probe_episodes.md").write_text(episode_table(probes) + "\n")
     plot(probes, out / "phi_probe.png")
     return md
 
@@ -220,6 +238,8 @@ def main() -> None:
                     help="the grid's results: <run>.json settings, <run>.csv, checkpoints/<run>.zip")
     ap.add_argument("--runs", nargs="+", help="shaped runs, e.g. window-close-v3_shaped_s0_x10")
     ap.add_argument("--episodes", type=int, default=3, help="episodes per policy kind (stochastic, deterministic)")
+    ap.add_argument("--seed", type=int, default=SEED0, help="episode i of each policy kind runs on layout seed + i "
+                    f"(default {SEED0}: layouts no grid run trained or was evaluated on; 0: PPO's training seeds)")
     ap.add_argument("--max-steps", type=int, default=None, help="cut episodes short (default: the time limit)")
     ap.add_argument("--from-traces", action="store_true", help="only regenerate the table and figure from "
                     "<out>/traces.csv.gz")
@@ -235,7 +255,7 @@ def main() -> None:
         if traces.exists():
             raise FileExistsError(f"{traces} exists: pass another --out, or --from-traces to report on it")
         for run in tqdm(a.runs, desc="runs"):
-            append_traces(traces, probe_run(run, a.results, a.episodes, a.max_steps))
+            append_traces(traces, probe_run(run, a.results, a.episodes, a.max_steps, a.seed))
     print(report(traces, a.out))
 
 

@@ -78,3 +78,49 @@ def test_spearman_is_per_episode_not_pooled_over_sub_envs_goals(tmp_path):
     assert (cols["episodes"] >= 2).all()  # 2 envs x 32 steps, episodes of 20
     np.testing.assert_allclose(cols["phi_spearman"], 1.0)
     assert (cols["phi_spearman_pooled"] < 0.95).all()
+
+
+def test_callback_on_the_drop_in_path_sees_each_episode_as_the_vector_env_does(noisy_model):
+    """SB3VecEnv over a SAME_STEP PBRSVectorWrapper (the RL grid's path): episodes straddle rollouts and end by
+    autoreset inside a step, yet each rollout's per-episode Spearman is exactly the one computed from the vector
+    env's own info (the reached state's phi and reward, from ``final_info`` where a sub-env ended)."""
+    from gymnasium.vector import AutoresetMode, VectorWrapper
+    from stable_baselines3 import PPO
+
+    from rewarding_dino_gym.diagnostics import spearman
+    from rewarding_dino_gym.sb3 import SB3VecEnv
+    from rewarding_dino_gym.vector import make_shaped_vector_env
+
+    class Record(VectorWrapper):
+        def __init__(self, env):
+            super().__init__(env)
+            self.steps: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+
+        def step(self, actions):
+            obs, rewards, term, trunc, info = self.env.step(actions)
+            self.steps.append((info["rdino/potential"].copy(), info["original_env_rew"].copy(), term | trunc))
+            return obs, rewards, term, trunc, info
+
+    n, n_steps = 2, 8  # episodes of 5 steps: they end mid-rollout and run on into the next one
+    envs = Record(make_shaped_vector_env([lambda: PointMassEnv(max_steps=5)] * n, noisy_model, "reach the ball",
+                                         base_reward="env", autoreset_mode=AutoresetMode.SAME_STEP))
+    diag = ShapingDiagnostics(None)
+    PPO("MlpPolicy", SB3VecEnv(envs), n_steps=n_steps, batch_size=16, n_epochs=1, seed=0,
+        device="cpu").learn(3 * n * n_steps, callback=diag)
+    running: list[list[tuple[float, float]]] = [[] for _ in range(n)]
+    expected: list[list[float]] = []
+    for t, (phi, reward, done) in enumerate(envs.steps):
+        if t % n_steps == 0:
+            expected.append([])
+        for i in range(n):
+            running[i].append((phi[i], reward[i]))
+            if done[i]:
+                states = np.asarray(running[i])
+                expected[-1].append(spearman(states[:, 0], states[:, 1]))
+                running[i] = []
+    assert len(diag.history) == 3 and all(len(e) >= n for e in expected)
+    for row, rhos in zip(diag.history, expected):
+        assert row["episodes"] == len(rhos)
+        assert row["phi_spearman"] == pytest.approx(np.nanmean(rhos), abs=1e-12)
+    assert np.ptp([r["phi_spearman"] for r in diag.history]) > 0  # real, differing correlations
+    envs.close()

@@ -231,12 +231,18 @@ def test_phi_probe_breaks_the_potential_reward_agreement_down_by_component_and_p
     assert det_first["tcp_to_obj"][0] == pytest.approx(first["tcp_to_obj"][0], abs=0.002)
     md = (out / "phi_probe.md").read_text()
     assert "| stochastic | 2 |" in md and (out / "phi_probe.png").is_file()
+    per_episode = (out / "phi_probe_episodes.md").read_text().splitlines()
+    assert len(per_episode) == 2 + 4 and f"| stochastic | {probe.SEED0 + 1} |" in per_episode[3]
     with pytest.raises(FileExistsError, match="--from-traces"):
         probe.main()  # never overwrites a probe
     (out / "phi_probe.md").unlink()
     monkeypatch.setattr(sys, "argv", ["probe", "--from-traces", "--out", str(out)])
     probe.main()
     assert (out / "phi_probe.md").read_text() == md  # regenerated from the traces alone
+    monkeypatch.setattr(sys, "argv", argv[:-1] + [str(tmp_path / "probe7"), "--seed", "7", "--episodes", "1"])
+    probe.main()  # the episodes' layouts from --seed (0: the training seeds)
+    (run7,) = probe.read_traces(tmp_path / "probe7" / "traces.csv.gz")
+    assert [(e["policy"], e["seed"]) for e in run7["episodes"]] == [("stochastic", 7), ("deterministic", 7)]
     sparse = ppo.Args(task="window-close-v3", mode="sparse", steps=32, eval_freq=32, eval_episodes=1,
                       n_steps=32, batch_size=32, out=results)
     ppo.train(sparse)
