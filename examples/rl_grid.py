@@ -46,7 +46,9 @@ def runs(grid: dict, modes: list[str]) -> list[dict]:
 
 def head_path(head: str | None) -> str | None:
     """A grid's head: a shipped head's registry name (``rdino weights list``) or a model directory."""
-    return load_train_ppo().resolve_weights(head)
+    from rewarding_dino_gym.registration import shipped_or_path
+
+    return shipped_or_path(head)
 
 
 def finished(path: Path, steps: int) -> bool:

@@ -162,13 +162,6 @@ def evaluate(model, env: gym.Env, episodes: int) -> float:
     return solved / episodes
 
 
-def resolve_weights(weights: str | None) -> str | None:
-    """A shipped head's registry name (``rdino weights list``) as this checkout's path to it; else as given."""
-    from rewarding_dino_gym.registration import shipped_or_path
-
-    return shipped_or_path(weights)
-
-
 def _resume_state(a: Args, csv_path: Path, ckpt: Path, args_path: Path) -> list[dict]:
     """The evaluations of the run so far (empty for a new run); refuses a resumption with other settings."""
     settings = {k: v for k, v in asdict(a).items() if k not in (*RESUMABLE, "resume")}
@@ -178,8 +171,10 @@ def _resume_state(a: Args, csv_path: Path, ckpt: Path, args_path: Path) -> list[
             path.unlink(missing_ok=True)  # a fresh run does not append to an older run's rows
         return []
     before = json.loads(args_path.read_text()) if args_path.exists() else {}
+    from rewarding_dino_gym.registration import shipped_or_path
+
     # committed settings name a shipped head by its registry name; this checkout passes its path to it
-    before["weights"], settings["weights"] = resolve_weights(before.get("weights")), resolve_weights(a.weights)
+    before["weights"], settings["weights"] = shipped_or_path(before.get("weights")), shipped_or_path(a.weights)
     changed = {k: (before.get(k), v) for k, v in json.loads(json.dumps(settings, default=str)).items()
                if before.get(k) != v}
     if changed:

@@ -290,8 +290,10 @@ def test_rl_grid_save_partial_names_the_head_as_the_grid_does(tmp_path, monkeypa
 def test_train_ppo_resumes_a_run_whose_settings_name_the_shipped_head(tmp_path):
     ppo = load_example("train_ppo")
     name = "rdino-surrogate-v2-s16d4-64m02-24task"
-    path = ppo.resolve_weights(name)
-    assert Path(path).is_dir() and ppo.resolve_weights("runs/my-head") == "runs/my-head"
+    from rewarding_dino_gym.registration import shipped_or_path
+
+    path = shipped_or_path(name)
+    assert Path(path).is_dir() and shipped_or_path("runs/my-head") == "runs/my-head"
     a = ppo.Args(task="window-close-v3", mode="shaped", steps=128, weights=path, out=tmp_path)
     ckpt, csv_path, args_path = tmp_path / "ckpt.zip", tmp_path / "run.csv", tmp_path / "run.json"
     ckpt.write_bytes(b"")
