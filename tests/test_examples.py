@@ -304,3 +304,28 @@ def test_train_ppo_resumes_a_run_whose_settings_name_the_shipped_head(tmp_path):
     args_path.write_text(json.dumps({**saved, "weights": "rdino-surrogate-v2-s16-64-24task"}))  # another head
     with pytest.raises(ValueError, match="settings differ"):
         ppo._resume_state(a, csv_path, ckpt, args_path)
+
+
+def test_pair_kinds_splits_the_reports_own_pairs(tmp_path, noisy_model, tiny_encoder):
+    from rewarding_dino_gym.evaluate import EvalConfig, evaluate
+
+    from .synthetic import write_fake_dataset, write_synthetic_cache
+
+    pk = load_example("pair_kinds")
+    ds = write_fake_dataset(tmp_path / "eval", tasks=("drawer-open-v3",), episodes=6, steps=20, size=32,
+                            cameras=("gripperPOV", "corner"), seed=1)
+    feats = write_synthetic_cache(ds, tiny_encoder, tmp_path / "features")
+    report = evaluate(EvalConfig(model=tmp_path, dataset=ds, out=tmp_path / "rep", features=feats,
+                                 pairs_per_task=3000), model=noisy_model, progress=False)
+    res = pk.run(noisy_model, {"eval": (ds, feats)}, ["drawer-open-v3"], pairs=3000)["eval"][0]
+    g = res["groups"]
+    task = report["tasks"][0]
+    # the same pairs as the report: its accuracy and its policy-then-step baseline, exactly
+    assert g["all"]["pairs"] == task["pairs"] and g["all"]["head"] == task["accuracy"]
+    assert g["all"]["policy_then_step"] == task["baselines"]["policy_then_step"]
+    kinds = [g[k] for k in pk.KINDS if g[k]["pairs"]]
+    assert sum(k["pairs"] for k in kinds) == g["all"]["pairs"]
+    assert np.isclose(sum(k["pairs"] * k["head"] for k in kinds) / g["all"]["pairs"], g["all"]["head"])
+    # the fake expert's reward rises with the step, so the step orders one expert episode exactly
+    assert g["expert, same episode"]["policy_then_step"] == 1.0
+    assert "| eval | drawer-open-v3: expert vs random |" in pk.markdown({"eval": [res]})
