@@ -10,7 +10,8 @@ is overfitting to the training layouts, not a ranking the head cannot express).
   python examples/pair_kinds.py weights/rdino-surrogate-v2-s16d4-64m02-24task \
       --eval runs/cpu-rl-24task/data/eval --train runs/cpu-rl-24task/data/train \
       --train-features runs/cpu-rl-24task/data/train/features \
-      --tasks door-lock-v3 handle-press-side-v3 window-close-v3 --out examples/results/rl-grid/head-candidates/pair_kinds
+      --tasks door-lock-v3 handle-press-side-v3 window-close-v3 \
+      --out examples/results/rl-grid/head-candidates/pair_kinds
 """
 
 from __future__ import annotations

@@ -20,8 +20,8 @@ Writes ``<out>/traces.csv.gz`` (the raw record: one row per step of every episod
 crash loses no finished run), and from it ``<out>/phi_probe.md`` (a table per run and policy) and
 ``<out>/phi_probe.png`` (φ and the reward along one stochastic episode of each run) and
 ``<out>/phi_probe_episodes.md`` (the same columns per episode). ``--from-traces`` regenerates these from the traces
-alone. Episodes run the full time limit (500 steps), as the training episodes the diagnostics summarise do (success
-does not end a Meta-World episode).
+alone; ``--resume`` adds the runs a traces file lacks (a probe in parts). Episodes run the full time limit (500
+steps), as the training episodes the diagnostics summarise do (success does not end a Meta-World episode).
 """
 
 from __future__ import annotations
@@ -232,6 +232,18 @@ def report(traces: Path, out: Path) -> str:
     return md
 
 
+def probed_runs(traces: Path, episodes: int, seed: int) -> set[str]:
+    """The runs already in ``traces``, after checking they were probed with these episodes (so one file's runs
+    compare like with like)."""
+    want = sorted((pol, seed + i) for pol in ("stochastic", "deterministic") for i in range(episodes))
+    for p in read_traces(traces):
+        have = sorted((e["policy"], e["seed"]) for e in p["episodes"])
+        if have != want:
+            raise ValueError(f"{traces} probed {p['run']} on episodes {have}, not the {want} of --episodes "
+                             f"{episodes} --seed {seed}; pass the settings it was made with, or another --out")
+    return {p["run"] for p in read_traces(traces)}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--results", type=Path, default=Path("examples/results/rl-grid"),
@@ -243,6 +255,8 @@ def main() -> None:
     ap.add_argument("--max-steps", type=int, default=None, help="cut episodes short (default: the time limit)")
     ap.add_argument("--from-traces", action="store_true", help="only regenerate the table and figure from "
                     "<out>/traces.csv.gz")
+    ap.add_argument("--resume", action="store_true", help="add to an existing <out>/traces.csv.gz: probe only "
+                    "the --runs it lacks (a probe in parts, or one that was stopped), with the same episodes")
     ap.add_argument("--out", type=Path, required=True)
     a = ap.parse_args()
     if a.episodes < 1 or (a.max_steps is not None and a.max_steps < 3):
@@ -252,9 +266,13 @@ def main() -> None:
     traces = a.out / "traces.csv.gz"
     if not a.from_traces:
         a.out.mkdir(parents=True, exist_ok=True)
+        done: set[str] = set()
         if traces.exists():
-            raise FileExistsError(f"{traces} exists: pass another --out, or --from-traces to report on it")
-        for run in tqdm(a.runs, desc="runs"):
+            if not a.resume:
+                raise FileExistsError(f"{traces} exists: pass another --out, --resume to add runs to it, or "
+                                      "--from-traces to report on it")
+            done = probed_runs(traces, a.episodes, a.seed)
+        for run in tqdm([r for r in a.runs if r not in done], desc="runs"):
             append_traces(traces, probe_run(run, a.results, a.episodes, a.max_steps, a.seed))
     print(report(traces, a.out))
 

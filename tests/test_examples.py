@@ -7,6 +7,7 @@ import importlib.util
 import json
 import os
 import re
+import shutil
 import subprocess
 import sys
 import warnings
@@ -239,6 +240,24 @@ def test_phi_probe_breaks_the_potential_reward_agreement_down_by_component_and_p
     monkeypatch.setattr(sys, "argv", ["probe", "--from-traces", "--out", str(out)])
     probe.main()
     assert (out / "phi_probe.md").read_text() == md  # regenerated from the traces alone
+    before = (out / "traces.csv.gz").read_bytes()
+    monkeypatch.setattr(sys, "argv", argv + ["--resume"])
+    probe.main()  # the run is in the traces already: nothing is probed again
+    assert (out / "traces.csv.gz").read_bytes() == before
+    # a second run (a copy of the first under another name) is added beside it, the first untouched
+    other = args.run.replace("_s0_", "_s5_")
+    for f in (p for p in results.rglob(f"{args.run}*") if p.is_file()):
+        shutil.copy(f, f.with_name(f.name.replace(args.run, other)))
+    argv_both = ["probe", "--results", str(results), "--runs", args.run, other, "--episodes", "2", "--max-steps",
+                 "12", "--out", str(out), "--resume"]
+    monkeypatch.setattr(sys, "argv", argv_both)
+    probe.main()
+    first_again, added = probe.read_traces(out / "traces.csv.gz")
+    assert first_again["run"] == args.run and added["run"] == other and len(added["episodes"]) == 4
+    assert (out / "traces.csv.gz").read_bytes().startswith(before)
+    monkeypatch.setattr(sys, "argv", [a if a != "2" else "1" for a in argv_both])
+    with pytest.raises(ValueError, match="--episodes 1"):
+        probe.main()  # one file holds runs probed alike
     monkeypatch.setattr(sys, "argv", argv[:-1] + [str(tmp_path / "probe7"), "--seed", "7", "--episodes", "1"])
     probe.main()  # the episodes' layouts from --seed (0: the training seeds)
     (run7,) = probe.read_traces(tmp_path / "probe7" / "traces.csv.gz")
