@@ -11,7 +11,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
-from collections import defaultdict
+from collections import Counter, defaultdict
 from pathlib import Path
 
 import numpy as np
@@ -69,12 +69,22 @@ def ci95(values: np.ndarray) -> tuple[float, float]:
 
 
 def summary(runs: dict[str, list[list[dict]]]) -> list[str]:
-    lines = ["| mode | runs | solved | steps to first solve (per run) |", "|---|---|---|---|"]
+    """Per reward mode: runs, solved, which (task, seed) solved and when, and where the others stopped (their last
+    evaluation: the step cap, or less for a run still in progress)."""
+    lines = ["| mode | runs | solved | solved runs: steps to first solve | not solved: last evaluation |",
+             "|---|---|---|---|---|"]
     for mode, rs in sorted(runs.items()):
-        firsts = [next((int(r["steps"]) for r in run if float(r["solved_fraction"]) >= 1.0), None) for run in rs]
-        lines.append(f"| {mode} | {len(rs)} | {sum(f is not None for f in firsts)}/{len(rs)} | "
-                     + ", ".join(f"{f:,}" if f else f"not within {max(int(r['steps']) for r in run):,}"
-                                 for f, run in zip(firsts, rs)) + " |")
+        solved: dict[str, list[str]] = defaultdict(list)
+        stopped: Counter[int] = Counter()
+        for run in sorted(rs, key=lambda r: (r[0]["task"], int(r[0]["seed"]))):
+            first = next((int(r["steps"]) for r in run if float(r["solved_fraction"]) >= 1.0), None)
+            if first is None:
+                stopped[max(int(r["steps"]) for r in run)] += 1
+            else:
+                solved[run[0]["task"]].append(f"s{run[0]['seed']} {first // 1000}k")
+        which = "; ".join(f"{task} {', '.join(v)}" for task, v in solved.items()) or "-"
+        rest = ", ".join(f"{n} at {steps // 1000}k" for steps, n in sorted(stopped.items(), reverse=True)) or "-"
+        lines.append(f"| {mode} | {len(rs)} | {len(rs) - sum(stopped.values())}/{len(rs)} | {which} | {rest} |")
     return lines
 
 

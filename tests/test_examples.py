@@ -102,7 +102,7 @@ def test_plot_rl(tmp_path):
         (tmp_path / f"{mode}{seed}.csv").write_text("\n".join(lines) + "\n")
     runs = plot.load_runs(tmp_path)
     table = "\n".join(plot.summary(runs))
-    assert "| dense | 2 | 1/2 | 100,000, not within 100,000 |" in table
+    assert "| dense | 2 | 1/2 | t s0 100k | 1 at 100k |" in table and "| sparse | 1 | 0/1 | - | 1 at 100k |" in table
     per_task = "\n".join(plot.per_task_table(runs))
     assert "| t | s0: 100k, s1: - (100k) | s0: - (100k) |" in per_task
     out = plot.plot(runs, tmp_path / "rl.png", "test")
