@@ -3,7 +3,8 @@
 Reads the CSVs written by train_ppo.py. A run counts as solved from the first evaluation at which all its
 rollouts succeeded (training stops there). Confidence intervals: scipy.stats.bootstrap over runs.
 
-  python examples/plot_rl.py runs/rl --out rl.png [--diagnostics runs/rl/RUN_diagnostics.csv]
+  python examples/plot_rl.py runs/rl --out rl.png [--diagnostics runs/rl/RUN_diagnostics.csv] [--per-task]
+      [--learned-diagnostics diagnostics.png]
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ import csv
 import json
 from collections import Counter, defaultdict
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -166,6 +168,81 @@ def plot_diagnostics(path: Path, out: Path, title: str) -> Path:
     return out
 
 
+def learned_diagnostics(folder: Path) -> dict[str, dict[int, dict[str, Any]]]:
+    """Task -> seed -> the run's diagnostics columns (ShapingDiagnostics CSV) and its first solve (None: not solved),
+    for every learned run in ``folder`` that has both a run CSV and a diagnostics CSV."""
+    from rewarding_dino_gym.diagnostics import read_diagnostics
+
+    out: dict[str, dict[int, dict[str, Any]]] = defaultdict(dict)
+    for path in sorted(folder.glob("*_diagnostics.csv")):
+        run_csv = path.with_name(path.name[: -len("_diagnostics.csv")] + ".csv")
+        rows = list(csv.DictReader(open(run_csv))) if run_csv.is_file() else []
+        if not rows:
+            continue
+        first = next((int(r["steps"]) for r in rows if float(r["solved_fraction"]) >= 1.0), None)
+        out[rows[0]["task"]][int(rows[0]["seed"])] = {**read_diagnostics(path), "solved_at": first,
+                                                      "best": max(float(r["solved_fraction"]) for r in rows)}
+    if not out:
+        raise ValueError(f"no learned runs with diagnostics (<run>_diagnostics.csv beside <run>.csv) in {folder}")
+    return out
+
+
+def _mean(x: np.ndarray) -> str:
+    x = x[np.isfinite(x)]
+    return f"{x.mean():.2f}" if len(x) else "-"
+
+
+def diagnostics_table(diag: dict[str, dict[int, dict[str, Any]]], last: int = 5) -> list[str]:
+    """Per learned run: the training-time agreement of phi with the analytic reward (per-episode Spearman, over all
+    rollouts and the last ``last``), where phi sat at the end, and what the run reached."""
+    lines = [f"| task | seed | rollouts | per-episode Spearman(phi, reward): all / last {last} | "
+             f"mean phi, last {last} | env reward per step, last {last} | best evaluation | solved at |",
+             "|---|---|---|---|---|---|---|---|"]
+    for task in sorted(diag):
+        for seed, d in sorted(diag[task].items()):
+            rho = d["phi_spearman"]
+            solved = f"{d['solved_at'] // 1000}k" if d["solved_at"] else "-"
+            lines.append(f"| {task} | {seed} | {len(rho)} | {_mean(rho)} / {_mean(rho[-last:])} | "
+                         f"{_mean(d['phi_mean'][-last:])} | {_mean(d['env_reward_mean'][-last:])} | "
+                         f"{d['best']:.0%} | {solved} |")
+    return lines
+
+
+def plot_learned_diagnostics(diag: dict[str, dict[int, dict[str, Any]]], out: Path) -> Path:
+    """One panel per task: per-episode Spearman(phi, reward) (solid) and mean phi (dotted) per rollout, per seed."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.ticker import FuncFormatter
+
+    tasks = sorted(diag)
+    cols = min(4, len(tasks))
+    rows = -(-len(tasks) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(4 * cols, 3 * rows), sharex=True, sharey=True, squeeze=False)
+    for ax, task in zip(axes.flat, tasks):
+        ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v / 1000:.0f}k"))
+        for seed, d in sorted(diag[task].items()):
+            color = f"C{seed}"
+            ok = np.isfinite(d["phi_spearman"])
+            solved = f"solved {d['solved_at'] // 1000}k" if d["solved_at"] else f"best {d['best']:.0%}"
+            ax.plot(d["steps"][ok], d["phi_spearman"][ok], color=color, lw=1.2, label=f"s{seed} ({solved})")
+            ax.plot(d["steps"], d["phi_mean"], color=color, lw=1, ls=":")
+        ax.axhline(0, color="grey", lw=0.6)
+        ax.set_title(task, fontsize=9)
+        ax.set_ylim(-1.05, 1.05)
+        ax.legend(fontsize=7, loc="lower left")
+    for ax in axes.flat[len(tasks):]:
+        ax.axis("off")
+    fig.supxlabel("training steps")
+    fig.supylabel("solid: per-episode Spearman(phi, reward); dotted: mean phi")
+    fig.suptitle("The learned potential on PPO's own training episodes, per rollout", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(out, dpi=100)
+    plt.close(fig)
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("folder", type=Path)
@@ -174,6 +251,8 @@ def main() -> None:
     ap.add_argument("--diagnostics", type=Path, default=None, help="also plot this ShapingDiagnostics CSV")
     ap.add_argument("--diagnostics-out", type=Path, default=Path("diagnostics.png"))
     ap.add_argument("--per-task", action="store_true", help="also print steps to solve per task x mode x seed")
+    ap.add_argument("--learned-diagnostics", type=Path, default=None, metavar="PNG",
+                    help="also print a table of every learned run's diagnostics CSV in FOLDER and plot them there")
     args = ap.parse_args()
     if args.diagnostics:
         print(f"wrote {plot_diagnostics(args.diagnostics, args.diagnostics_out, args.diagnostics.stem)}")
@@ -181,6 +260,10 @@ def main() -> None:
     print("\n".join(summary(runs)))
     if args.per_task:
         print("\n" + "\n".join(per_task_table(runs)))
+    if args.learned_diagnostics:
+        diag = learned_diagnostics(args.folder)
+        print("\n" + "\n".join(diagnostics_table(diag)))
+        print(f"wrote {plot_learned_diagnostics(diag, args.learned_diagnostics)}")
     print(f"wrote {plot(runs, args.out, args.title)}")
 
 

@@ -120,6 +120,11 @@ def test_plot_rl(tmp_path):
     assert set(plot.load_runs(tmp_path)) == {"dense", "sparse", "shaped x10, surrogate encoder"}
     (tmp_path / "t_shaped_s0_x10.json").write_text(json.dumps({"weights": None}))
     assert "shaped x10" in plot.load_runs(tmp_path)
+    # every learned run's diagnostics beside its outcome: per-episode Spearman 0.5 ... 0.1, mean phi 0 ... 0.4
+    diag = plot.learned_diagnostics(tmp_path)
+    assert list(diag) == ["t"] and diag["t"][0]["solved_at"] == 50_000
+    assert "| t | 0 | 5 | 0.30 / 0.15 | 0.35 | 1.00 | 100% | 50k |" in "\n".join(plot.diagnostics_table(diag, last=2))
+    assert plot.plot_learned_diagnostics(diag, tmp_path / "ld.png").stat().st_size > 10_000
 
 
 def readme_snippets() -> list[str]:
