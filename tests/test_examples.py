@@ -353,3 +353,13 @@ def test_pair_kinds_splits_the_reports_own_pairs(tmp_path, noisy_model, tiny_enc
     # the fake expert's reward rises with the step, so the step orders one expert episode exactly
     assert g["expert, same episode"]["policy_then_step"] == 1.0
     assert "| eval | drawer-open-v3: expert vs random |" in pk.markdown({"eval": [res]})
+
+
+def test_the_rl_grid_tables_in_the_readmes_are_the_committed_csvs():
+    plot = load_example("plot_rl")
+    runs = plot.load_runs(ROOT / "examples" / "results" / "rl-grid")
+    tables = plot.summary(runs) + plot.per_task_table(runs)
+    for doc in (ROOT / "README.md", ROOT / "examples" / "results" / "rl-grid" / "README.md"):
+        text = doc.read_text()
+        missing = [line for line in tables if line not in text]
+        assert not missing, f"{doc.name} is stale; regenerate with examples/plot_rl.py --per-task: {missing[:2]}"
