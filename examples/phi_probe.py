@@ -236,12 +236,13 @@ def probed_runs(traces: Path, episodes: int, seed: int) -> set[str]:
     """The runs already in ``traces``, after checking they were probed with these episodes (so one file's runs
     compare like with like)."""
     want = sorted((pol, seed + i) for pol in ("stochastic", "deterministic") for i in range(episodes))
-    for p in read_traces(traces):
+    probes = read_traces(traces)
+    for p in probes:
         have = sorted((e["policy"], e["seed"]) for e in p["episodes"])
         if have != want:
             raise ValueError(f"{traces} probed {p['run']} on episodes {have}, not the {want} of --episodes "
                              f"{episodes} --seed {seed}; pass the settings it was made with, or another --out")
-    return {p["run"] for p in read_traces(traces)}
+    return {p["run"] for p in probes}
 
 
 def main() -> None:

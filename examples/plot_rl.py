@@ -24,7 +24,7 @@ def load_runs(folder: Path) -> dict[str, list[list[dict]]]:
     for path in sorted(folder.glob("*.csv")):
         if path.stem.endswith("_diagnostics"):
             continue  # per-rollout shaping diagnostics, plotted by plot_diagnostics
-        rows = list(csv.DictReader(open(path)))
+        rows = read_rows(path)
         if rows:
             mode = rows[0]["mode"]
             if mode.startswith("shaped"):
@@ -51,8 +51,18 @@ def encoder_note(settings: Path) -> str:
     return ""
 
 
+def first_solve(run: list[dict]) -> int | None:
+    """The step of a run's first evaluation at which every rollout succeeded (None: never)."""
+    return next((int(r["steps"]) for r in run if float(r["solved_fraction"]) >= 1.0), None)
+
+
+def read_rows(path: Path) -> list[dict]:
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
 def solved_curve(run: list[dict], grid: np.ndarray) -> np.ndarray:
-    first = next((int(r["steps"]) for r in run if float(r["solved_fraction"]) >= 1.0), None)
+    first = first_solve(run)
     last = max(int(r["steps"]) for r in run)
     curve = np.where(grid >= (first if first is not None else np.inf), 1.0, 0.0)
     return np.where(grid > last, np.nan if first is None else 1.0, curve)  # unknown past an unsolved run's end
@@ -79,7 +89,7 @@ def summary(runs: dict[str, list[list[dict]]]) -> list[str]:
         solved: dict[str, list[str]] = defaultdict(list)
         stopped: Counter[int] = Counter()
         for run in sorted(rs, key=lambda r: (r[0]["task"], int(r[0]["seed"]))):
-            first = next((int(r["steps"]) for r in run if float(r["solved_fraction"]) >= 1.0), None)
+            first = first_solve(run)
             if first is None:
                 stopped[max(int(r["steps"]) for r in run)] += 1
             else:
@@ -96,7 +106,7 @@ def per_task_table(runs: dict[str, list[list[dict]]]) -> list[str]:
     cell: dict[tuple[str, str], dict[int, str]] = defaultdict(dict)
     for mode, rs in runs.items():
         for run in rs:
-            first = next((int(r["steps"]) for r in run if float(r["solved_fraction"]) >= 1.0), None)
+            first = first_solve(run)
             last = max(int(r["steps"]) for r in run)
             cell[(run[0]["task"], mode)][int(run[0]["seed"])] = f"{first // 1000}k" if first else f"- ({last // 1000}k)"
     modes = sorted(runs)
@@ -176,10 +186,10 @@ def learned_diagnostics(folder: Path) -> dict[str, dict[int, dict[str, Any]]]:
     out: dict[str, dict[int, dict[str, Any]]] = defaultdict(dict)
     for path in sorted(folder.glob("*_diagnostics.csv")):
         run_csv = path.with_name(path.name[: -len("_diagnostics.csv")] + ".csv")
-        rows = list(csv.DictReader(open(run_csv))) if run_csv.is_file() else []
+        rows = read_rows(run_csv) if run_csv.is_file() else []
         if not rows:
             continue
-        first = next((int(r["steps"]) for r in rows if float(r["solved_fraction"]) >= 1.0), None)
+        first = first_solve(rows)
         out[rows[0]["task"]][int(rows[0]["seed"])] = {**read_diagnostics(path), "solved_at": first,
                                                       "best": max(float(r["solved_fraction"]) for r in rows)}
     if not out:
