@@ -88,6 +88,7 @@ def run(model: RewardModel, splits: dict[str, tuple[Path, Path | None]], tasks: 
     out = {}
     for split, (root, features) in splits.items():
         ds = Dataset(root)
+        # evaluate's own cache lookup (it reads only features and precision from the config; embeds if missing)
         cache = ensure_features(EvalConfig(model=".", dataset=root, out=".", features=features), model, ds)
         rng = np.random.default_rng(seed)
         out[split] = [task_pair_kinds(model, cache, ds, t, pairs, rng) for t in tasks]
