@@ -56,6 +56,11 @@ def first_solve(run: list[dict]) -> int | None:
     return next((int(r["steps"]) for r in run if float(r["solved_fraction"]) >= 1.0), None)
 
 
+def last_step(run: list[dict]) -> int:
+    """The step of a run's last evaluation (the step cap, or less for a run still in progress)."""
+    return max(int(r["steps"]) for r in run)
+
+
 def read_rows(path: Path) -> list[dict]:
     with open(path, newline="") as f:
         return list(csv.DictReader(f))
@@ -63,7 +68,7 @@ def read_rows(path: Path) -> list[dict]:
 
 def solved_curve(run: list[dict], grid: np.ndarray) -> np.ndarray:
     first = first_solve(run)
-    last = max(int(r["steps"]) for r in run)
+    last = last_step(run)
     curve = np.where(grid >= (first if first is not None else np.inf), 1.0, 0.0)
     return np.where(grid > last, np.nan if first is None else 1.0, curve)  # unknown past an unsolved run's end
 
@@ -91,7 +96,7 @@ def summary(runs: dict[str, list[list[dict]]]) -> list[str]:
         for run in sorted(rs, key=lambda r: (r[0]["task"], int(r[0]["seed"]))):
             first = first_solve(run)
             if first is None:
-                stopped[max(int(r["steps"]) for r in run)] += 1
+                stopped[last_step(run)] += 1
             else:
                 solved[run[0]["task"]].append(f"s{run[0]['seed']} {first // 1000}k")
         which = "; ".join(f"{task} {', '.join(v)}" for task, v in solved.items()) or "-"
@@ -107,7 +112,7 @@ def per_task_table(runs: dict[str, list[list[dict]]]) -> list[str]:
     for mode, rs in runs.items():
         for run in rs:
             first = first_solve(run)
-            last = max(int(r["steps"]) for r in run)
+            last = last_step(run)
             cell[(run[0]["task"], mode)][int(run[0]["seed"])] = f"{first // 1000}k" if first else f"- ({last // 1000}k)"
     modes = sorted(runs)
     lines = ["| task | " + " | ".join(f"{m}: steps to solve per seed" for m in modes) + " |",

@@ -44,6 +44,7 @@ import gymnasium as gym  # noqa: E402
 
 import rewarding_dino_gym  # noqa: E402,F401  (registers RewardingDINO/*)
 from rewarding_dino_gym.defaults import DEFAULT_SCALE  # noqa: E402
+from rewarding_dino_gym.registration import shipped_or_path  # noqa: E402
 
 MODES = ("sparse", "dense", "shaped", "shaped-analytic")
 VEC_ENVS = ("make_vec", "dummy", "subproc")
@@ -171,8 +172,6 @@ def _resume_state(a: Args, csv_path: Path, ckpt: Path, args_path: Path) -> list[
             path.unlink(missing_ok=True)  # a fresh run does not append to an older run's rows
         return []
     before = json.loads(args_path.read_text()) if args_path.exists() else {}
-    from rewarding_dino_gym.registration import shipped_or_path
-
     # committed settings name a shipped head by its registry name; this checkout passes its path to it
     before["weights"], settings["weights"] = shipped_or_path(before.get("weights")), shipped_or_path(a.weights)
     changed = {k: (before.get(k), v) for k, v in json.loads(json.dumps(settings, default=str)).items()
