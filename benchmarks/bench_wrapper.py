@@ -11,8 +11,8 @@
    meshes in the same run; goal: 8 Subproc envs at the RL configuration <= 0.5 of the full-mesh per-env step.
    ``async`` rows are gymnasium's AsyncVectorEnv under the batched PBRSVectorWrapper (``gym.make_vec``'s path).
 
-Usage: python benchmarks/bench_wrapper.py [--configs 224:12 64:4 64:4:0.2] [--steps 20] [--envs 2 4 8] [--fp32]
-       [--device cpu|cuda]   (SIZE:DEPTH[:MESH_KEEP], depth 12 = the full ViT-S/16)
+Usage: python benchmarks/bench_wrapper.py [--configs 224:12 64:4 64:4:0.2] [--steps 20] [--envs 2 4 8]
+       [--precision auto|bf16|fp32] [--device cpu|cuda]   (SIZE:DEPTH[:MESH_KEEP], depth 12 = the full ViT-S/16)
 """
 
 from __future__ import annotations
@@ -31,6 +31,7 @@ from common import machine, table  # noqa: E402
 
 from rewarding_dino_gym.envs import make_metaworld_env  # noqa: E402
 from rewarding_dino_gym.model import RewardModel, RewardModelConfig  # noqa: E402
+from rewarding_dino_gym.precision import PRECISIONS, resolve_precision  # noqa: E402
 from rewarding_dino_gym.render import MultiViewRenderer, RenderSpec  # noqa: E402
 from rewarding_dino_gym.shaping import PBRSRewardWrapper  # noqa: E402
 from rewarding_dino_gym.vec_shaping import make_shaped_vec_env  # noqa: E402
@@ -100,7 +101,7 @@ def rows_for(size: int, depth: int, keep: float, args: argparse.Namespace) -> li
     kwargs = {} if depth == FULL_DEPTH else {"depth": depth}
     cfg = RewardModelConfig(image_size=size, render=RenderSpec(width=size, height=size, mesh_keep=keep),
                             encoder_kwargs=kwargs)
-    model = RewardModel.from_config(cfg, device=args.device, bf16=not args.fp32)
+    model = RewardModel.from_config(cfg, device=args.device, bf16=args.precision == "bf16")
     rng = np.random.default_rng(0)
     t_single, t_floor = single_and_floor(model, args.steps, rng)
     label = f"{size} px, {depth} blocks" + ("" if keep == 1.0 else f", mesh_keep {keep:g}")
@@ -120,9 +121,11 @@ def main() -> None:
     ap.add_argument("--configs", nargs="+", default=["224:12", "64:4", "64:4:0.2"], help="SIZE:DEPTH[:MESH_KEEP]")
     ap.add_argument("--steps", type=int, default=20)
     ap.add_argument("--envs", type=int, nargs="+", default=[2, 4, 8])
-    ap.add_argument("--fp32", action="store_true")
+    ap.add_argument("--precision", choices=PRECISIONS, default="auto",
+                    help="the encoder's precision; auto: the library's rule (bf16 only where native)")
     ap.add_argument("--device", default="cpu")
     args = ap.parse_args()
+    args.precision = resolve_precision(args.precision, args.device)  # what the library itself would run here
     warnings.simplefilter("ignore")
     rows, per_env = [], {}
     for c in args.configs:
@@ -135,8 +138,7 @@ def main() -> None:
         if base != label and base in per_env:
             for r, (t, t0) in zip([r for r in rows if r[0] == label], zip(ms, per_env[base])):
                 r.append(f"{t / t0:.2f} of full meshes")
-    prec = "fp32" if args.fp32 else "bf16"
-    print(f"# Shaping wrapper, 2 views, {prec}, {args.device} ({TASK}) — {machine()}\n")
+    print(f"# Shaping wrapper, 2 views, {args.precision}, {args.device} ({TASK}) — {machine()}\n")
     width = max(len(r) for r in rows)
     rows = [r + [""] * (width - len(r)) for r in rows]
     headers = ["config", "measure", "ms per env step", "reference (ms)", "ratio", "goal", "vs full meshes"]

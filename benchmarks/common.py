@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-import platform
 import time
 from collections.abc import Callable
 
@@ -26,8 +25,12 @@ def best_time(fn: Callable[[], object], repeats: int = 5, warmup: int = 1) -> fl
 def machine() -> str:
     import torch
 
-    cpu = f"CPU x{os.cpu_count()} ({platform.processor() or platform.machine()})"
-    dev = torch.cuda.get_device_name(0) if torch.cuda.is_available() else cpu
+    from rewarding_dino_gym.precision import describe_cpu
+
+    cpu = describe_cpu()  # the CPU kind: vector flags, ISA caps in force, what ATen / oneDNN use, precision auto
+    kind = (f"{cpu['cpu']} ({cpu['flags']}; caps {cpu['caps']}; ATen {cpu['aten']}, oneDNN {cpu['onednn']}; "
+            f"precision auto = {cpu['precision_auto']})")
+    dev = f"{torch.cuda.get_device_name(0)}, host {kind}" if torch.cuda.is_available() else kind
     return f"{dev}, torch {torch.__version__}, {torch.get_num_threads()} threads"
 
 

@@ -185,6 +185,17 @@ def _resume_state(a: Args, csv_path: Path, ckpt: Path, args_path: Path) -> list[
 
 
 def train(a: Args) -> list[dict]:
+    """Train (or resume) one run; the process's torch thread count is as before when it returns."""
+    import torch
+
+    threads = torch.get_num_threads()
+    try:
+        return _train(a)
+    finally:
+        torch.set_num_threads(threads)  # a baseline run uses one thread; a caller in this process gets its own back
+
+
+def _train(a: Args) -> list[dict]:
     import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import BaseCallback, CallbackList

@@ -99,7 +99,10 @@ class RewardHead(nn.Module):
     """FiLM-conditioned reward head over the patch tokens of several views.
 
     Shapes: ``tokens`` is ``(N, V, T, D)`` (views, tokens per view, token dim) and ``goal`` is ``(N, G)`` or
-    ``(G,)`` (broadcast to all N); the output is ``(N,)``.
+    ``(G,)`` (broadcast to all N); the output is ``(N,)``. With ``goal_index`` (``(N,)`` integers), ``goal`` is a
+    table ``(U, G)`` of distinct goals and row ``i`` is scored under ``goal[goal_index[i]]``: the FiLM generator
+    then runs once per distinct goal instead of once per row (in training, a batch of 1,024 states has a handful of
+    prompts, and the generator is a third of the head's multiply-adds).
 
     Example:
         >>> import torch
@@ -124,20 +127,19 @@ class RewardHead(nn.Module):
         self.film = FiLMGenerator(c.goal_dim, c.film_hidden, c.hidden[: c.film_layers])
         self.out = nn.Linear(c.hidden[-1], 1)
 
-    def forward(self, tokens: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
+    def forward(self, tokens: torch.Tensor, goal: torch.Tensor, goal_index: torch.Tensor | None = None) -> torch.Tensor:
         c = self.config
         if tokens.ndim != 4 or tuple(tokens.shape[1:]) != (c.num_views, c.num_tokens, c.token_dim):
             raise ValueError(
                 f"tokens must be (N, {c.num_views}, {c.num_tokens}, {c.token_dim}), got {tuple(tokens.shape)}"
             )
-        n = tokens.shape[0]
-        goal = goal.to(dtype=self.out.weight.dtype, device=tokens.device)
-        if goal.ndim == 1:
-            goal = goal.unsqueeze(0).expand(n, -1)
-        if goal.shape != (n, c.goal_dim):
-            raise ValueError(f"goal embedding must be ({n}, {c.goal_dim}) or ({c.goal_dim},), got {tuple(goal.shape)}")
+        film = self.film(self._goal_table(goal, goal_index, tokens))
+        if goal_index is not None:
+            # index_select, not film[index]: advanced indexing's backward accumulates in a nondeterministic order on
+            # the CPU, and an exact resume needs bitwise-equal gradients
+            index = goal_index.to(tokens.device)
+            film = [(gamma.index_select(0, index), beta.index_select(0, index)) for gamma, beta in film]
         x = self.project(tokens)
-        film = self.film(goal)
         for i, (lin, norm) in enumerate(zip(self.linears, self.norms)):
             x = norm(lin(x))
             if i < len(film):
@@ -145,6 +147,21 @@ class RewardHead(nn.Module):
                 x = gamma * x + beta
             x = self.act(x)
         return self.out(x).squeeze(-1)
+
+    def _goal_table(self, goal: torch.Tensor, goal_index: torch.Tensor | None, tokens: torch.Tensor) -> torch.Tensor:
+        """The goals the FiLM generator runs on: ``(N, G)``, or ``(1, G)`` (one goal, broadcast), or ``(U, G)``."""
+        c, n = self.config, tokens.shape[0]
+        goal = goal.to(dtype=self.out.weight.dtype, device=tokens.device)
+        if goal_index is not None:
+            if goal.ndim != 2 or goal.shape[1] != c.goal_dim or goal_index.shape != (n,):
+                raise ValueError(f"with goal_index, goal must be (U, {c.goal_dim}) and goal_index ({n},); got "
+                                 f"{tuple(goal.shape)} and {tuple(goal_index.shape)}")
+            return goal
+        if goal.ndim == 1 and goal.shape == (c.goal_dim,):
+            return goal.unsqueeze(0)  # FiLM's (1, width) parameters broadcast over the N rows
+        if goal.shape != (n, c.goal_dim):
+            raise ValueError(f"goal embedding must be ({n}, {c.goal_dim}) or ({c.goal_dim},), got {tuple(goal.shape)}")
+        return goal
 
     def project(self, tokens: torch.Tensor) -> torch.Tensor:
         """The per-view 1x1 convolutions of every token, flattened per view and concatenated: ``(N, V*K*T)``.

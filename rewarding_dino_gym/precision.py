@@ -2,8 +2,8 @@
 
 ``auto`` (the default everywhere) runs bfloat16 autocast where the device runs it natively (CUDA; CPUs with
 AVX512-BF16 or AMX) and float32 elsewhere: on a CPU without native bf16, autocast emulates it and is 2-3.4x
-*slower* than float32 for a ViT-S forward (FACTS.md; ``benchmarks/bench_precision.py`` measures both here and
-under an emulated such CPU). ``bf16`` and ``fp32`` force one. The CPU is probed once per process; what a stage
+*slower* than float32 for a ViT-S forward (``benchmarks/bench_precision.py`` measures both here and under an
+emulated such CPU). ``bf16`` and ``fp32`` force one. The CPU is probed once per process; what a stage
 ran in is recorded (feature caches: ``precision``; reports: ``precision``).
 
 Example:
@@ -17,6 +17,9 @@ Example:
 from __future__ import annotations
 
 import os
+import re
+import subprocess
+import sys
 from functools import cache
 from typing import Any, Literal, get_args
 
@@ -76,3 +79,50 @@ def resolve_precision(precision: str, device: Any) -> str:
 
 def uses_bf16(precision: str, device: Any) -> bool:
     return resolve_precision(precision, device) == "bf16"
+
+
+# the three libraries in torch that pick their kernels by CPU, and the variable that caps each (AVX2-only emulation:
+# ATEN_CPU_CAPABILITY=avx2 DNNL_MAX_CPU_ISA=AVX2 MKL_ENABLE_INSTRUCTIONS=AVX2)
+ISA_CAPS = ("ATEN_CPU_CAPABILITY", "DNNL_MAX_CPU_ISA", "MKL_ENABLE_INSTRUCTIONS")
+CPU_FLAGS = ("avx2", "fma", "avx512f", "avx512_bf16", "amx_bf16")
+
+_LIBRARY_PROBE = """
+import torch
+torch.nn.Conv2d(64, 64, 3)(torch.randn(4, 64, 32, 32))  # a convolution large enough for oneDNN
+torch.randn(64, 64) @ torch.randn(64, 64)  # an SGEMM through MKL
+"""
+
+
+def library_isas() -> dict[str, str]:
+    """What oneDNN and MKL report they run on in a fresh process with this environment (their verbose modes)."""
+    env = {**os.environ, "ONEDNN_VERBOSE": "1", "MKL_VERBOSE": "1"}
+    try:
+        out = subprocess.run([sys.executable, "-c", _LIBRARY_PROBE], env=env, capture_output=True, text=True,
+                             timeout=120).stdout
+    except (OSError, subprocess.TimeoutExpired) as e:
+        return {"onednn": f"probe failed ({e})", "mkl": f"probe failed ({e})"}
+    dnnl = re.search(r"onednn_verbose,.*isa:(.+)", out)
+    mkl = re.search(r"MKL_VERBOSE (oneMKL|Intel\(R\) MKL) ([^\n]*?) for ([^\n]*?processors)", out)
+    return {"onednn": dnnl.group(1).strip() if dnnl else "not reported",
+            "mkl": f"{mkl.group(2)} for {mkl.group(3)}" if mkl else "not reported"}
+
+
+def describe_cpu(probe_libraries: bool = True) -> dict[str, str]:
+    """The CPU kind a run measured: the CPU and its vector flags, the ISA caps set, what ATen, oneDNN and MKL use,
+    and what ``precision="auto"`` picks. :func:`cpu_kind_line` is it in one line (CI's log and the benchmarks print
+    it)."""
+    import torch
+
+    info = open("/proc/cpuinfo").read() if os.path.exists("/proc/cpuinfo") else ""
+    model = re.search(r"model name\s*:\s*(.+)", info)
+    flags = set((re.search(r"^flags\s*:\s*(.+)$", info, re.M) or re.search("(.*)", "")).group(1).split())
+    d = {"cpu": f"{model.group(1).strip() if model else 'unknown'} x{os.cpu_count()}",
+         "flags": " ".join(f for f in CPU_FLAGS if f in flags) or "none of " + " ".join(CPU_FLAGS),
+         "caps": " ".join(f"{k}={os.environ[k]}" for k in ISA_CAPS if k in os.environ) or "none",
+         "aten": torch.backends.cpu.get_cpu_capability(), "threads": str(torch.get_num_threads()),
+         "native_bf16": str(cpu_has_fast_bf16()), "precision_auto": resolve_precision("auto", "cpu")}
+    return {**d, **(library_isas() if probe_libraries else {})}
+
+
+def cpu_kind_line(probe_libraries: bool = True) -> str:
+    return "CPU kind: " + "; ".join(f"{k} {v}" for k, v in describe_cpu(probe_libraries).items())

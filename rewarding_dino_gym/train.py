@@ -324,10 +324,10 @@ def _provenance(config: TrainConfig, ds: Any, cache: Any, tasks: list[str], seco
 
 # ------------------------------------------------------------------------------------------------- loop
 def _scores(s: Setup, batch: PairBatch, tokens: Any, autocast: bool = True) -> Any:
-    goal = s.goals[torch.from_numpy(np.concatenate([batch.prompt, batch.prompt])).to(s.device)]
+    index = torch.from_numpy(np.concatenate([batch.prompt, batch.prompt])).to(s.device)
     head = s.forward if s.forward is not None and s.model.head.training else s.model.head
     with torch.autocast(s.device.type, dtype=torch.bfloat16, enabled=autocast and s.dtype == torch.bfloat16):
-        out = head(tokens, goal).float()
+        out = head(tokens, s.goals, goal_index=index).float()  # FiLM once per (task, prompt), not per row
     return out[: len(batch.better)], out[len(batch.better) :]
 
 

@@ -3,14 +3,65 @@
 from __future__ import annotations
 
 import os
+import random
 import warnings
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 
+# gymnasium_robotics and metaworld register gymnasium ids when imported: imported once here, before any test
+# snapshots the registry (the fixture below removes what a test registers, so ids registered by a first import
+# inside a test would go)
+import gymnasium as gym
+import gymnasium_robotics  # noqa: F401
+import metaworld  # noqa: F401
+import numpy as np
 import pytest
+import torch
+
+import rewarding_dino_gym  # noqa: F401
+from rewarding_dino_gym import tasks as _tasks
 
 TINY = {"depth": 1}
+
+
+def pytest_report_header(config):
+    """The CPU kind in the header of every run (CI's log too): float kernels and bf16 speed depend on it."""
+    from rewarding_dino_gym.precision import cpu_kind_line
+
+    return cpu_kind_line(probe_libraries=False)
+
+
+@pytest.fixture(autouse=True)
+def _process_state_is_restored():
+    """Every test starts from the same process-wide state, whatever ran before it.
+
+    torch's thread count picks the float kernels (a test that left it at 1 made every later test run on one of the
+    two cores, with other float sums), so a test that changes it and does not put it back fails here. The global
+    RNGs, the environment variables, gymnasium's registry and the package's own task registry are restored
+    silently: a test may use them, but not hand them on.
+    """
+    threads = torch.get_num_threads()
+    rngs = torch.random.get_rng_state(), np.random.get_state(), random.getstate()
+    environ = dict(os.environ)
+    registry = dict(gym.registry)
+    user_tasks = dict(_tasks._REGISTERED)
+    yield
+    left = torch.get_num_threads()
+    torch.set_num_threads(threads)
+    torch.random.set_rng_state(rngs[0])
+    np.random.set_state(rngs[1])
+    random.setstate(rngs[2])
+    os.environ.clear()
+    os.environ.update(environ)
+    for key in set(gym.registry) - set(registry):
+        del gym.registry[key]
+    gym.registry.update(registry)
+    _tasks._REGISTERED.clear()
+    _tasks._REGISTERED.update(user_tasks)
+    if left != threads:
+        pytest.fail(f"the test left torch.get_num_threads() at {left} (was {threads}); restore it (e.g. "
+                    "try/finally around torch.set_num_threads), or later tests run on other kernels")
 
 
 @pytest.fixture(scope="session")

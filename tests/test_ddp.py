@@ -69,12 +69,16 @@ def test_two_rank_ddp_equals_single_process_and_resumes(cache, tmp_path, monkeyp
         return real(s, config, optimizer, epoch)
 
     monkeypatch.setattr(train_mod, "train_epoch", killed_in_epoch_3)
-    torch.set_num_threads(1)  # as each rank (OMP_NUM_THREADS=1): the same kernels, so the same float sums
     single = TrainConfig(features=cache, out=tmp_path / "single", epochs=3, pairs_per_epoch=1024, batch_size=256,
                          lr=1e-3, lr_schedule="cosine", device="cpu", precision="fp32", seed=0, task_partitions=2,
                          preset="cpu-small")
-    with pytest.raises(KeyboardInterrupt):
-        train(single, progress=False)
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # as each rank (OMP_NUM_THREADS=1): the same kernels, so the same float sums
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            train(single, progress=False)
+    finally:
+        torch.set_num_threads(threads)  # the rest of the suite runs on both cores again
     assert len((tmp_path / "single" / "metrics.csv").read_text().splitlines()) == 3  # epochs 1, 2
     torchrun(cache, tmp_path / "single", epochs=3)  # the same recipe: resumes at epoch 3 on 2 ranks
     a = load_file(str(tmp_path / "ddp" / "last" / "head.safetensors"))

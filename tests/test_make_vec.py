@@ -19,6 +19,7 @@ from rewarding_dino_gym.shaping import PBRSRewardWrapper
 from rewarding_dino_gym.vector import PBRSVectorWrapper
 
 from .conftest import tiny_config
+from .tolerances import assert_float32_close
 
 TASK, ID, N = "window-close-v3", "RewardingDINO/window-close-v3", 3
 
@@ -86,7 +87,7 @@ def test_make_vec_rewards_equal_single_wrappers(weights, strategy):
     for i, env in enumerate(singles):
         o, single_info = env.reset(seed=7 + i)
         np.testing.assert_allclose(obs[i], o)
-        assert envs._phi[i] == pytest.approx(single_info["rdino/potential"], abs=1e-5)
+        assert_float32_close(envs._phi[i], single_info["rdino/potential"])  # batch 2 vs 1: tests/tolerances.py
     actions = np.random.default_rng(0).uniform(-1, 1, (8, 2, 4)).astype(np.float32)
     for t in range(len(actions)):  # across one auto-reset at step 6
         _, rewards, term, trunc, _ = envs.step(actions[t])

@@ -14,6 +14,7 @@ from rewarding_dino_gym.model import EncoderMismatchError, RewardModel, RewardMo
 from rewarding_dino_gym.surrogate import SURROGATE_RECIPE
 
 from .conftest import TINY
+from .tolerances import assert_float32_close
 
 
 def views(n=3, size=32, seed=0):
@@ -25,7 +26,7 @@ def test_score_contract(tiny_model):
     out = tiny_model.score(views(5), "open the drawer")
     assert out.shape == (5,) and out.dtype == np.float32
     assert not tiny_model.head.training
-    np.testing.assert_allclose(tiny_model.score(views(5), "open the drawer", batch_size=2), out, rtol=1e-5, atol=1e-6)
+    assert_float32_close(tiny_model.score(views(5), "open the drawer", batch_size=2), out)  # batch 2 vs 5
 
 
 def test_one_encoder_pass_for_all_views(tiny_model):

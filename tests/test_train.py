@@ -78,8 +78,12 @@ def test_resume_reproduces_uninterrupted_losses(cache, tmp_path, monkeypatch):
 
 @pytest.mark.parametrize("precision", ["fp32", "bf16"])
 def test_resident_equals_memmap(cache, tmp_path, precision):
-    a = train(cfg(cache, tmp_path / "m", epochs=1, token_storage="memmap", precision=precision), progress=False)
-    b = train(cfg(cache, tmp_path / "r", epochs=1, token_storage="resident", precision=precision), progress=False)
+    # bf16 autocast runs in software where the CPU lacks AVX512-BF16/AMX (147 s for the fp32 run's 8 batches on an
+    # AVX2-only CPU): 2 batches check the same thing, that both storages feed identical 16-bit tokens to training
+    kw = dict(epochs=1, precision=precision, **({"pairs_per_epoch": 512, "val_pairs": 256} if precision == "bf16"
+                                               else {}))
+    a = train(cfg(cache, tmp_path / "m", token_storage="memmap", **kw), progress=False)
+    b = train(cfg(cache, tmp_path / "r", token_storage="resident", **kw), progress=False)
     assert a.history[0]["losses"] == b.history[0]["losses"]
     assert np.isfinite(a.history[0]["losses"]).all()
 

@@ -9,6 +9,7 @@ from rewarding_dino_gym.shaping import PBRSRewardWrapper
 from rewarding_dino_gym.vec_shaping import make_shaped_vec_env
 
 from .fake_envs import PointMassEnv
+from .tolerances import assert_float32_close
 
 N, STEPS, MAX = 3, 11, 4
 
@@ -43,8 +44,9 @@ def test_batched_equals_single_env_wrappers(model):
     for t in range(STEPS):
         for i, env in enumerate(singles):
             _, r, term, trunc, info = env.step(actions[t, i])
-            assert r == pytest.approx(vec_rewards[t][i], abs=1e-5)
-            assert info["rdino/potential"] == pytest.approx(vec_phi[t][i], abs=1e-5)
+            # batch N vs batch 1 in float32 (tests/tolerances.py); a reward carries two potentials: 1 + gamma
+            assert_float32_close(r, vec_rewards[t][i], terms=1.9, msg=f"reward at (t={t}, env {i})")
+            assert_float32_close(info["rdino/potential"], vec_phi[t][i], msg=f"potential at (t={t}, env {i})")
             assert (term or trunc) == vec_dones[t][i]
             if term or trunc:
                 env.reset()  # as the VecEnv auto-resets (no new seed)
@@ -113,5 +115,5 @@ def test_subproc_shaping_equals_dummy_and_sends_each_frame_once(model):
             resent += sum(FRAMES_KEY in venv.unwrapped.reset_infos[i] for i in np.flatnonzero(~dones))
         venv.close()
         runs[cls] = (np.array(rewards), resent)
-    np.testing.assert_allclose(runs["subproc"][0], runs["dummy"][0], atol=1e-5)  # across auto-resets (MAX = 4)
+    assert_float32_close(runs["subproc"][0], runs["dummy"][0], terms=1.9)  # across auto-resets (MAX = 4)
     assert runs["subproc"][1] == 0 and runs["dummy"][1] == 0  # a reset's frames are not sent again
