@@ -5,6 +5,8 @@ from __future__ import annotations
 import hashlib
 from pathlib import Path
 
+from .trust import contained
+
 
 def sha256(path: Path) -> str:
     h = hashlib.sha256()
@@ -16,4 +18,5 @@ def sha256(path: Path) -> str:
 
 def mismatched(directory: Path, digests: dict[str, str]) -> list[str]:
     """Names in ``digests`` (file name -> sha256) whose file in ``directory`` is missing or differs."""
-    return [f for f, d in digests.items() if not (Path(directory) / f).is_file() or sha256(Path(directory) / f) != d]
+    paths = {f: contained(directory, f, "checksummed file") for f in digests}  # a listed name may not leave it
+    return [f for f, d in digests.items() if not paths[f].is_file() or sha256(paths[f]) != d]

@@ -14,6 +14,7 @@ import sys
 from collections.abc import Callable, Sequence
 
 from ._compat import use_headless_gl
+from .trust import UntrustedCodeError
 
 use_headless_gl()
 
@@ -59,7 +60,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     run: Callable[[argparse.Namespace], int] = importlib.import_module(args._module).run
     try:
         return int(run(args) or 0)
-    except (ValueError, FileNotFoundError, TypeError) as e:  # user errors: a message, not a traceback
+    except (ValueError, FileNotFoundError, TypeError, UntrustedCodeError) as e:  # user errors: a message, no traceback
         if args.verbose:
             raise
         print(f"rdino {args.command}: error: {e}", file=sys.stderr)

@@ -1,5 +1,6 @@
 """``rdino collect``: trajectories of any task (Meta-World, pick-cube, a user's own env given by a
-:class:`~.task_spec.TaskSpec`) from random and expert policies, rendered from cameras.
+:class:`~.task_spec.TaskSpec`) from random and expert policies, and from saved policies (:mod:`.policies`: the
+states a learning policy visits), rendered from cameras.
 
 Collection is split into chunks of episodes, one shard each. A chunk's content depends only on (seed, task,
 chunk number): its env, policy and camera-jitter RNGs are seeded from those, so a killed run resumes by redoing
@@ -32,6 +33,7 @@ from .dataset import (
     write_shard,
 )
 from .envs import expert_policy
+from .policies import PolicySource, parse_policies
 from .render import GRIPPER_CAMERA, MultiViewRenderer, RenderSpec, release_renderers
 from .task_spec import TaskSpec
 from .tasks import catalogue, get_task, is_builtin, training_tasks
@@ -103,6 +105,10 @@ class CollectConfig:
             after ``tasks``, and their specs recorded in ``dataset.json``. A task's views (``cameras`` ...) replace
             the render's; all tasks of one dataset must agree on them.
         random_episodes / expert_episodes: per task.
+        policies: saved policies to collect from, ``TASK=REF`` (REF: an SB3 checkpoint ``path.zip`` or
+            ``sb3:<ALGO>:path.zip``, or ``module:callable``; several per task take turns), see :mod:`.policies`.
+        policy_episodes: per task, from its policies, switching to random actions while the task is solved (as
+            the experts do); recorded as policy kind ``policy`` (2), after the random and expert episodes.
         max_steps: episode length cap (Meta-World truncates at 500).
         render: cameras, resolution, fast mode and gripper-camera jitter bounds.
         action_repeat: random-policy repeat n; None takes each task's value from the catalogue.
@@ -121,6 +127,8 @@ class CollectConfig:
     task_files: list[Path] = field(default_factory=list)
     random_episodes: int = 2
     expert_episodes: int = 2
+    policies: list[str] = field(default_factory=list)
+    policy_episodes: int = 0
     max_steps: int = 500
     render: RenderSpec = field(default_factory=lambda: RenderSpec(
         cameras=(GRIPPER_CAMERA, "corner", "corner2"), jitter_pos=0.01, jitter_rot_deg=3.0))
@@ -152,11 +160,13 @@ class CollectConfig:
         given.update({s.name: s for s in file_specs})
         self.specs = {t: given[t] if t in given else get_task(t) for t in self.tasks}
         self.render = _task_views(self.render, list(self.specs.values()))
-        for name in ("random_episodes", "expert_episodes"):
+        for name in ("random_episodes", "expert_episodes", "policy_episodes"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
-        if self.random_episodes + self.expert_episodes == 0:
-            raise ValueError("nothing to collect: random_episodes and expert_episodes are both 0")
+        if self.episodes() == 0:
+            raise ValueError("nothing to collect: random_episodes, expert_episodes and policy_episodes are all 0")
+        self.policies = [str(p) for p in self.policies]
+        self.policy_sources = parse_policies(self.policies, self.tasks, self.policy_episodes)
         if self.max_steps < 1 or self.episodes_per_chunk < 1 or self.workers < 1:
             raise ValueError("max_steps, episodes_per_chunk and workers must be >= 1")
 
@@ -167,8 +177,21 @@ class CollectConfig:
     def repeat_for(self, task: str) -> int:
         return self.action_repeat if self.action_repeat is not None else self.spec(task).action_repeat
 
+    def episodes(self) -> int:
+        """Episodes per task: random, then expert, then policy ones."""
+        return self.random_episodes + self.expert_episodes + self.policy_episodes
+
+    def episode_kind(self, ep: int) -> int:
+        """0 random, 1 expert, 2 policy (``dataset.POLICY_KINDS``) for episode ``ep`` of a task."""
+        return 0 if ep < self.random_episodes else 1 if ep < self.random_episodes + self.expert_episodes else 2
+
+    def policy_for(self, task: str, ep: int) -> PolicySource:
+        """The source policy episode ``ep`` of ``task`` rolls out (the task's sources take turns)."""
+        sources = self.policy_sources[task]
+        return sources[(ep - self.random_episodes - self.expert_episodes) % len(sources)]
+
     def num_chunks(self) -> int:
-        return -(-(self.random_episodes + self.expert_episodes) // self.episodes_per_chunk)
+        return -(-self.episodes() // self.episodes_per_chunk)
 
     def meta(self) -> dict[str, Any]:
         return {"format_version": FORMAT_VERSION, "tasks": list(self.tasks), "render": self.render.to_dict(),
@@ -178,7 +201,15 @@ class CollectConfig:
                 "eps_r": self.eps_r, "num_chunks": self.num_chunks(),
                 # a user's own tasks only, so datasets of catalogue tasks keep their bytes
                 **({"task_specs": custom} if (custom := {t: self.spec(t).to_dict() for t in self.tasks
-                                                         if not is_builtin(t)}) else {})}
+                                                         if not is_builtin(t)}) else {}),
+                **(self._policy_meta() if self.policy_episodes else {})}
+
+    def _policy_meta(self) -> dict[str, Any]:
+        """Which policies (file, sha256) and which share of each task's episodes (only when any, so datasets
+        without them keep their bytes)."""
+        return {"policy_episodes": self.policy_episodes,
+                "policy_fraction": round(self.policy_episodes / self.episodes(), 6),
+                "policies": {t: [s.record(self.out) for s in self.policy_sources[t]] for t in self.tasks}}
 
 
 def _task_views(render: RenderSpec, specs: list[TaskSpec]) -> RenderSpec:
@@ -232,15 +263,18 @@ def collect_chunk(config: CollectConfig, task: str, chunk: int) -> int:
         renderer = MultiViewRenderer(c.render)
         renderer.check_cameras(env)
         low, high = env.action_space.low, env.action_space.high
-        episodes = range(chunk * c.episodes_per_chunk,
-                         min((chunk + 1) * c.episodes_per_chunk, c.random_episodes + c.expert_episodes))
+        episodes = range(chunk * c.episodes_per_chunk, min((chunk + 1) * c.episodes_per_chunk, c.episodes()))
+        loaded: dict[PolicySource, Any] = {}
         cols: dict[str, list] = {k: [] for k in ("reward", "success", "tcp", "action", "state", "acting",
                                                 "episode", "step", "policy", "ep_cam_jitter")}
         images: dict[str, list] = {cam: [] for cam in c.render.cameras}
         for ep in episodes:
             rand = RandomRepeatPolicy(low, high, c.repeat_for(task), rng)
-            expert = ep >= c.random_episodes
-            policy = ExpertSwitchPolicy(expert_policy(spec), rand, low, high) if expert else rand
+            kind = c.episode_kind(ep)
+            if kind == 2:
+                src = c.policy_for(task, ep)
+                saved = loaded[src] if src in loaded else loaded.setdefault(src, src.load())  # once per chunk
+            policy = ExpertSwitchPolicy(expert_policy(spec) if kind == 1 else saved, rand, low, high) if kind else rand
             jitter = (renderer.jitter_gripper_camera(env, rng) if c.render.jitter_pos or c.render.jitter_rot_deg
                       else np.zeros(6, np.float32))
             rec = run_episode(env, policy, renderer, c.max_steps, spec.tcp_fn())
@@ -249,7 +283,7 @@ def collect_chunk(config: CollectConfig, task: str, chunk: int) -> int:
                 cols[k].extend(rec[k])
             cols["episode"].extend([ep] * n)
             cols["step"].extend(range(n))
-            cols["policy"].extend([int(expert)] * n)
+            cols["policy"].extend([kind] * n)
             cols["ep_cam_jitter"].append(jitter)
             for frames in rec["images"]:
                 for cam, img in zip(c.render.cameras, frames):

@@ -35,9 +35,10 @@ from .plotting import subplots
 from .render import RenderSpec
 from .task_spec import TaskSpec
 from .tasks import get_task
+from .trust import contained
 
 FORMAT_VERSION = 1
-POLICY_KINDS = ("random", "expert")
+POLICY_KINDS = ("random", "expert", "policy")  # the "policy" column: 0, 1, 2 (saved policies)
 META_NAME, INDEX_NAME, STATS_NAME = "dataset.json", "index.npz", "stats.json"
 SCALAR_KEYS = ("reward", "success", "tcp", "episode", "step", "policy", "acting")
 
@@ -108,8 +109,9 @@ class Dataset:
         >>> ds.index["reward_norm"].shape, ds.tasks, ds.render.cameras  # doctest: +SKIP
     """
 
-    def __init__(self, root: str | Path) -> None:
+    def __init__(self, root: str | Path, trust_remote_code: bool = False) -> None:
         self.root = Path(root)
+        self.trust_remote_code = trust_remote_code  # whether the recorded task specs' code may resolve (trust.py)
         meta_path = self.root / META_NAME
         if not meta_path.is_file():
             raise FileNotFoundError(f"{self.root} is not a dataset: no {META_NAME} (make one with `rdino collect`)")
@@ -120,8 +122,8 @@ class Dataset:
         with np.load(self.root / INDEX_NAME, allow_pickle=False) as z:
             self.index = {k: z[k] for k in z.files}
         self.tasks: list[str] = list(self.meta["tasks"])
-        self.shards = [ShardInfo(str(t), int(c), self.root / str(p), int(n)) for t, c, p, n in
-                       json.loads((self.root / STATS_NAME).read_text())["shards"]]
+        self.shards = [ShardInfo(str(t), int(c), contained(self.root, p, f"{STATS_NAME} shard path"), int(n))
+                       for t, c, p, n in json.loads((self.root / STATS_NAME).read_text())["shards"]]
 
     @property
     def cameras(self) -> tuple[str, ...]:
@@ -131,7 +133,10 @@ class Dataset:
         """The spec ``task`` was collected with: recorded in ``dataset.json`` for a user's own task, else the
         catalogue's (:func:`~.tasks.get_task`)."""
         recorded = self.meta.get("task_specs", {})
-        return TaskSpec.from_dict(recorded[task]) if task in recorded else get_task(task)
+        if task not in recorded:
+            return get_task(task)
+        origin = f"the dataset {str(self.root)!r} ({META_NAME}, task_specs)"
+        return TaskSpec.from_record(recorded[task], origin, self.trust_remote_code)
 
     @property
     def num_frames(self) -> int:
@@ -204,11 +209,14 @@ def build_index(root: str | Path) -> dict[str, Any]:
         keep = dedup_mask(index["tcp"][sel].astype(np.float64), norm, eps_c, eps_r, seed=int(meta.get("seed", 0)) + ti)
         index["kept"][sel] = keep
         pol = index["policy"][sel]
+        episodes = {k: len(np.unique(index["traj"][sel][pol == i])) for i, k in enumerate(POLICY_KINDS)}
+        if not episodes["policy"]:
+            del episodes["policy"]  # datasets without saved-policy episodes keep their stats' bytes
         per_task[task] = {"frames": len(sel), "kept": int(keep.sum()), "kept_fraction": float(keep.mean()),
-                          "reward_min": lo, "reward_max": hi,
-                          "episodes": {k: len(np.unique(index["traj"][sel][pol == i]))
-                                       for i, k in enumerate(POLICY_KINDS)},
-                          "expert_success_rate": _success_rate(index, sel, pol)}
+                          "reward_min": lo, "reward_max": hi, "episodes": episodes,
+                          "expert_success_rate": _success_rate(index, sel, pol),
+                          **({"policy_success_rate": _success_rate(index, sel, pol, kind=2)} if "policy" in episodes
+                             else {})}
     tmp = root / "index.tmp.npz"
     write_npz(tmp, index, compresslevel=None)
     tmp.replace(root / INDEX_NAME)
@@ -217,11 +225,12 @@ def build_index(root: str | Path) -> dict[str, Any]:
     return stats
 
 
-def _success_rate(index: dict[str, np.ndarray], sel: np.ndarray, pol: np.ndarray) -> float | None:
-    trajs = index["traj"][sel][pol == 1]
+def _success_rate(index: dict[str, np.ndarray], sel: np.ndarray, pol: np.ndarray, kind: int = 1) -> float | None:
+    """The share of ``kind``'s episodes (1 expert, 2 saved policy) that succeed at some step."""
+    trajs = index["traj"][sel][pol == kind]
     if len(trajs) == 0:
         return None
-    succ = index["success"][sel][pol == 1]
+    succ = index["success"][sel][pol == kind]
     return float(np.mean([succ[trajs == t].any() for t in np.unique(trajs)]))
 
 
@@ -237,9 +246,11 @@ def summary_text(root: str | Path) -> str:
              f"{'r min':>6s} {'r max':>6s}"]
     for task, s in stats["tasks"].items():
         succ = "-" if s["expert_success_rate"] is None else f"{s['expert_success_rate']:.0%}"
+        pol = (f"  + {s['episodes']['policy']} saved-policy episodes ({s['policy_success_rate']:.0%} succeed)"
+               if "policy" in s["episodes"] else "")
         lines.append(f"{task:28s} {s['frames']:7d} {s['kept']:6d} {s['kept_fraction']:6.1%} "
                      f"{s['episodes']['random']:5d} {s['episodes']['expert']:4d} {succ:>8s} "
-                     f"{s['reward_min']:6.2f} {s['reward_max']:6.2f}")
+                     f"{s['reward_min']:6.2f} {s['reward_max']:6.2f}{pol}")
     return "\n".join(lines)
 
 

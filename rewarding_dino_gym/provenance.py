@@ -65,8 +65,9 @@ class TrainingRecord:
     task_specs: dict[str, TaskSpec] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        self.task_specs = {k: v if isinstance(v, TaskSpec) else TaskSpec.from_dict(v)
-                           for k, v in dict(self.task_specs).items()}
+        # read back from a head's config.json: data, whose code resolves only with trust (rewarding_dino_gym.trust)
+        self.task_specs = {k: v if isinstance(v, TaskSpec) else TaskSpec.from_record(
+            v, "a head's config.json (training.task_specs)") for k, v in dict(self.task_specs).items()}
         if isinstance(self.recipe, dict):
             known = {f.name for f in fields(Recipe)}
             self.recipe = Recipe(**{k: v for k, v in self.recipe.items() if k in known})

@@ -28,6 +28,7 @@ from .precision import uses_bf16
 from .registry import PACKAGE_WEIGHTS, read_registry
 from .task_spec import TaskSpec
 from .tasks import add_task, get_task, is_builtin, metaworld_v3_tasks
+from .trust import contained
 
 NAMESPACE = "RewardingDINO"
 HEAD_WEIGHTS_ENV_VAR = "RDINO_WEIGHTS"
@@ -59,7 +60,7 @@ def shipped_weights(name: str | None = None) -> Path:
     name = name or reg["default"]
     if name not in reg["models"]:
         raise ValueError(f"no shipped checkpoint {name!r}; shipped: {sorted(reg['models'])}")
-    return PACKAGE_WEIGHTS / reg["models"][name]["path"]
+    return contained(PACKAGE_WEIGHTS, reg["models"][name]["path"], "registry.json model path")
 
 
 def load_model(weights: str | os.PathLike, device: str = "cpu", precision: str = "auto",
@@ -372,13 +373,22 @@ def register_task(spec: TaskSpec | str | os.PathLike) -> list[str]:
     return [env_id(spec.name, reward=r) for r in REWARDS]
 
 
-def register_head_tasks(weights: str | os.PathLike) -> list[str]:
+def register_head_tasks(weights: str | os.PathLike, trust_remote_code: bool = False) -> list[str]:
     """Register every user task a head recorded (``config.json``'s ``training.task_specs``): its ids then make
-    the env it was trained on. Returns the shaped ids."""
+    the env it was trained on. Returns the shaped ids.
+
+    A recorded spec names code (its env factory, success test ...). Unless ``trust_remote_code``, only this
+    package's own task modules and registered gymnasium ids are accepted: a spec naming anything else is refused
+    (:class:`~.trust.UntrustedCodeError`) before anything is imported or registered.
+    """
     from .hub import resolve_head
 
     path = resolve_head(str(weights)) / "config.json"
     if not path.is_file():
         raise FileNotFoundError(f"weights={str(weights)!r} is not a model directory (no config.json)")
-    specs = json.loads(path.read_text()).get("training", {}).get("task_specs", {})
-    return [register_task(TaskSpec.from_dict(d))[0] for d in specs.values()]
+    recorded = json.loads(path.read_text()).get("training", {}).get("task_specs", {})
+    origin = f"the head {str(weights)!r} (config.json, training.task_specs)"
+    specs = [TaskSpec.from_record(d, origin, trust_remote_code) for d in recorded.values()]
+    for spec in specs:
+        spec.check_trusted()  # all refused before any is registered
+    return [register_task(spec)[0] for spec in specs]

@@ -9,7 +9,9 @@ import warnings
 from .encoders import SurrogateEncoderWarning
 from .envs import make_task_env
 from .model import RewardModel, RewardModelConfig
+from .registration import register_head_tasks
 from .render import MultiViewRenderer, RenderSpec
+from .tasks import is_builtin
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -18,6 +20,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--weights", default=None, help="model directory (default: a fresh head on the surrogate encoder)")
     p.add_argument("--size", type=int, default=224)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--trust-remote-code", action="store_true",
+                   help="let --weights' recorded task specs (a --task of your own that the head was trained on) "
+                        "import the code they name; without it only this package's tasks and registered ids resolve")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -33,6 +38,8 @@ def run(args: argparse.Namespace) -> int:
             model = RewardModel.from_config(cfg)
     if model.surrogate:
         print("NOTE: surrogate encoder (seeded random-init ViT-S/16, not pretrained DINOv3)")
+    if args.weights and not is_builtin(args.task):  # a task of the user's own that the head recorded
+        register_head_tasks(args.weights, trust_remote_code=args.trust_remote_code)
     env = make_task_env(args.task, seed=args.seed)
     try:
         env.reset(seed=args.seed)

@@ -19,14 +19,18 @@ from __future__ import annotations
 import importlib
 import json
 from collections.abc import Callable, Mapping
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
+from .trust import check_code_reference
+
 SPLITS = ("train", "held_out")
+# not recorded: where a spec was read from, and whether the user trusts that artefact's code (rewarding_dino_gym.trust)
+UNRECORDED = ("origin", "trusted")
 
 
 def resolve(path: str, what: str) -> Any:
@@ -79,6 +83,9 @@ class TaskSpec:
         held_out_prompts: paraphrases never used in training.
         split: ``"train"`` or ``"held_out"``.
         suite: which family the task belongs to (``metaworld``, ``pick_cube``, ``custom`` ...), informational.
+        origin / trusted: not recorded. ``origin`` names the artefact a spec was read from (None: the user's own
+            code or task file); an untrusted spec from an artefact resolves no code outside this package
+            (:mod:`~.trust`; read one with :meth:`from_record`).
 
     Example:
         >>> spec = TaskSpec(name="doc-point", env="tests.fake_envs:PointMassEnv", seed_kwarg=None,
@@ -108,6 +115,8 @@ class TaskSpec:
     held_out_prompts: tuple[str, ...] = ()
     split: str = "train"
     suite: str = "custom"
+    origin: str | None = field(default=None, compare=False, repr=False)
+    trusted: bool = field(default=True, compare=False, repr=False)
 
     def __post_init__(self) -> None:
         for name in ("prompts", "held_out_prompts"):
@@ -143,28 +152,87 @@ class TaskSpec:
     # ------------------------------------------------------------------------------------------- records
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
+        for k in UNRECORDED:
+            del d[k]
         for k in ("prompts", "held_out_prompts", "cameras", "rotate180"):
             d[k] = None if d[k] is None else list(d[k])
         return d
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> TaskSpec:
-        known = {f.name for f in fields(cls)}
+        """A spec from the user's own dict (trusted); for one read from an artefact use :meth:`from_record`."""
+        known = {f.name for f in fields(cls)} - set(UNRECORDED)  # a record cannot declare itself trusted
         unknown = sorted(set(d) - known)
         if unknown:
             raise ValueError(f"unknown task-spec field(s) {unknown}; known: {sorted(known)}")
         return cls(**dict(d))
 
     @classmethod
+    def from_record(cls, d: Mapping[str, Any], origin: str, trust_remote_code: bool = False) -> TaskSpec:
+        """A spec recorded in an artefact (a head's ``config.json``, a ``dataset.json``): its import paths resolve
+        only if they are this package's own, unless ``trust_remote_code``."""
+        return replace(cls.from_dict(d), origin=str(origin), trusted=bool(trust_remote_code))
+
+    @classmethod
     def from_file(cls, path: str | Path) -> TaskSpec:
-        """A task file: one JSON object of :class:`TaskSpec` fields."""
+        """A task file: one JSON object of :class:`TaskSpec` fields (the user's own code: it resolves), checked
+        whole (:meth:`check_names`) before anything uses it."""
         p = Path(path)
         if not p.is_file():
             raise FileNotFoundError(f"task file {str(p)!r} not found")
         try:
-            return cls.from_dict(json.loads(p.read_text()))
-        except (json.JSONDecodeError, TypeError, ValueError) as e:
+            spec = cls.from_dict(json.loads(p.read_text()))
+            spec.check_names()
+        except (json.JSONDecodeError, TypeError, ValueError, ImportError, AttributeError) as e:
             raise ValueError(f"task file {str(p)!r}: {e}") from e
+        return spec
+
+    def code_references(self) -> list[tuple[str, str]]:
+        """``(field, reference)`` for every field that names code: import paths, a module-prefixed gymnasium id
+        (its module is imported), an ``sb3:`` model (unpickled)."""
+        refs = [("env", self.env)] if ":" in self.env else []
+        refs += [(k, getattr(self, k)) for k in ("label", "success", "tcp") if self._names_callable(k)]
+        return refs + ([("expert", self.expert)] if self.expert is not None else [])
+
+    def _names_callable(self, what: str) -> bool:
+        """Whether ``label``/``success``/``tcp`` is an import path, not one of its data forms."""
+        value = getattr(self, what)
+        data = {"label": value == "reward", "success": value.startswith("info:"),
+                "tcp": value.partition(":")[0] in ("attr", "site", "body")}[what]
+        return not data and _is_import_path(value)
+
+    def check_trusted(self) -> None:
+        """Raise :class:`~.trust.UntrustedCodeError` if this spec came from an untrusted artefact and names code
+        outside this package (before anything is imported)."""
+        for what, ref in self.code_references():
+            check_code_reference(f"task {self.name!r}: {what}", ref, self.origin, self.trusted)
+
+    def check_names(self) -> None:
+        """Every field that names something resolves: the env (a registered gymnasium id or an import path), the
+        label, success, TCP and expert callables, the views. Imports the user's modules (only a trusted spec's)."""
+        self.check_trusted()
+        if _is_import_path(self.env):
+            resolve(self.env, "env")
+        else:
+            module, sep, env_id = self.env.rpartition(":")
+            if sep:
+                resolve(f"{module}:__name__", "env")  # the module prefix registers the id when imported
+            if env_id not in gym.registry:
+                raise ValueError(f"task {self.name!r}: env={self.env!r} is neither an import path ('module:callable')"
+                                 " nor a registered gymnasium id; import the package that registers it ('module:"
+                                 "ns/Name-v0') or fix the id")
+        for what in ("label", "success", "tcp"):
+            if self._names_callable(what):
+                resolve(getattr(self, what), what)
+        if self.success.startswith("info:") and not self.success[len("info:"):]:
+            raise ValueError(f"task {self.name!r}: success='info:' names no info key; write e.g. 'info:success'")
+        if self.expert is not None and not self.expert.startswith("sb3:"):
+            resolve(self.expert, "expert")
+        for what in ("cameras", "rotate180"):
+            views = getattr(self, what)
+            if views is not None and (not views or not all(isinstance(v, str) and v for v in views)):
+                raise ValueError(f"task {self.name!r}: {what}={list(views)!r} must be camera names, e.g. "
+                                 "['gripperPOV', 'corner']")
 
     # ------------------------------------------------------------------------------------------- the env
     def make_env(self, seed: int | None = None, label_reward: bool = False, **kwargs: Any) -> Any:
@@ -175,6 +243,7 @@ class TaskSpec:
         ``max_episode_steps``).
         """
         kw = {**self.env_kwargs, **kwargs}
+        self.check_trusted()
         if _is_import_path(self.env):
             factory = resolve(self.env, "env")
             env = factory(**kw, **({self.seed_kwarg: seed} if self.seed_kwarg else {}))
@@ -192,6 +261,7 @@ class TaskSpec:
         if self.success.startswith("info:"):
             key = self.success[len("info:"):]
             return lambda env, info: bool(info.get(key, False))
+        self.check_trusted()
         test = resolve(self.success, "success")
         return lambda env, info: bool(test(env))
 
@@ -199,6 +269,7 @@ class TaskSpec:
         """``f(env, reward) -> float`` when :attr:`label` is a callable; None: the env's reward is the label."""
         if self.label == "reward":
             return None
+        self.check_trusted()
         f = resolve(self.label, "label")
         return lambda env, reward: float(f(env))
 
@@ -209,6 +280,7 @@ class TaskSpec:
             return lambda env: np.asarray(getattr(env.unwrapped, name), np.float64).copy()
         if kind in ("site", "body"):
             return lambda env: _mujoco_position(env, kind, name)
+        self.check_trusted()
         f = resolve(self.tcp, "tcp")
         return lambda env: np.asarray(f(env), np.float64).copy()
 
@@ -216,6 +288,7 @@ class TaskSpec:
         """The expert as an object with ``get_action(obs)`` (None when the task has none)."""
         if self.expert is None:
             return None
+        self.check_trusted()
         if self.expert.startswith("sb3:"):
             return SB3Expert.load(self.expert)
         policy = resolve(self.expert, "expert")(**self.expert_kwargs)

@@ -85,7 +85,7 @@ def add_task(spec: TaskSpec) -> None:
         raise ValueError(f"task name {spec.name!r} is a catalogue/Meta-World task; name your task otherwise")
     if _REGISTERED.get(spec.name, spec) != spec:
         raise ValueError(f"another task named {spec.name!r} is registered in this process; pick a new name")
-    _REGISTERED[spec.name] = spec
+    _REGISTERED[spec.name] = spec  # the same spec again: its latest origin and trust (TaskSpec.trusted) stand
 
 
 def registered_tasks() -> dict[str, TaskSpec]:

@@ -23,6 +23,7 @@ from .registration import PACKAGE_WEIGHTS, shipped_weights
 from .registry import REGISTRY_NAME, read_registry
 from .report import write_report
 from .surrogate import SURROGATE_RECIPE
+from .trust import contained
 
 DINOV3_HUB_ID = "timm/" + DEFAULT_ENCODER
 
@@ -137,19 +138,24 @@ def publish(model_dir: Path, report_dir: Path | None, root: Path, name: str, mak
     return dest
 
 
+def entry_dir(root: Path, entry: dict[str, Any]) -> Path:
+    """A registry entry's model directory, which must lie inside the registry's folder (trust.contained)."""
+    return contained(root, entry["path"], f"{REGISTRY_NAME} model path")
+
+
 def verify(root: Path) -> list[str]:
     """Names of registered files whose checksum does not match (empty when all match)."""
     reg = read_registry(root)
     return [f"{name}/{fname}" for name, entry in reg["models"].items()
-            for fname in mismatched(root / entry["path"], entry["sha256"])]
+            for fname in mismatched(entry_dir(root, entry), entry["sha256"])]
 
 
 def model_card(root: Path, name: str) -> str:
     """A markdown model card for a registered checkpoint, from its config, metadata and report."""
 
     entry = registry_entry(root, name)
-    typed = RewardModelConfig.from_dict(json.loads((root / entry["path"] / "config.json").read_text()))
-    cfg, train, rep_path = typed.to_dict(), typed.training, root / entry["path"] / "report.json"
+    typed = RewardModelConfig.from_dict(json.loads((entry_dir(root, entry) / "config.json").read_text()))
+    cfg, train, rep_path = typed.to_dict(), typed.training, entry_dir(root, entry) / "report.json"
     meta, rec = cfg["metadata"], cfg["training"]["recipe"]
     rep = json.loads(rep_path.read_text()) if rep_path.is_file() else None
     recipe = recorded_recipe(typed)
@@ -223,7 +229,7 @@ def push(root: Path, name: str, repo_id: str, token: str | None = None, private:
         api = huggingface_hub.HfApi(token=token)
     with tempfile.TemporaryDirectory() as tmp:
         stage = Path(tmp) / name
-        shutil.copytree(root / entry["path"], stage)
+        shutil.copytree(entry_dir(root, entry), stage)
         (stage / "README.md").write_text(_hub_card(root, name, entry))
         (stage / "registry_entry.json").write_text(json.dumps({name: entry}, indent=1) + "\n")
         api.create_repo(repo_id, repo_type="model", private=private, exist_ok=True)
@@ -261,7 +267,7 @@ def run(args: argparse.Namespace) -> int:
 
     root = args.root or PACKAGE_WEIGHTS
     if args.action == "path":
-        print(shipped_weights(args.name) if args.root is None else root / registry_entry(root, args.name)["path"])
+        print(shipped_weights(args.name) if args.root is None else entry_dir(root, registry_entry(root, args.name)))
         return 0
     if args.action == "publish":
         if not (args.name and args.model):

@@ -16,6 +16,9 @@ from rewarding_dino_gym.dataset import Dataset
 from rewarding_dino_gym.registration import env_id, register_head_tasks, register_task
 from rewarding_dino_gym.task_spec import TaskSpec
 from rewarding_dino_gym.tasks import catalogue, get_task, metaworld_v3_tasks
+from rewarding_dino_gym.trust import UntrustedCodeError
+
+from .tolerances import assert_float32_close
 
 POINT = {
     "name": "point-reach", "env": "tests.fake_envs:PointMassEnv", "env_kwargs": {"max_steps": 40},
@@ -112,8 +115,11 @@ def test_own_env_through_collect_embed_train_and_shape(tmp_path):
     assert cfg["training"]["tasks"] == ["point-reach"]
     assert TaskSpec.from_dict(cfg["training"]["task_specs"]["point-reach"]) == TaskSpec.from_dict(POINT)
     assert cfg["training"]["prompts"] == {"point-reach": POINT["prompts"]}
-    # a fresh process would know the task only from the head: register what it recorded, then make the ids
-    assert register_head_tasks(run / "best") == ["RewardingDINO/point-reach-v0"]
+    # a fresh process would know the task only from the head: register what it recorded, then make the ids; the
+    # spec names code outside the package (tests.fake_envs), so only once the user trusts the head (trust.py)
+    with pytest.raises(UntrustedCodeError, match="tests.fake_envs:PointMassEnv"):
+        register_head_tasks(run / "best")
+    assert register_head_tasks(run / "best", trust_remote_code=True) == ["RewardingDINO/point-reach-v0"]
     env = gym.make("RewardingDINO/point-reach-v0", weights=str(run / "best"), seed=0)
     check_env(env, skip_render_check=True)  # the shaped env itself (gymnasium's checker, then SB3's)
     sb3_check_env(env, warn=False)
@@ -141,5 +147,5 @@ def test_own_env_through_collect_embed_train_and_shape(tmp_path):
     action = np.array([[0.5, 0.5], [0.3, -0.2]], np.float32)
     _, vr, *_ = envs.step(action)
     _, sr, *_ = single.step(action[1])
-    assert vr[1] == pytest.approx(sr, rel=1e-4, abs=1e-5)
+    assert_float32_close(vr[1], sr, terms=2)  # batch 2 vs 1 in float32 (tests/tolerances.py); two potentials
     envs.close()
