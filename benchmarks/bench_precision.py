@@ -6,7 +6,8 @@ default head, frames of a Meta-World rollout): max |score difference| / score sp
 pairs whose order flips. Run it again under an emulated CPU without native bf16 to see the other side:
 
   python benchmarks/bench_precision.py
-  ATEN_CPU_CAPABILITY=avx2 DNNL_MAX_CPU_ISA=AVX512_CORE python benchmarks/bench_precision.py
+  ATEN_CPU_CAPABILITY=avx2 DNNL_MAX_CPU_ISA=AVX2 MKL_ENABLE_INSTRUCTIONS=AVX2 python benchmarks/bench_precision.py
+(AVX2-only: all three libraries that dispatch by CPU capped; DNNL_MAX_CPU_ISA=AVX512_CORE alone still uses AVX512)
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 from common import machine, table  # noqa: E402
 
 from rewarding_dino_gym.encoders import ImageEncoder  # noqa: E402
-from rewarding_dino_gym.precision import cpu_has_fast_bf16, resolve_precision  # noqa: E402
+from rewarding_dino_gym.precision import ISA_CAPS, cpu_has_fast_bf16, resolve_precision  # noqa: E402
 
 
 def images_per_s(enc: ImageEncoder, size: int, batch: int, repeats: int = 3) -> float:
@@ -75,7 +76,7 @@ def main() -> None:
         rows.append([f"{size} px, batch {batch}", f"{speed[False]:.1f}", f"{speed[True]:.1f}",
                      f"{speed[True] / speed[False]:.2f}"])
     rel, flips = score_agreement()
-    env = {k: os.environ.get(k, "-") for k in ("ATEN_CPU_CAPABILITY", "DNNL_MAX_CPU_ISA")}
+    env = {k: os.environ.get(k, "-") for k in ISA_CAPS}
     print(f"# bf16 vs fp32, surrogate ViT-S/16 — {machine()}; {env}; torch CPU capability "
           f"{torch.backends.cpu.get_cpu_capability()}; native bf16 (probe): {cpu_has_fast_bf16()}; "
           f"precision auto -> {resolve_precision('auto', 'cpu')}\n")

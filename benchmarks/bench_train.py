@@ -66,14 +66,14 @@ def floor_pairs_per_s(s: object, steps: int, batch: int) -> float:
     opt = torch.optim.AdamW(head.parameters(), lr=3e-4, weight_decay=0.03)
     n_rows = s.batcher.rows
     rng = np.random.default_rng(0)
-    goal = s.goals[torch.zeros(2 * batch, dtype=torch.long, device=s.device)]
+    goal_index = torch.zeros(2 * batch, dtype=torch.long, device=s.device)  # FiLM once per distinct goal, as rdino
     idx = [torch.from_numpy(rng.integers(0, n_rows, 4 * batch)).to(s.device) for _ in range(steps + 1)]
     buf = torch.empty((4 * batch, *res.shape[1:]), dtype=res.dtype, device=s.device)  # reused: no page faults
 
     def step(i: int) -> None:
         tokens = torch.index_select(res, 0, idx[i], out=buf).view(2 * batch, 2, *res.shape[1:])
         with torch.autocast(s.device.type, dtype=torch.bfloat16, enabled=s.dtype == torch.bfloat16):
-            out = head(tokens, goal).float()
+            out = head(tokens, s.goals, goal_index=goal_index).float()
         loss = pairwise_logistic_loss(out[:batch] - out[batch:], out.new_ones(batch), 2.0)
         opt.zero_grad(set_to_none=True)
         loss.backward()

@@ -22,9 +22,17 @@ own VecEnvs of single envs (the earlier runs in examples/results used them).
 Runs resume: a checkpoint (SB3 zip) is written at every evaluation; the same command continues from the last
 one, appending to the CSVs (the rollout in progress when it stopped is redone; env seeds restart).
 
+Every run writes its settings beside its CSV (``<run>.json``: every flag but --out, a head by its registry name
+when it is a shipped one, and the CPU it ran on), and ``--settings FILE`` re-runs a run from that file alone (flags
+given beside it override it): the same settings on the same machine give the same CSV, but for its wall-clock
+``seconds``. PPO's float sums differ across CPU kinds, so a run repeated on another CPU may diverge: compare seeds,
+not single runs.
+
   python examples/train_ppo.py --task window-close-v3 --mode dense --seed 0 --steps 1000000
   # learned-potential PPO on a 2-core CPU (the cpu-rl preset's head, 8 parallel envs):
   python examples/train_ppo.py --mode shaped --weights runs/cpu-rl/run/best --n-envs 8 --vector-strategy async
+  # re-run a committed grid run from its settings (150k steps as its grid file fixes; the head by registry name)
+  python examples/train_ppo.py --settings examples/results/rl-grid/window-close-v3_shaped_s2_x10.json --steps 150000
 """
 
 from __future__ import annotations
@@ -44,6 +52,7 @@ import gymnasium as gym  # noqa: E402
 
 import rewarding_dino_gym  # noqa: E402,F401  (registers RewardingDINO/*)
 from rewarding_dino_gym.defaults import DEFAULT_SCALE  # noqa: E402
+from rewarding_dino_gym.precision import cpu_kind_line  # noqa: E402
 from rewarding_dino_gym.registration import shipped_or_path  # noqa: E402
 
 MODES = ("sparse", "dense", "shaped", "shaped-analytic")
@@ -51,6 +60,8 @@ VEC_ENVS = ("make_vec", "dummy", "subproc")
 VECTOR_STRATEGIES = ("sync", "async")
 # Settings that may change between a run and its resumption (everything else must match the checkpoint's run).
 RESUMABLE = ("steps", "out")
+# Recorded in a run's settings, never compared: the machine it (last) ran on.
+RECORDED = ("cpu",)
 
 
 @dataclass
@@ -166,8 +177,9 @@ def evaluate(model, env: gym.Env, episodes: int) -> float:
 def _resume_state(a: Args, csv_path: Path, ckpt: Path, args_path: Path) -> list[dict]:
     """The evaluations of the run so far (empty for a new run); refuses a resumption with other settings."""
     settings = {k: v for k, v in asdict(a).items() if k not in (*RESUMABLE, "resume")}
+    record = {**settings, "steps": a.steps, "cpu": cpu_kind_line(probe_libraries=False)}  # --settings re-runs it
     if not (a.resume and ckpt.exists()):
-        args_path.write_text(json.dumps(settings, indent=1, default=str) + "\n")
+        args_path.write_text(json.dumps(record, indent=1, default=str) + "\n")
         for path in (csv_path, csv_path.with_name(csv_path.stem + "_diagnostics.csv")):
             path.unlink(missing_ok=True)  # a fresh run does not append to an older run's rows
         return []
@@ -175,10 +187,11 @@ def _resume_state(a: Args, csv_path: Path, ckpt: Path, args_path: Path) -> list[
     # committed settings name a shipped head by its registry name; this checkout passes its path to it
     before["weights"], settings["weights"] = shipped_or_path(before.get("weights")), shipped_or_path(a.weights)
     changed = {k: (before.get(k), v) for k, v in json.loads(json.dumps(settings, default=str)).items()
-               if before.get(k) != v}
+               if before.get(k) != v and k not in RECORDED}
     if changed:
         raise ValueError(f"cannot resume {ckpt}: settings differ from the checkpoint's run {changed}; use the same "
                          "flags, another --out, or --resume false to start over")
+    args_path.write_text(json.dumps({**before, **record}, indent=1, default=str) + "\n")  # this run's steps, CPU
     with open(csv_path, newline="") as f:
         return [{**r, "steps": int(r["steps"]), "solved_fraction": float(r["solved_fraction"])}
                 for r in csv.DictReader(f)]
@@ -257,8 +270,10 @@ def _train(a: Args) -> list[dict]:
     return rows
 
 
-def parse() -> Args:
+def parse(argv: list[str] | None = None) -> Args:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--settings", type=Path, default=None,
+                   help="a run's settings file (<run>.json): its values are the defaults of every flag below")
     for name, default in asdict(Args()).items():
         kind = type(default) if default is not None else str
         if kind is bool:
@@ -266,8 +281,15 @@ def parse() -> Args:
                            default=default, help="true|false")
         else:
             p.add_argument(f"--{name.replace('_', '-')}", type=kind, default=default)
-    ns = p.parse_args()
-    return Args(**{**vars(ns), "out": Path(ns.out)})
+    ns = p.parse_args(argv)
+    if ns.settings is not None:
+        saved = {k: v for k, v in json.loads(ns.settings.read_text()).items() if k not in RECORDED}
+        unknown = sorted(set(saved) - set(asdict(Args())))
+        if unknown:
+            p.error(f"{ns.settings}: unknown settings {unknown}")
+        p.set_defaults(**{k: shipped_or_path(v) if k == "weights" else v for k, v in saved.items()})
+        ns = p.parse_args(argv)  # flags given beside --settings still win
+    return Args(**{k: v for k, v in vars(ns).items() if k != "settings"} | {"out": Path(ns.out)})
 
 
 if __name__ == "__main__":

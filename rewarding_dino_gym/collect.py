@@ -107,8 +107,9 @@ class CollectConfig:
         random_episodes / expert_episodes: per task.
         policies: saved policies to collect from, ``TASK=REF`` (REF: an SB3 checkpoint ``path.zip`` or
             ``sb3:<ALGO>:path.zip``, or ``module:callable``; several per task take turns), see :mod:`.policies`.
-        policy_episodes: per task, from its policies, switching to random actions while the task is solved (as
-            the experts do); recorded as policy kind ``policy`` (2), after the random and expert episodes.
+        policy_episodes: per task that has ``policies`` (tasks without collect none), from its policies, switching
+            to random actions while the task is solved (as the experts do); recorded as policy kind ``policy``
+            (2), after the random and expert episodes.
         max_steps: episode length cap (Meta-World truncates at 500).
         render: cameras, resolution, fast mode and gripper-camera jitter bounds.
         action_repeat: random-policy repeat n; None takes each task's value from the catalogue.
@@ -163,7 +164,7 @@ class CollectConfig:
         for name in ("random_episodes", "expert_episodes", "policy_episodes"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
-        if self.episodes() == 0:
+        if self.random_episodes + self.expert_episodes + self.policy_episodes == 0:
             raise ValueError("nothing to collect: random_episodes, expert_episodes and policy_episodes are all 0")
         self.policies = [str(p) for p in self.policies]
         self.policy_sources = parse_policies(self.policies, self.tasks, self.policy_episodes)
@@ -177,9 +178,10 @@ class CollectConfig:
     def repeat_for(self, task: str) -> int:
         return self.action_repeat if self.action_repeat is not None else self.spec(task).action_repeat
 
-    def episodes(self) -> int:
-        """Episodes per task: random, then expert, then policy ones."""
-        return self.random_episodes + self.expert_episodes + self.policy_episodes
+    def episodes(self, task: str) -> int:
+        """Episodes of ``task``: random, then expert, then (if it has policies) saved-policy ones."""
+        return self.random_episodes + self.expert_episodes + (self.policy_episodes if task in self.policy_sources
+                                                              else 0)
 
     def episode_kind(self, ep: int) -> int:
         """0 random, 1 expert, 2 policy (``dataset.POLICY_KINDS``) for episode ``ep`` of a task."""
@@ -190,8 +192,10 @@ class CollectConfig:
         sources = self.policy_sources[task]
         return sources[(ep - self.random_episodes - self.expert_episodes) % len(sources)]
 
-    def num_chunks(self) -> int:
-        return -(-self.episodes() // self.episodes_per_chunk)
+    def num_chunks(self, task: str | None = None) -> int:
+        """Chunks of ``task`` (None: of the task with the most episodes)."""
+        n = max(self.episodes(t) for t in self.tasks) if task is None else self.episodes(task)
+        return -(-n // self.episodes_per_chunk)
 
     def meta(self) -> dict[str, Any]:
         return {"format_version": FORMAT_VERSION, "tasks": list(self.tasks), "render": self.render.to_dict(),
@@ -208,8 +212,8 @@ class CollectConfig:
         """Which policies (file, sha256) and which share of each task's episodes (only when any, so datasets
         without them keep their bytes)."""
         return {"policy_episodes": self.policy_episodes,
-                "policy_fraction": round(self.policy_episodes / self.episodes(), 6),
-                "policies": {t: [s.record(self.out) for s in self.policy_sources[t]] for t in self.tasks}}
+                "policy_fraction": {t: round(self.policy_episodes / self.episodes(t), 6) for t in self.policy_sources},
+                "policies": {t: [s.record(self.out) for s in self.policy_sources[t]] for t in self.policy_sources}}
 
 
 def _task_views(render: RenderSpec, specs: list[TaskSpec]) -> RenderSpec:
@@ -263,7 +267,7 @@ def collect_chunk(config: CollectConfig, task: str, chunk: int) -> int:
         renderer = MultiViewRenderer(c.render)
         renderer.check_cameras(env)
         low, high = env.action_space.low, env.action_space.high
-        episodes = range(chunk * c.episodes_per_chunk, min((chunk + 1) * c.episodes_per_chunk, c.episodes()))
+        episodes = range(chunk * c.episodes_per_chunk, min((chunk + 1) * c.episodes_per_chunk, c.episodes(task)))
         loaded: dict[PolicySource, Any] = {}
         cols: dict[str, list] = {k: [] for k in ("reward", "success", "tcp", "action", "state", "acting",
                                                 "episode", "step", "policy", "ep_cam_jitter")}
@@ -322,7 +326,7 @@ def prepare(config: CollectConfig) -> list[tuple[str, int]]:
     for p in out.glob("shards/*/*.tmp.npz"):
         p.unlink()  # partial shards of a killed run: redone below
     done = {(t, c) for t, c, _ in complete_shards(out)}
-    return [(t, c) for t in config.tasks for c in range(config.num_chunks()) if (t, c) not in done]
+    return [(t, c) for t in config.tasks for c in range(config.num_chunks(t)) if (t, c) not in done]
 
 
 def collect(config: CollectConfig, progress: bool = True) -> dict[str, Any]:
@@ -330,7 +334,7 @@ def collect(config: CollectConfig, progress: bool = True) -> dict[str, Any]:
     from tqdm import tqdm
 
     todo = prepare(config)
-    total = len(config.tasks) * config.num_chunks()
+    total = sum(config.num_chunks(t) for t in config.tasks)
     t0, frames = time.perf_counter(), 0
     bar = tqdm(total=total, initial=total - len(todo), unit="chunk", desc="collect", disable=not progress)
     cfg_dict = {**asdict(config), "render": config.render.to_dict(), "out": str(config.out)}

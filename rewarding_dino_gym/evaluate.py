@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from .config_cli import add_config_arguments, config_from_args
-from .dataset import Dataset, run_relative
+from .dataset import POLICY_KINDS, Dataset, run_relative
 from .defaults import DEFAULT_TAU
 from .embed import EmbedConfig, FeatureCache, embed
 from .hub import head_repo
@@ -29,9 +29,11 @@ from .metrics import (
     Calibrator,
     expected_calibration_error,
     kendall_tau_b,
+    overrating,
     pairwise_accuracy,
     sample_pairs,
     stratified_accuracy,
+    value_order_correlation,
 )
 from .model import CALIBRATION_NAME, RewardModel
 from .precision import Precision, check_precision
@@ -129,18 +131,23 @@ def score_rows(model: Any, cache: Any, rows: np.ndarray, second: str, prompts: l
     return out
 
 
+# the policy-kind baseline ranks random < saved policy < expert (a learning policy's states lie between)
+KIND_RANK = np.array([0.0, 2.0, 1.0])
+
+
 def baseline_scores(ix: dict[str, np.ndarray], rows: np.ndarray) -> dict[str, np.ndarray]:
-    pol, step = ix["policy"][rows].astype(float), ix["step"][rows].astype(float)
+    pol, step = KIND_RANK[ix["policy"][rows].astype(int)], ix["step"][rows].astype(float)
     return {"policy_kind": pol, "step_index": step, "policy_then_step": pol * 1e6 + step}
 
 
 def trajectory_taus(ix: dict[str, np.ndarray], rows: np.ndarray, scores: np.ndarray) -> dict[str, list[float]]:
-    """Kendall tau-b per trajectory, split by policy kind."""
+    """Kendall tau-b per trajectory, split by policy kind (``policy``: saved-policy episodes, when any)."""
     out: dict[str, list[float]] = {"random": [], "expert": []}
     traj = ix["traj"][rows]
     for t in np.unique(traj):
         m = traj == t
-        kind = "expert" if ix["policy"][rows][m][0] == 1 else "random"
+        kind = POLICY_KINDS[int(ix["policy"][rows][m][0])]
+        out.setdefault(kind, [])
         order = np.argsort(ix["step"][rows][m])
         tau = kendall_tau_b(scores[m][order], ix["reward_norm"][rows][m][order])
         if np.isfinite(tau):
@@ -150,6 +157,39 @@ def trajectory_taus(ix: dict[str, np.ndarray], rows: np.ndarray, scores: np.ndar
 
 def _mean(x: list[float]) -> float | None:
     return float(np.mean(x)) if len(x) else None
+
+
+def expert_vocs(ix: dict[str, np.ndarray], rows: np.ndarray, scores: np.ndarray) -> list[float]:
+    """VOC per successful expert trajectory, up to its first success (after it, collection hands over to random
+    actions, which is no longer a demonstration)."""
+    out = []
+    traj, pol = ix["traj"][rows], ix["policy"][rows]
+    for t in np.unique(traj[pol == 1]):
+        m = np.flatnonzero(traj == t)
+        m = m[np.argsort(ix["step"][rows][m])]
+        hit = np.flatnonzero(ix["success"][rows][m])
+        if len(hit):
+            voc = value_order_correlation(scores[m[: hit[0] + 1]], ix["step"][rows][m[: hit[0] + 1]])
+            if np.isfinite(voc):
+                out.append(voc)
+    return out
+
+
+def policy_states(ix: dict[str, np.ndarray], rows: np.ndarray, s: np.ndarray, base: dict[str, np.ndarray],
+                  n_pairs: int, rng: np.random.Generator) -> dict[str, Any] | None:
+    """The head on saved-policy states (collected with ``--policies``; hold out the policies it trained on):
+    pairwise accuracy among them (model and baselines), and how much it overrates them against the task's random
+    and expert states. None when the dataset has none."""
+    mine = ix["policy"][rows] == 2
+    if not mine.any():
+        return None
+    r = ix["reward_norm"][rows]
+    a, b = sample_pairs(np.zeros(int(mine.sum())), r[mine], n_pairs, rng, oriented=True)
+    a, b = np.flatnonzero(mine)[a], np.flatnonzero(mine)[b]
+    return {"frames": int(mine.sum()), "episodes": int(len(np.unique(ix["traj"][rows][mine]))), "pairs": int(len(a)),
+            "accuracy": pairwise_accuracy(s[a], s[b], r[a], r[b]) if len(a) else None,
+            "baselines": {k: pairwise_accuracy(v[a], v[b], r[a], r[b]) for k, v in base.items()} if len(a) else {},
+            "overrating": overrating(s, r, mine), "_pairs": (s[a], s[b], r[a], r[b])}
 
 
 def evaluate_task(model: Any, cache: Any, ds: Any, task: str, config: EvalConfig,
@@ -180,6 +220,7 @@ def evaluate_task(model: Any, cache: Any, ds: Any, task: str, config: EvalConfig
                       "tau_expert": _mean([t for d in taus for t in d["expert"]]),
                       "tau_random": _mean([t for d in taus for t in d["random"]])}
     taus = trajectory_taus(ix, rows, s)
+    vocs = expert_vocs(ix, rows, s)
     return {
         "task": task, "camera": cam, "prompt": prompt, "pairs": int(len(a)), "frames": int(len(rows)),
         "accuracy": acc[cam, prompt],
@@ -187,6 +228,8 @@ def evaluate_task(model: Any, cache: Any, ds: Any, task: str, config: EvalConfig
         "stratified": stratified_accuracy(s[a], s[b], r[a], r[b]),
         "tau": taus, "tau_mean": {k: _mean(v) for k, v in taus.items()},
         "tau_step_baseline": {k: _mean(v) for k, v in trajectory_taus(ix, rows, base["step_index"]).items()},
+        "voc": {"mean": _mean(vocs), "trajectories": len(vocs)},
+        "policy_states": policy_states(ix, rows, s, base, config.pairs_per_task, rng),
         "prompt_generalisation": gen,
         "_pairs": (s[a], s[b], r[a], r[b], {k: (v[a], v[b]) for k, v in base.items()}),
         "_curves": (rows, s),
@@ -221,6 +264,13 @@ def calibrate(results: list[dict[str, Any]], config: EvalConfig, rng: np.random.
                     ("isotonic", cal.probability(ds_[test_i], "isotonic"))):
         ece, table = expected_calibration_error(p, y[test_i])
         out[name] = {"ece": ece, "reliability": table}
+    mine = [r["policy_states"]["_pairs"] for r in results if r.get("policy_states")]
+    if mine:  # the same calibrator, applied where it was not fitted: the states a learning policy visits
+        pa, pb = (np.concatenate([m[k] for m in mine]) for k in range(2))
+        flip = rng.random(len(pa)) < 0.5
+        d, yy = np.where(flip, pb - pa, pa - pb), np.where(flip, 0.0, 1.0)
+        out["policy_states"] = {"pairs": int(len(d)), **{name: expected_calibration_error(
+            cal.probability(d, name), yy)[0] for name in ("temperature", "isotonic")}}
     return cal, out
 
 
@@ -234,7 +284,18 @@ def pooled(results: list[dict[str, Any]]) -> dict[str, Any]:
             "baselines_stratified": {k: stratified_accuracy(a, b, ra, rb) for k, (a, b) in base.items()},
             "tau_mean": {k: _mean([t for res in results for t in res["tau"][k]]) for k in ("expert", "random")},
             "tau_step_baseline": {k: _mean([res["tau_step_baseline"][k] for res in results
-                                            if res["tau_step_baseline"][k] is not None]) for k in ("expert", "random")}}
+                                            if res["tau_step_baseline"][k] is not None]) for k in ("expert", "random")},
+            "voc": _mean([res["voc"]["mean"] for res in results if res["voc"]["mean"] is not None]),
+            **({"policy_states": pooled_policy_states(results)} if any(r["policy_states"] for r in results) else {})}
+
+
+def pooled_policy_states(results: list[dict[str, Any]]) -> dict[str, Any]:
+    """The saved-policy states of every task that has them: pooled accuracy, mean tau and overrating."""
+    mine = [r for r in results if r["policy_states"]]
+    sa, sb, ra, rb = (np.concatenate([r["policy_states"]["_pairs"][k] for r in mine]) for k in range(4))
+    return {"tasks": [r["task"] for r in mine], "pairs": int(len(sa)), "accuracy": pairwise_accuracy(sa, sb, ra, rb),
+            "tau_mean": _mean([t for r in mine for t in r["tau"].get("policy", [])]),
+            "overrating": _mean([r["policy_states"]["overrating"] for r in mine])}
 
 
 QUALITY_GOALS = {"margin": 0.05, "small_bins_below": 0.1, "tau_random": 0.3, "tau_expert": 0.6}
@@ -302,12 +363,20 @@ def evaluate(config: EvalConfig, model: Any | None = None, progress: bool = True
         "verdict": verdict(pooled(known)) if known else None,
         "calibration": calib,
         "prompt_generalisation": _prompt_deltas(known),
-        "tasks": [{k: v for k, v in r.items() if not k.startswith("_")} for r in results],
+        "tasks": [_public(r) for r in results],
     }
     (config.out / "report.json").write_text(json.dumps(report, indent=1) + "\n")
     write_plots(report, results, ds, config.out, config.curves)
     write_report(report, config.out)
     return report
+
+
+def _public(result: dict[str, Any]) -> dict[str, Any]:
+    """A task's result without the arrays kept for pooling (``_pairs``, ``_curves``), for report.json."""
+    out = {k: v for k, v in result.items() if not k.startswith("_")}
+    if out.get("policy_states"):
+        out["policy_states"] = {k: v for k, v in out["policy_states"].items() if not k.startswith("_")}
+    return out
 
 
 def _prompt_deltas(results: list[dict[str, Any]]) -> dict[str, Any] | None:

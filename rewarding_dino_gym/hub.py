@@ -1,7 +1,8 @@
 """Heads from the Hugging Face hub, as timm and transformers users expect: a repo id where a directory goes.
 
 ``RewardModel.from_pretrained("user/repo")``, ``gym.make(id, weights="user/repo")``, the vector helpers and
-``rdino evaluate/score`` accept, besides a local directory, a hub repo written by ``rdino weights push``:
+``rdino evaluate/score`` accept, besides a local directory or a shipped head's registry name
+(``rdino-surrogate-v2-s16d4-64m02-24task``), a hub repo written by ``rdino weights push``:
 ``user/repo`` (when no such local path exists) or ``hf-hub:user/repo[@revision]``. It is downloaded through
 ``huggingface_hub`` into its cache (so ``revision`` pins a commit or tag, ``$HF_TOKEN`` / ``hf auth login`` or
 ``token=`` reach private repos, and ``HF_HUB_OFFLINE=1`` uses the cached copy without the network), then every
@@ -18,6 +19,7 @@ from pathlib import Path
 
 from .checksums import mismatched
 from .dinov3_weights import HUB_PREFIX, hub_repo
+from .registry import shipped_head_dir
 
 REGISTRY_ENTRY = "registry_entry.json"
 
@@ -34,7 +36,11 @@ def head_repo(source: str | os.PathLike) -> tuple[str, str | None] | None:
 
 def resolve_head(source: str | os.PathLike, revision: str | None = None, token: str | None = None,
                  verify: bool = True) -> Path:
-    """A local head directory for ``source``: itself, or the hub snapshot of its repo (checksums verified)."""
+    """A local head directory for ``source``: itself, a shipped head's folder when ``source`` is its registry name
+    (``rdino weights list``; a local path of that name wins), or the hub snapshot of its repo (checksums
+    verified)."""
+    if not Path(source).exists() and (shipped := shipped_head_dir(str(source))) is not None:
+        return shipped
     repo = head_repo(source)
     if repo is None:
         return Path(source)

@@ -132,3 +132,26 @@ class Calibrator:
     @classmethod
     def from_dict(cls, d: dict) -> Calibrator:
         return cls(float(d["temperature"]), list(d["isotonic"]["x"]), list(d["isotonic"]["y"]))
+
+
+def value_order_correlation(scores: np.ndarray, steps: np.ndarray) -> float:
+    """VOC: Spearman's rank correlation of the predicted values with time along one trajectory (GVL, ReWiND and
+    Robometer report it on successful expert trajectories); NaN when either is constant."""
+    from scipy.stats import spearmanr
+
+    if len(scores) < 3 or np.ptp(scores) == 0 or np.ptp(steps) == 0:
+        return float("nan")
+    return float(spearmanr(scores, steps).statistic)
+
+
+def overrating(scores: np.ndarray, reward: np.ndarray, subset: np.ndarray) -> float:
+    """How far ``subset``'s states rank higher by score than by reward among all the given states: the mean, over
+    the subset, of (score percentile - reward percentile), in [-1, 1]. Positive: the model overrates those
+    states relative to the rest (the failure a learned potential shows on the states a learning policy visits)."""
+    from scipy.stats import rankdata
+
+    n = len(scores)
+    if n < 2 or not subset.any():
+        return float("nan")
+    pct = lambda x: (rankdata(x) - 1) / (n - 1)  # noqa: E731  (average ranks: ties share a percentile)
+    return float(np.mean(pct(scores)[subset] - pct(reward)[subset]))

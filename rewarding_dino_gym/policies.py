@@ -87,16 +87,15 @@ def _sb3_parts(ref: str) -> tuple[str, str]:
 
 
 def parse_policies(entries: list[str], tasks: list[str], episodes: int) -> dict[str, list[PolicySource]]:
-    """``task -> sources`` for ``--policies``; with ``episodes`` > 0 every task needs at least one."""
+    """``task -> sources`` for ``--policies`` (tasks without any collect no policy episodes); ``episodes`` > 0
+    needs at least one."""
     sources: dict[str, list[PolicySource]] = {}
     for src in (PolicySource.parse(e) for e in entries):
         if src.task not in tasks:
             raise ValueError(f"policy for {src.task!r}, which is not collected (tasks: {tasks}); add it to --tasks")
         sources.setdefault(src.task, []).append(src)
-    missing = [t for t in tasks if t not in sources]
-    if episodes > 0 and missing:
-        raise ValueError(f"--policy-episodes {episodes} but no --policies for {missing}; give TASK=REF for each "
-                         "task, or collect them into another dataset")
+    if episodes > 0 and not sources:
+        raise ValueError(f"--policy-episodes {episodes} but no --policies; give TASK=REF (a saved policy per task)")
     if sources and episodes == 0:
         raise ValueError("--policies given with --policy-episodes 0: say how many policy episodes per task")
     return sources

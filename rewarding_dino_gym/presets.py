@@ -86,8 +86,8 @@ PRESETS: dict[str, Preset] = {
     "cpu-quick": Preset(image_size=64, tasks=("drawer-open-v3", "door-open-v3", "button-press-topdown-v3"),
                         epochs=16, pairs_per_epoch=32768, batch_size=512, random_episodes=16, expert_episodes=16,
                         max_steps=150, eval_episodes=3, lr_schedule="cosine", cameras=(GRIPPER_CAMERA, "corner"),
-                        lr=1e-3, note="rdino quickstart: cpu-small's 3 tasks and recipe at 64 px, 7-10 min on 2 CPU "
-                                      "cores of either kind"),
+                        lr=1e-3, note="rdino quickstart: cpu-small's 3 tasks and recipe at 64 px, 7-11 min on 2 CPU "
+                                      "cores (AVX2-only: 10.2)"),
     # Learned-potential PPO on a 2-core CPU (issue 12): at 64 px a shaped step is dominated by MuJoCo rendering
     # (~5 ms per view on llvmpipe at any size up to 224 px), so the encoder is cut to 4 blocks (2.2 ms per env step
     # batched over 8 envs vs 5.7 for 12 blocks) and 8 SubprocVecEnv workers render in parallel. NOT the product's

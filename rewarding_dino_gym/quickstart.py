@@ -72,7 +72,8 @@ class QuickstartConfig:
 
     Attributes:
         out: run directory: data/, run/, report/ and quickstart.json.
-        preset: the scale (presets.PRESETS); cpu-quick (64 px) takes 7-10 min on 2 CPU cores of either kind.
+        preset: the scale (presets.PRESETS); cpu-quick (64 px) takes 7-11 min on 2 CPU cores (6.6 with native bf16,
+            10.2 on an AVX2-only CPU).
         weights: DINOv3 weights: hub, hf-hub:OWNER/NAME, FILE or DIR (default: $RDINO_DINOV3_WEIGHTS, else hub when
             reachable, else the seeded surrogate).
         workers: collection worker processes.

@@ -6,6 +6,8 @@ import json
 from pathlib import Path
 from typing import Any
 
+from .trust import contained
+
 # The shipped heads travel inside the package: in a checkout ``rewarding_dino_gym/weights`` is a link to the
 # repository's ``weights/`` (the source of truth), which setuptools copies into the wheel as package data.
 PACKAGE_WEIGHTS = Path(__file__).parent / "weights"
@@ -19,3 +21,12 @@ def read_registry(root: Path = PACKAGE_WEIGHTS) -> dict[str, Any]:
         raise FileNotFoundError(f"no head registry at {path} (an install without package data, or a new heads "
                                 "folder: `rdino weights publish NAME --model DIR --root DIR` makes one)")
     return json.loads(path.read_text())
+
+
+def shipped_head_dir(name: str, root: Path = PACKAGE_WEIGHTS) -> Path | None:
+    """The folder of the shipped head registered as ``name`` (``rdino weights list``), or None if none is."""
+    try:
+        models = read_registry(root)["models"]
+    except FileNotFoundError:
+        return None
+    return contained(root, models[name]["path"], f"{REGISTRY_NAME} model path") if name in models else None

@@ -4,7 +4,7 @@ Everything that shapes the pixels the encoder sees (cameras, resolution, quality
 jitter) lives in a :class:`RenderSpec` that datasets and model configs store; the shaping wrapper renders from
 the model's spec, so a model never scores frames rendered differently from its training data.
 
-MuJoCo pitfalls handled here (see FACTS.md):
+MuJoCo pitfalls handled here (measured on MuJoCo 3.3 with Mesa llvmpipe):
 
 * when one ``mujoco.Renderer`` is garbage-collected while another lives, the survivor silently renders all-zero
   frames. Renderers therefore live in a process-wide pool, one per (model, resolution), and are only ever freed

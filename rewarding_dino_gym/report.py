@@ -71,7 +71,9 @@ def write_report(report: dict[str, Any], out: Path) -> Path:
                      + " | ".join(_f(x) for x in b) + " |")
     lines += ["", f"Kendall tau-b per trajectory (mean): random {_f(o['tau_mean']['random'])} "
               f"(step-index baseline {_f(o['tau_step_baseline']['random'])}), expert {_f(o['tau_mean']['expert'])} "
-              f"(step-index baseline {_f(o['tau_step_baseline']['expert'])}).", "",
+              f"(step-index baseline {_f(o['tau_step_baseline']['expert'])}). VOC (Spearman of the score with time "
+              f"along successful expert trajectories, up to success; as GVL, ReWiND and Robometer report it): "
+              f"{_f(o.get('voc'))}.", "", *policy_state_lines(report, o),
               "## Pairwise accuracy per task (|dr| >= 0.01)", "",
               "| task | pairs | model | policy kind | step index | policy+step | tau random | tau expert |",
               "|---|---|---|---|---|---|---|---|"]
@@ -104,6 +106,33 @@ def write_report(report: dict[str, Any], out: Path) -> Path:
     path = out / "report.md"
     path.write_text("\n".join(lines) + "\n")
     return path
+
+
+def policy_state_lines(report: dict[str, Any], o: dict[str, Any]) -> list[str]:
+    """The section on saved-policy states (the states a learning policy visits), when the dataset has them."""
+    ps = o.get("policy_states")
+    if not ps:
+        return []
+    cal = report["calibration"].get("policy_states", {})
+    lines = ["## Saved-policy states", "",
+             "States of saved policies' rollouts (`rdino collect --policies`; policies the head never saw, if it is "
+             "to say anything about a learning policy): pairwise accuracy among them, Kendall tau per rollout, the "
+             "calibration fitted above applied to their pairs, and overrating (mean score percentile minus reward "
+             "percentile of these states among all of the task's states; > 0: the head overrates them).", "",
+             "| task | frames | pairs | model | policy kind | step index | policy+step | tau | overrating |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for t in report["tasks"]:
+        p = t.get("policy_states")
+        if p:
+            b = p["baselines"]
+            lines.append(f"| {t['task']} | {p['frames']} | {p['pairs']} | {_f(p['accuracy'])} | "
+                         f"{_f(b.get('policy_kind'))} | {_f(b.get('step_index'))} | {_f(b.get('policy_then_step'))} | "
+                         f"{_f(t['tau_mean'].get('policy'))} | {_f(p['overrating'])} |")
+    lines += [f"| **all** | | {ps['pairs']} | {_f(ps['accuracy'])} | | | | {_f(ps['tau_mean'])} | "
+              f"{_f(ps['overrating'])} |", "",
+              f"ECE on these pairs: temperature {_f(cal.get('temperature'), 4)}, isotonic {_f(cal.get('isotonic'), 4)} "
+              f"({cal.get('pairs', 0)} pairs).", ""]
+    return lines
 
 
 def write_plots(report: dict[str, Any], results: list[dict[str, Any]], ds: Any, out: Path, curves: int) -> None:
@@ -141,7 +170,9 @@ def _tau_plot(results: list[dict[str, Any]], out: Path) -> None:
     fig, ax = subplots(figsize=(max(6, 1.6 * len(results)), 4.5))
     data, labels, colors = [], [], []
     for r in results:
-        for kind, c in (("expert", "tab:blue"), ("random", "tab:orange")):
+        for kind, c in (("expert", "tab:blue"), ("random", "tab:orange"), ("policy", "tab:green")):
+            if kind not in r["tau"]:
+                continue  # saved-policy rollouts, only where the dataset has them
             data.append(r["tau"][kind] or [np.nan])
             labels.append(f"{r['task'].replace('-v3', '')}\n{kind}")
             colors.append(c)

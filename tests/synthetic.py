@@ -15,18 +15,22 @@ TASKS = ("drawer-open-v3", "door-open-v3")
 
 
 def write_fake_dataset(root: Path, tasks=TASKS, episodes: int = 6, steps: int = 20, size: int = 32,
-                       cameras=CAMS, seed: int = 0, constant_reward_task: str | None = None) -> Path:
-    """Episodes alternate random/expert; reward rises along expert episodes, wanders in random ones."""
+                       cameras=CAMS, seed: int = 0, constant_reward_task: str | None = None,
+                       saved_policy_episodes: int = 0) -> Path:
+    """Episodes alternate random/expert; reward rises along expert episodes, wanders in random ones. Then
+    ``saved_policy_episodes`` of policy kind 2 (a saved policy that gets halfway: reward rises to 5)."""
     rng = np.random.default_rng(seed)
     meta = {"format_version": 1, "tasks": list(tasks), "seed": seed, "eps_c": 0.01, "eps_r": 0.01,
             "render": RenderSpec(cameras=cameras, width=size, height=size).to_dict()}
     root.mkdir(parents=True, exist_ok=True)
     (root / "dataset.json").write_text(json.dumps(meta))
     for task in tasks:
-        for ep in range(episodes):
-            expert = ep % 2 == 1
+        for ep in range(episodes + saved_policy_episodes):
+            kind = 2 if ep >= episodes else ep % 2
+            expert = kind == 1
             t = np.arange(steps)
-            reward = 10 * t / steps if expert else np.abs(np.cumsum(rng.normal(0, 0.3, steps)))
+            reward = (10 * t / steps if expert else 5 * t / steps + rng.normal(0, 0.2, steps) if kind == 2
+                      else np.abs(np.cumsum(rng.normal(0, 0.3, steps))))
             if task == constant_reward_task:
                 reward = np.full(steps, 1.0)
             arrays = {"reward": reward.astype(np.float32), "success": (reward > 8.5),
@@ -34,7 +38,7 @@ def write_fake_dataset(root: Path, tasks=TASKS, episodes: int = 6, steps: int = 
                       "action": rng.uniform(-1, 1, (steps, 4)).astype(np.float32),
                       "state": rng.normal(size=(steps, 5)).astype(np.float32),
                       "episode": np.full(steps, ep, np.int32), "step": t.astype(np.int32),
-                      "policy": np.full(steps, int(expert), np.int8), "acting": np.full(steps, int(expert), np.int8),
+                      "policy": np.full(steps, kind, np.int8), "acting": np.full(steps, int(kind > 0), np.int8),
                       "ep_cam_jitter": np.zeros((1, 6), np.float32)}
             for cam in cameras:
                 arrays[f"img_{cam}"] = rng.integers(0, 256, (steps, size, size, 3), dtype=np.uint8)

@@ -148,3 +148,37 @@ def test_verdict_names_where_the_model_loses():
     assert verdict_lines(only_tau)[2] == ("**Beats every trivial baseline's accuracy, but misses the tau goals**: "
                                           "tau random.")  # ...but are not called a baseline
     assert verdict_lines(good)[2] == "**Beats every trivial baseline** by the goals below."
+
+
+def test_saved_policy_states_get_their_own_section_and_voc_is_reported(trained, tmp_path, tiny_encoder,
+                                                                        text_encoder):
+    root, _, _ = trained
+    model = RewardModel.from_pretrained(root / "run" / "best", image_encoder=tiny_encoder, text_encoder=text_encoder)
+    ds = write_fake_dataset(tmp_path / "eval", tasks=("drawer-open-v3", "door-open-v3"), episodes=4, steps=20,
+                            seed=2, saved_policy_episodes=3)
+    cache = write_synthetic_cache(ds, tiny_encoder, tmp_path / "features")
+    report = evaluate(EvalConfig(model=root / "run" / "best", dataset=ds, out=tmp_path / "rep", features=cache,
+                                 pairs_per_task=2000), model=model, progress=False)
+    for t in report["tasks"]:
+        ps = t["policy_states"]
+        assert ps["episodes"] == 3 and ps["frames"] == 60 and ps["pairs"] > 100
+        assert ps["accuracy"] > 0.8  # the synthetic tokens encode the reward, for these states too
+        assert abs(ps["overrating"]) < 0.2 and len(t["tau"]["policy"]) == 3
+        assert t["voc"]["trajectories"] == 2 and t["voc"]["mean"] > 0.8  # experts' scores rise with time
+    o = report["overall"]
+    assert o["policy_states"]["tasks"] == ["drawer-open-v3", "door-open-v3"] and o["voc"] > 0.8
+    assert report["calibration"]["policy_states"]["pairs"] == o["policy_states"]["pairs"]
+    text = (tmp_path / "rep" / "report.md").read_text()
+    assert "## Saved-policy states" in text and "VOC (Spearman" in text
+    saved = json.loads((tmp_path / "rep" / "report.json").read_text())
+    assert "_pairs" not in saved["tasks"][0]["policy_states"]
+
+
+def test_no_policy_section_without_saved_policy_states(trained, tmp_path, tiny_encoder, text_encoder):
+    root, eval_ds, eval_cache = trained
+    model = RewardModel.from_pretrained(root / "run" / "best", image_encoder=tiny_encoder, text_encoder=text_encoder)
+    report = evaluate(EvalConfig(model=root / "run" / "best", dataset=eval_ds, out=tmp_path / "rep",
+                                 features=eval_cache, pairs_per_task=500), model=model, progress=False)
+    assert all(t["policy_states"] is None and "policy" not in t["tau"] for t in report["tasks"])
+    assert "policy_states" not in report["overall"] and "policy_states" not in report["calibration"]
+    assert "Saved-policy states" not in (tmp_path / "rep" / "report.md").read_text()

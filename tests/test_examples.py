@@ -74,6 +74,31 @@ def test_train_ppo_resumes_where_it_stopped_and_refuses_other_settings(tmp_path)
     assert [r["steps"] for r in fresh] == [64]
 
 
+def test_a_run_reruns_from_its_settings_file_alone_and_repeats_its_csv(tmp_path):
+    """The settings a run writes are enough to run it again (one command); on one machine the CSV repeats but for
+    its wall-clock seconds, and the settings record the CPU (other CPU kinds may diverge: seeds are the unit)."""
+    ppo = load_example("train_ppo")
+    first = ppo.Args(task="window-close-v3", mode="sparse", steps=128, eval_freq=64, eval_episodes=1, n_steps=64,
+                     batch_size=32, out=tmp_path / "a")
+    ppo.train(first)
+    settings = tmp_path / "a" / f"{first.run}.json"
+    recorded = json.loads(settings.read_text())
+    assert recorded["steps"] == 128 and recorded["cpu"].startswith("CPU kind: ") and "out" not in recorded
+    again = ppo.parse(["--settings", str(settings), "--out", str(tmp_path / "b")])
+    assert again == ppo.Args(**{**dataclasses.asdict(first), "out": tmp_path / "b"})
+    ppo.train(again)
+    rows = [[{k: v for k, v in r.items() if k != "seconds"} for r in csv_rows(tmp_path / d / f"{first.run}.csv")]
+            for d in ("a", "b")]
+    assert rows[0] == rows[1] and len(rows[0]) == 2
+    committed = Path(__file__).parents[1] / "examples/results/rl-grid/window-close-v3_shaped_s2_x10.json"
+    grid_run = ppo.parse(["--settings", str(committed), "--steps", "150000"])  # a committed run, by its file alone
+    assert grid_run.mode == "shaped" and grid_run.n_envs == 8 and Path(grid_run.weights).is_dir()
+    with pytest.raises(SystemExit):
+        bad = tmp_path / "bad.json"
+        bad.write_text(json.dumps({**recorded, "learning_rate": 1.0}))
+        ppo.parse(["--settings", str(bad)])
+
+
 def csv_rows(path: Path) -> list[dict]:
     import csv
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import shutil
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -126,3 +127,27 @@ def test_text_encoder_copies_and_mismatches(tmp_path, tiny_encoder, text_encoder
     with pytest.raises(TextEncoderMismatchError, match="not the official"):
         TextEncoder()
     encoders._file_sha256.cache_clear()
+
+
+def test_a_shipped_heads_registry_name_is_taken_wherever_a_head_is(tmp_path, monkeypatch):
+    import gymnasium as gym
+
+    from rewarding_dino_gym.hub import resolve_head
+    from rewarding_dino_gym.registration import shipped_weights
+    from rewarding_dino_gym.registry import read_registry
+
+    names = list(read_registry()["models"])
+    for name in names:
+        assert resolve_head(name) == shipped_weights(name)
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / names[0]).mkdir()
+    assert resolve_head(names[0]) == Path(names[0])  # a local folder of that name wins, as for a hub repo id
+    monkeypatch.chdir(Path(__file__).parent)
+    grid_head = "rdino-surrogate-v2-s16d4-64m02-24task"  # the RL grid's head, by the name its settings record
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        env = gym.make("RewardingDINO/window-close-v3", weights=grid_head, max_episode_steps=3)
+        _, info = env.reset(seed=0)
+    assert np.isfinite(info["rdino/potential"])
+    assert env.unwrapped is not None and env.get_wrapper_attr("potential").model.config.encoder_kwargs == {"depth": 4}
+    env.close()

@@ -77,3 +77,20 @@ def test_isotonic_is_monotone_and_round_trips():
     assert again.probability(np.array([0.0]), "temperature")[0] == pytest.approx(0.5)
     with pytest.raises(ValueError, match="unknown calibration method"):
         cal.probability(grid, "platt")
+
+
+def test_value_order_correlation_and_overrating():
+    from rewarding_dino_gym.metrics import overrating, value_order_correlation
+
+    t = np.arange(10)
+    assert value_order_correlation(t ** 2.0, t) == pytest.approx(1.0)  # any increasing score: VOC 1
+    assert value_order_correlation(-t.astype(float), t) == pytest.approx(-1.0)
+    assert np.isnan(value_order_correlation(np.ones(10), t))
+    reward = np.linspace(0, 1, 20)
+    subset = np.zeros(20, bool)
+    subset[:5] = True  # the five lowest-reward states
+    assert overrating(reward, reward, subset) == pytest.approx(0.0)  # the right order: no overrating
+    scores = reward.copy()
+    scores[:5] += 2.0  # the model puts them above everything else
+    assert overrating(scores, reward, subset) == pytest.approx(np.mean((np.arange(15, 20) - np.arange(5)) / 19))
+    assert overrating(-reward, reward, ~subset) < 0

@@ -46,7 +46,7 @@ def test_policy_episodes_are_recorded_with_their_source(tmp_path, ppo_zip):
     collect(config(out, ppo_zip), progress=False)
     ds = Dataset(out)
     meta = json.loads((out / "dataset.json").read_text())
-    assert meta["policy_episodes"] == 3 and meta["policy_fraction"] == pytest.approx(0.6)
+    assert meta["policy_episodes"] == 3 and meta["policy_fraction"] == {"point-reach": 0.6}
     sb3, own = meta["policies"]["point-reach"]
     rel = Path(os.path.relpath(ppo_zip, out)).as_posix()  # relative to the dataset: no machine's path
     assert sb3 == {"ref": f"sb3:PPO:{rel}", "file": "ppo_point.zip", "sha256": sha256(ppo_zip)}
@@ -84,9 +84,17 @@ def test_bad_policy_arguments_name_the_fix(tmp_path, ppo_zip):
         PolicySource.parse("point-reach=missing.zip")
     with pytest.raises(ValueError, match="not collected"):
         parse_policies([f"window-close-v3={ppo_zip}"], ["point-reach"], 1)
-    with pytest.raises(ValueError, match=r"no --policies for \['point-reach'\]"):
+    with pytest.raises(ValueError, match="no --policies"):
         parse_policies([], ["point-reach"], 2)
     with pytest.raises(ValueError, match="--policy-episodes 0"):
         parse_policies([f"point-reach={ppo_zip}"], ["point-reach"], 0)
     with pytest.raises(ImportError, match="cannot import"):
         PolicySource.parse("point-reach=no_such_module:policy")
+
+
+def test_tasks_without_policies_collect_none(tmp_path, ppo_zip):
+    spec, other = TaskSpec.from_dict(POINT), TaskSpec.from_dict({**POINT, "name": "point-other"})
+    cfg = config(tmp_path / "ds", ppo_zip, tasks=[spec.name, other.name], specs={spec.name: spec, other.name: other})
+    assert (cfg.episodes(spec.name), cfg.episodes(other.name)) == (5, 2)
+    assert (cfg.num_chunks(spec.name), cfg.num_chunks(other.name), cfg.num_chunks()) == (3, 1, 3)
+    assert list(cfg.meta()["policies"]) == [spec.name] and list(cfg.meta()["policy_fraction"]) == [spec.name]
