@@ -350,7 +350,8 @@ def evaluate(config: EvalConfig, model: Any | None = None, progress: bool = True
                              "the calibration is in the report directory (publish/push from a local copy)")
         (config.model / CALIBRATION_NAME).write_text(cal_text)
     report = {
-        "model": str(config.model) if head_repo(config.model) else run_relative(config.model, config.out),
+        "model": (str(config.model) if head_repo(config.model) or not config.model.exists()  # a repo or registry name
+                  else run_relative(config.model, config.out)),
         "dataset": run_relative(ds.root, config.out),
         "encoder": {k: model.config.__dict__[k] for k in ("encoder_name", "encoder_weights", "encoder_fingerprint",
                                                           "surrogate", "image_size")},

@@ -78,10 +78,11 @@ def test_resume_reproduces_uninterrupted_losses(cache, tmp_path, monkeypatch):
 
 @pytest.mark.parametrize("precision", ["fp32", "bf16"])
 def test_resident_equals_memmap(cache, tmp_path, precision):
-    # bf16 autocast runs in software where the CPU lacks AVX512-BF16/AMX (147 s for the fp32 run's 8 batches on an
-    # AVX2-only CPU): 2 batches check the same thing, that both storages feed identical 16-bit tokens to training
-    kw = dict(epochs=1, precision=precision, **({"pairs_per_epoch": 512, "val_pairs": 256} if precision == "bf16"
-                                               else {}))
+    # bf16 autocast runs in software where the CPU lacks AVX512-BF16/AMX (147 s for the fp32 run's 8 batches of 256
+    # pairs on an AVX2-only CPU): 2 batches of 128 check the same thing, that both storages feed identical 16-bit
+    # tokens to training (the bf16 gather itself: test_batches_are_16_bit_views_in_pair_order)
+    small = {"pairs_per_epoch": 256, "batch_size": 128, "val_pairs": 256}
+    kw = dict(epochs=1, precision=precision, **(small if precision == "bf16" else {}))
     a = train(cfg(cache, tmp_path / "m", token_storage="memmap", **kw), progress=False)
     b = train(cfg(cache, tmp_path / "r", token_storage="resident", **kw), progress=False)
     assert a.history[0]["losses"] == b.history[0]["losses"]
