@@ -11,7 +11,7 @@ from __future__ import annotations
 import json
 import logging
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -349,17 +349,23 @@ class RewardModel:
     def from_pretrained(cls, directory: str | Path, image_encoder: ImageEncoder | None = None,
                         text_encoder: TextEncoder | None = None, encoder_weights: str | None = None,
                         device: str | torch.device | None = "cpu", bf16: bool = False,
-                        revision: str | None = None, token: str | None = None) -> RewardModel:
+                        revision: str | None = None, token: str | None = None,
+                        trust_remote_code: bool = False) -> RewardModel:
         """Load a head and rebuild its encoders; ``encoder_weights`` overrides the config's source.
 
-        ``directory``: a local model directory, or a hub repo pushed by ``rdino weights push`` (``user/repo``,
-        ``hf-hub:user/repo[@revision]``; ``revision``/``token`` as in ``huggingface_hub``), downloaded into the
-        hub cache and checksum-verified (:mod:`.hub`).
+        ``directory``: a local model directory, a shipped head's registry name, or a hub repo pushed by ``rdino
+        weights push`` (``user/repo``, ``hf-hub:user/repo[@revision]``; ``revision``/``token`` as in
+        ``huggingface_hub``), downloaded into the hub cache and checksum-verified (:mod:`.hub`). Loading runs no
+        code from the head; the task specs its training record holds (``config.training.task_specs``) resolve
+        their import paths only with ``trust_remote_code`` (:mod:`.trust`).
         """
         from safetensors.torch import load_file
 
         directory = resolve_head(directory, revision, token)
         config = cls.load_config(directory)
+        rec = config.training
+        rec.task_specs = {k: replace(v, origin=f"the head {str(directory)!r} (config.json, training.task_specs)",
+                                     trusted=trust_remote_code) for k, v in rec.task_specs.items()}
         if image_encoder is None and (encoder_weights or config.encoder_weights) == "random":
             check_surrogate_recipe(config)
         enc = image_encoder or cls.build_image_encoder(config, device, bf16, weights=encoder_weights)

@@ -6,6 +6,7 @@ import json
 import shutil
 import subprocess
 import sys
+import warnings
 from pathlib import Path
 
 import gymnasium as gym
@@ -51,6 +52,21 @@ def test_a_heads_recorded_code_runs_nothing_by_default(evil_head, tmp_path):
     with pytest.raises(UntrustedCodeError, match="os:system"):
         record.task_specs["evil"].make_env()
     assert not (tmp_path / "PWNED").exists()
+
+
+def test_from_pretrained_runs_nothing_and_trusts_only_on_request(evil_head, tmp_path, text_encoder):
+    from rewarding_dino_gym.model import RewardModel
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        model = RewardModel.from_pretrained(evil_head, text_encoder=text_encoder)
+        trusted = RewardModel.from_pretrained(evil_head, text_encoder=text_encoder, trust_remote_code=True)
+    with pytest.raises(UntrustedCodeError, match=r"env='os:system' comes from the head .*head"):
+        model.config.training.task_specs["evil"].make_env()
+    assert not (tmp_path / "PWNED").exists()
+    with pytest.raises(AttributeError, match="'int' object"):
+        trusted.config.training.task_specs["evil"].make_env()
+    assert (tmp_path / "PWNED").exists()
 
 
 def test_with_trust_remote_code_a_head_behaves_as_before(evil_head, tmp_path):
