@@ -26,9 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from .checksums import sha256
-from .task_spec import CallablePolicy, SB3Expert, _is_import_path, resolve
-
-DEFAULT_ALGO = "PPO"
+from .task_spec import CallablePolicy, SB3Expert, _is_import_path, resolve, sb3_parts
 
 
 @dataclass(frozen=True)
@@ -48,7 +46,7 @@ class PolicySource:
             raise ValueError(f"policy {entry!r}: write TASK=REF, e.g. window-close-v3=runs/ppo.zip or "
                              "reach=my_pkg.policies:make_policy")
         if ref.endswith(".zip") or ref.startswith("sb3:"):
-            path = Path(_sb3_parts(ref)[1])
+            path = Path(sb3_parts(ref)[1])
             if not path.is_file():
                 raise FileNotFoundError(f"policy {entry!r}: no saved model at {str(path)!r}")
             return cls(task, ref, sha256(path))
@@ -64,7 +62,7 @@ class PolicySource:
     def load(self) -> Any:
         """The policy, as an object with ``get_action(obs)`` (an SB3 model acts deterministically)."""
         if self.kind == "sb3":
-            algo, path = _sb3_parts(self.ref)
+            algo, path = sb3_parts(self.ref)
             return SB3Expert.load(f"sb3:{algo}:{path}")
         policy = resolve(self.ref, "policy")()
         return policy if hasattr(policy, "get_action") else CallablePolicy(policy)
@@ -73,17 +71,9 @@ class PolicySource:
         """What ``dataset.json`` records: the file relative to the dataset (no machine's path) and its sha256."""
         if self.kind == "callable":
             return {"ref": self.ref}
-        algo, path = _sb3_parts(self.ref)
+        algo, path = sb3_parts(self.ref)
         rel = Path(os.path.relpath(Path(path).resolve(), Path(out).resolve())).as_posix()
         return {"ref": f"sb3:{algo}:{rel}", "file": Path(path).name, "sha256": self.sha256}
-
-
-def _sb3_parts(ref: str) -> tuple[str, str]:
-    """``(ALGO, path)`` of ``path.zip`` (PPO) or ``sb3:<ALGO>:path.zip``."""
-    if ref.startswith("sb3:"):
-        _, algo, path = (ref.split(":", 2) + ["", ""])[:3]
-        return algo, path
-    return DEFAULT_ALGO, ref
 
 
 def parse_policies(entries: list[str], tasks: list[str], episodes: int) -> dict[str, list[PolicySource]]:

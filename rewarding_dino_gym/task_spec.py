@@ -183,7 +183,7 @@ class TaskSpec:
         try:
             spec = cls.from_dict(json.loads(p.read_text()))
             spec.check_names()
-        except (json.JSONDecodeError, TypeError, ValueError, ImportError, AttributeError) as e:
+        except (json.JSONDecodeError, TypeError, ValueError, ImportError, AttributeError, FileNotFoundError) as e:
             raise ValueError(f"task file {str(p)!r}: {e}") from e
         return spec
 
@@ -228,6 +228,8 @@ class TaskSpec:
             raise ValueError(f"task {self.name!r}: success='info:' names no info key; write e.g. 'info:success'")
         if self.expert is not None and not self.expert.startswith("sb3:"):
             resolve(self.expert, "expert")
+        elif self.expert is not None and not Path(sb3_parts(self.expert)[1]).is_file():
+            raise FileNotFoundError(f"task {self.name!r}: expert={self.expert!r}: no saved model at that path")
         for what in ("cameras", "rotate180"):
             views = getattr(self, what)
             if views is not None and (not views or not all(isinstance(v, str) and v for v in views)):
@@ -328,6 +330,14 @@ class CallablePolicy:
         return np.asarray(self.f(obs), np.float32)
 
 
+def sb3_parts(ref: str, default_algo: str = "PPO") -> tuple[str, str]:
+    """``(ALGO, path)`` of ``sb3:<ALGO>:path.zip``, or of a bare ``path.zip`` (``default_algo``)."""
+    if ref.startswith("sb3:"):
+        _, algo, path = (ref.split(":", 2) + ["", ""])[:3]
+        return algo, path
+    return default_algo, ref
+
+
 class SB3Expert:
     """A saved Stable-Baselines3 model as an expert, acting deterministically (``sb3:<ALGO>:<path.zip>``)."""
 
@@ -336,7 +346,7 @@ class SB3Expert:
 
     @classmethod
     def load(cls, ref: str) -> SB3Expert:
-        _, algo, path = (ref.split(":", 2) + ["", ""])[:3]
+        algo, path = sb3_parts(ref)
         import stable_baselines3  # heavy (torch), and only for SB3 experts
 
         if not hasattr(stable_baselines3, algo) or not path:

@@ -141,7 +141,8 @@ def test_a_bad_task_file_fails_in_one_line_before_anything_is_written(tmp_path):
     for bad, match in [({"env": "NoSuchEnv-v9"}, "env='NoSuchEnv-v9' is neither an import path"),
                        ({"env": "tests.fake_envs:NoSuchEnv"}, "has no attribute 'NoSuchEnv'"),
                        ({"success": "info:"}, "names no info key"),
-                       ({"cameras": ["gripperPOV", ""]}, "must be camera names")]:
+                       ({"cameras": ["gripperPOV", ""]}, "must be camera names"),
+                       ({"expert": "sb3:PPO:missing.zip"}, "no saved model at that path")]:
         f = tmp_path / "task.json"
         f.write_text(json.dumps({**POINT, **bad}))
         res = subprocess.run([sys.executable, "-m", "rewarding_dino_gym.cli", "collect", "--task-files", str(f),
