@@ -152,6 +152,38 @@ def plot(runs: dict[str, list[list[dict]]], out: Path, title: str) -> Path:
     return out
 
 
+def solved_by_task(runs: dict[str, list[list[dict]]]) -> dict[tuple[str, str], tuple[int, int]]:
+    """``(task, mode) -> (runs solved, runs)``."""
+    out: dict[tuple[str, str], tuple[int, int]] = {}
+    for mode, rs in runs.items():
+        for run in rs:
+            k = (run[0]["task"], mode)
+            solved, n = out.get(k, (0, 0))
+            out[k] = (solved + (first_solve(run) is not None), n + 1)
+    return out
+
+
+def comparison_table(grids: dict[str, dict[str, list[list[dict]]]]) -> list[str]:
+    """Two (or more) grids side by side: runs solved per task x mode in each, and overall with a 95% bootstrap CI
+    of the fraction solved (seeds, not single runs, are the unit: a single run does not repeat across CPUs)."""
+    names = list(grids)
+    by = {g: solved_by_task(r) for g, r in grids.items()}
+    modes = sorted({m for r in grids.values() for m in r})
+    lines = ["| task | mode | " + " | ".join(f"{g}: solved" for g in names) + " |", "|---|---|" + "---|" * len(names)]
+    for task in sorted({t for b in by.values() for t, _ in b}):
+        for m in modes:
+            cells = [f"{by[g][task, m][0]}/{by[g][task, m][1]}" if (task, m) in by[g] else "not run" for g in names]
+            lines.append(f"| {task} | {m} | " + " | ".join(cells) + " |")
+    for m in modes:
+        cells = []
+        for g in names:
+            solved = np.array([float(first_solve(run) is not None) for run in grids[g].get(m, [])])
+            lo, hi = ci95(solved) if len(solved) else (np.nan, np.nan)
+            cells.append(f"**{int(solved.sum())}/{len(solved)}** [{lo:.2f}, {hi:.2f}]" if len(solved) else "not run")
+        lines.append(f"| **all** | {m} | " + " | ".join(cells) + " |")
+    return lines
+
+
 def plot_diagnostics(path: Path, out: Path, title: str) -> Path:
     """The learned potential on the states PPO visits, per rollout: its level and spread, its Spearman correlation
     with the analytic reward, and the rollout's success rate (a ShapingDiagnostics CSV)."""
@@ -266,6 +298,8 @@ def main() -> None:
     ap.add_argument("--diagnostics", type=Path, default=None, help="also plot this ShapingDiagnostics CSV")
     ap.add_argument("--diagnostics-out", type=Path, default=Path("diagnostics.png"))
     ap.add_argument("--per-task", action="store_true", help="also print steps to solve per task x mode x seed")
+    ap.add_argument("--compare", type=Path, nargs="+", default=None, metavar="FOLDER",
+                    help="other grids' result folders: print runs solved per task x mode beside this folder's")
     ap.add_argument("--learned-diagnostics", type=Path, default=None, metavar="PNG",
                     help="also print a table of every learned run's diagnostics CSV in FOLDER and plot them there")
     args = ap.parse_args()
@@ -275,6 +309,9 @@ def main() -> None:
     print("\n".join(summary(runs)))
     if args.per_task:
         print("\n" + "\n".join(per_task_table(runs)))
+    if args.compare:
+        grids = {args.folder.name: runs, **{f.name: load_runs(f) for f in args.compare}}
+        print("\n" + "\n".join(comparison_table(grids)))
     if args.learned_diagnostics:
         diag = learned_diagnostics(args.folder)
         print("\n" + "\n".join(diagnostics_table(diag)))

@@ -130,6 +130,10 @@ def test_plot_rl(tmp_path):
     assert "| dense | 2 | 1/2 | t s0 100k | 1 at 100k |" in table and "| sparse | 1 | 0/1 | - | 1 at 100k |" in table
     per_task = "\n".join(plot.per_task_table(runs))
     assert "| t | s0: 100k, s1: - (100k) | s0: - (100k) |" in per_task
+    other = {"dense": [runs["dense"][0]] * 3}  # another grid: 3 dense runs, all solved; no sparse run
+    both = "\n".join(plot.comparison_table({"here": runs, "there": other}))
+    assert "| t | dense | 1/2 | 3/3 |" in both and "| t | sparse | 0/1 | not run |" in both
+    assert "| **all** | dense | **1/2** [0.00, 1.00] | **3/3** [1.00, 1.00] |" in both
     out = plot.plot(runs, tmp_path / "rl.png", "test")
     assert out.stat().st_size > 10_000
     diag = ["steps,states,phi_mean,phi_std,phi_spearman,shaping_mean,env_reward_mean,success_rate"]
