@@ -268,17 +268,15 @@ def collect_chunk(config: CollectConfig, task: str, chunk: int) -> int:
         renderer.check_cameras(env)
         low, high = env.action_space.low, env.action_space.high
         episodes = range(chunk * c.episodes_per_chunk, min((chunk + 1) * c.episodes_per_chunk, c.episodes(task)))
-        loaded: dict[PolicySource, Any] = {}
+        saved: dict[PolicySource, Any] = {}  # each saved policy loaded once per chunk
         cols: dict[str, list] = {k: [] for k in ("reward", "success", "tcp", "action", "state", "acting",
                                                 "episode", "step", "policy", "ep_cam_jitter")}
         images: dict[str, list] = {cam: [] for cam in c.render.cameras}
         for ep in episodes:
             rand = RandomRepeatPolicy(low, high, c.repeat_for(task), rng)
             kind = c.episode_kind(ep)
-            if kind == 2:
-                src = c.policy_for(task, ep)
-                saved = loaded[src] if src in loaded else loaded.setdefault(src, src.load())  # once per chunk
-            policy = ExpertSwitchPolicy(expert_policy(spec) if kind == 1 else saved, rand, low, high) if kind else rand
+            policy = rand if kind == 0 else ExpertSwitchPolicy(
+                expert_policy(spec) if kind == 1 else _saved_policy(c.policy_for(task, ep), saved), rand, low, high)
             jitter = (renderer.jitter_gripper_camera(env, rng) if c.render.jitter_pos or c.render.jitter_rot_deg
                       else np.zeros(6, np.float32))
             rec = run_episode(env, policy, renderer, c.max_steps, spec.tcp_fn())
@@ -301,6 +299,12 @@ def collect_chunk(config: CollectConfig, task: str, chunk: int) -> int:
     arrays.update({f"img_{cam}": np.stack(v) for cam, v in images.items()})
     write_shard(c.out, task, chunk, arrays)
     return len(arrays["reward"])
+
+
+def _saved_policy(src: PolicySource, loaded: dict[PolicySource, Any]) -> Any:
+    if src not in loaded:
+        loaded[src] = src.load()
+    return loaded[src]
 
 
 def _worker(job: tuple[dict, str, int]) -> tuple[str, int, int]:

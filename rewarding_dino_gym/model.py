@@ -11,7 +11,7 @@ from __future__ import annotations
 import json
 import logging
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -364,8 +364,8 @@ class RewardModel:
         directory = resolve_head(directory, revision, token)
         config = cls.load_config(directory)
         rec = config.training
-        rec.task_specs = {k: replace(v, origin=f"the head {str(directory)!r} (config.json, training.task_specs)",
-                                     trusted=trust_remote_code) for k, v in rec.task_specs.items()}
+        origin = f"the head {str(directory)!r} (config.json, training.task_specs)"
+        rec.task_specs = {k: v.with_origin(origin, trust_remote_code) for k, v in rec.task_specs.items()}
         if image_encoder is None and (encoder_weights or config.encoder_weights) == "random":
             check_surrogate_recipe(config)
         enc = image_encoder or cls.build_image_encoder(config, device, bf16, weights=encoder_weights)

@@ -115,7 +115,8 @@ def describe_cpu(probe_libraries: bool = True) -> dict[str, str]:
 
     info = open("/proc/cpuinfo").read() if os.path.exists("/proc/cpuinfo") else ""
     model = re.search(r"model name\s*:\s*(.+)", info)
-    flags = set((re.search(r"^flags\s*:\s*(.+)$", info, re.M) or re.search("(.*)", "")).group(1).split())
+    listed = re.search(r"^flags\s*:\s*(.+)$", info, re.M)
+    flags = set(listed.group(1).split()) if listed else set()
     d = {"cpu": f"{model.group(1).strip() if model else 'unknown'} x{os.cpu_count()}",
          "flags": " ".join(f for f in CPU_FLAGS if f in flags) or "none of " + " ".join(CPU_FLAGS),
          "caps": " ".join(f"{k}={os.environ[k]}" for k in ISA_CAPS if k in os.environ) or "none",

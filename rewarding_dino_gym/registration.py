@@ -25,10 +25,9 @@ from gymnasium.vector import AutoresetMode
 from .defaults import DEFAULT_BASE_REWARD, DEFAULT_GAMMA, DEFAULT_SCALE, BaseReward
 from .pick_cube import PICK_CUBE_ENV_ID
 from .precision import uses_bf16
-from .registry import PACKAGE_WEIGHTS, read_registry
+from .registry import PACKAGE_WEIGHTS, entry_dir, read_registry
 from .task_spec import TaskSpec
 from .tasks import add_task, get_task, is_builtin, metaworld_v3_tasks
-from .trust import contained
 
 NAMESPACE = "RewardingDINO"
 HEAD_WEIGHTS_ENV_VAR = "RDINO_WEIGHTS"
@@ -60,7 +59,7 @@ def shipped_weights(name: str | None = None) -> Path:
     name = name or reg["default"]
     if name not in reg["models"]:
         raise ValueError(f"no shipped checkpoint {name!r}; shipped: {sorted(reg['models'])}")
-    return contained(PACKAGE_WEIGHTS, reg["models"][name]["path"], "registry.json model path")
+    return entry_dir(PACKAGE_WEIGHTS, reg["models"][name])
 
 
 def load_model(weights: str | os.PathLike, device: str = "cpu", precision: str = "auto",

@@ -23,10 +23,15 @@ def read_registry(root: Path = PACKAGE_WEIGHTS) -> dict[str, Any]:
     return json.loads(path.read_text())
 
 
+def entry_dir(root: Path, entry: dict[str, Any]) -> Path:
+    """A registry entry's model directory, which must lie inside the registry's folder (trust.contained)."""
+    return contained(root, entry["path"], f"{REGISTRY_NAME} model path")
+
+
 def shipped_head_dir(name: str, root: Path = PACKAGE_WEIGHTS) -> Path | None:
     """The folder of the shipped head registered as ``name`` (``rdino weights list``), or None if none is."""
     try:
         models = read_registry(root)["models"]
     except FileNotFoundError:
         return None
-    return contained(root, models[name]["path"], f"{REGISTRY_NAME} model path") if name in models else None
+    return entry_dir(root, models[name]) if name in models else None

@@ -171,7 +171,11 @@ class TaskSpec:
     def from_record(cls, d: Mapping[str, Any], origin: str, trust_remote_code: bool = False) -> TaskSpec:
         """A spec recorded in an artefact (a head's ``config.json``, a ``dataset.json``): its import paths resolve
         only if they are this package's own, unless ``trust_remote_code``."""
-        return replace(cls.from_dict(d), origin=str(origin), trusted=bool(trust_remote_code))
+        return cls.from_dict(d).with_origin(origin, trust_remote_code)
+
+    def with_origin(self, origin: str, trusted: bool) -> TaskSpec:
+        """This spec as read from the artefact ``origin``, trusted or not (:mod:`~.trust`)."""
+        return replace(self, origin=str(origin), trusted=bool(trusted))
 
     @classmethod
     def from_file(cls, path: str | Path) -> TaskSpec:

@@ -20,10 +20,9 @@ from .evaluate import verdict
 from .metrics import Calibrator
 from .model import CALIBRATION_NAME, RewardModel, RewardModelConfig, recorded_recipe
 from .registration import PACKAGE_WEIGHTS, shipped_weights
-from .registry import REGISTRY_NAME, read_registry
+from .registry import REGISTRY_NAME, entry_dir, read_registry
 from .report import write_report
 from .surrogate import SURROGATE_RECIPE
-from .trust import contained
 
 DINOV3_HUB_ID = "timm/" + DEFAULT_ENCODER
 
@@ -136,11 +135,6 @@ def publish(model_dir: Path, report_dir: Path | None, root: Path, name: str, mak
         reg["default"] = name
     reg_path.write_text(json.dumps(reg, indent=1) + "\n")
     return dest
-
-
-def entry_dir(root: Path, entry: dict[str, Any]) -> Path:
-    """A registry entry's model directory, which must lie inside the registry's folder (trust.contained)."""
-    return contained(root, entry["path"], f"{REGISTRY_NAME} model path")
 
 
 def verify(root: Path) -> list[str]:

@@ -155,7 +155,7 @@ def test_a_bad_task_file_fails_in_one_line_before_anything_is_written(tmp_path):
 
 def test_registry_entries_and_checksummed_names_stay_inside_their_folder(tmp_path):
     from rewarding_dino_gym.checksums import mismatched
-    from rewarding_dino_gym.weights import entry_dir
+    from rewarding_dino_gym.registry import entry_dir
 
     (tmp_path / "sub").mkdir()
     (tmp_path / "outside.bin").write_bytes(b"x")
