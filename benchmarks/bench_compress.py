@@ -23,10 +23,10 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).parent))
 from common import machine, table  # noqa: E402
 
-from rewarding_dino_gym.compress import CompressConfig, compress  # noqa: E402
-from rewarding_dino_gym.embed import FeatureCache  # noqa: E402
-from rewarding_dino_gym.evaluate import EvalConfig, evaluate  # noqa: E402
-from rewarding_dino_gym.train import TrainConfig, preset, train  # noqa: E402
+from rewarding_dino_gym.evaluation.evaluate import EvalConfig, evaluate  # noqa: E402
+from rewarding_dino_gym.features.compress import CompressConfig, compress  # noqa: E402
+from rewarding_dino_gym.features.embed import FeatureCache  # noqa: E402
+from rewarding_dino_gym.training.loop import TrainConfig, preset, train  # noqa: E402
 
 PAPER_IMAGES = 809_886
 TOKENS = {224: 196, 512: 1024}

@@ -18,9 +18,9 @@ import torch
 sys.path.insert(0, str(Path(__file__).parent))
 from common import best_time, machine, table
 
-from rewarding_dino_gym.encoders import ImageEncoder
-from rewarding_dino_gym.model import RewardModel, RewardModelConfig
-from rewarding_dino_gym.render import RenderSpec
+from rewarding_dino_gym.model.encoders import ImageEncoder
+from rewarding_dino_gym.model.reward_model import RewardModel, RewardModelConfig
+from rewarding_dino_gym.rendering.renderer import RenderSpec
 
 
 def sync(device: torch.device) -> None:

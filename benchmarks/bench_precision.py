@@ -24,8 +24,8 @@ import torch
 sys.path.insert(0, str(Path(__file__).parent))
 from common import machine, table  # noqa: E402
 
-from rewarding_dino_gym.encoders import ImageEncoder  # noqa: E402
-from rewarding_dino_gym.precision import ISA_CAPS, cpu_has_fast_bf16, resolve_precision  # noqa: E402
+from rewarding_dino_gym.model.encoders import ImageEncoder  # noqa: E402
+from rewarding_dino_gym.model.precision import ISA_CAPS, cpu_has_fast_bf16, resolve_precision  # noqa: E402
 
 
 def images_per_s(enc: ImageEncoder, size: int, batch: int, repeats: int = 3) -> float:
@@ -38,10 +38,10 @@ def images_per_s(enc: ImageEncoder, size: int, batch: int, repeats: int = 3) -> 
 
 
 def score_agreement() -> tuple[float, float]:
-    from rewarding_dino_gym.envs import make_metaworld_env
-    from rewarding_dino_gym.model import RewardModel
+    from rewarding_dino_gym.model.reward_model import RewardModel
     from rewarding_dino_gym.registration import default_weights
-    from rewarding_dino_gym.render import MultiViewRenderer
+    from rewarding_dino_gym.rendering.renderer import MultiViewRenderer
+    from rewarding_dino_gym.tasks.factory import make_metaworld_env
 
     model = RewardModel.from_pretrained(default_weights())
     env = make_metaworld_env("drawer-open-v3", seed=0)

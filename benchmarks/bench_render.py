@@ -19,8 +19,8 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import numpy as np  # noqa: E402
 from common import machine, table  # noqa: E402
 
-from rewarding_dino_gym.envs import make_metaworld_env  # noqa: E402
-from rewarding_dino_gym.meshes import simplified_model, triangle_count  # noqa: E402
+from rewarding_dino_gym.rendering.meshes import simplified_model, triangle_count  # noqa: E402
+from rewarding_dino_gym.tasks.factory import make_metaworld_env  # noqa: E402
 
 CAMERAS = ("gripperPOV", "corner")
 KEEPS = (1.0, 0.5, 0.2, 0.1, 0.05)

@@ -19,11 +19,11 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).parent))
 from common import machine, table  # noqa: E402
 
-from rewarding_dino_gym.collect import CollectConfig, collect  # noqa: E402
-from rewarding_dino_gym.embed import EmbedConfig, embed  # noqa: E402
-from rewarding_dino_gym.evaluate import EvalConfig, evaluate  # noqa: E402
-from rewarding_dino_gym.render import GRIPPER_CAMERA, RenderSpec  # noqa: E402
-from rewarding_dino_gym.train import TrainConfig, train  # noqa: E402
+from rewarding_dino_gym.collect.collector import CollectConfig, collect  # noqa: E402
+from rewarding_dino_gym.evaluation.evaluate import EvalConfig, evaluate  # noqa: E402
+from rewarding_dino_gym.features.embed import EmbedConfig, embed  # noqa: E402
+from rewarding_dino_gym.rendering.renderer import GRIPPER_CAMERA, RenderSpec  # noqa: E402
+from rewarding_dino_gym.training.loop import TrainConfig, train  # noqa: E402
 
 
 def main() -> None:

@@ -28,10 +28,10 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).parent))
 from common import machine, table  # noqa: E402
 
-from rewarding_dino_gym.dataset import Dataset  # noqa: E402
-from rewarding_dino_gym.embed import EmbedConfig, FeatureCache, embed  # noqa: E402
-from rewarding_dino_gym.precision import resolve_precision  # noqa: E402
-from rewarding_dino_gym.train import TrainConfig, setup, train_epoch  # noqa: E402
+from rewarding_dino_gym.collect.dataset import Dataset  # noqa: E402
+from rewarding_dino_gym.features.embed import EmbedConfig, FeatureCache, embed  # noqa: E402
+from rewarding_dino_gym.model.precision import resolve_precision  # noqa: E402
+from rewarding_dino_gym.training.loop import TrainConfig, setup, train_epoch  # noqa: E402
 
 
 def loop_pairs_per_s(features: Path, storage: str, steps: int, batch: int, device: str) -> tuple[float, object]:
@@ -60,7 +60,7 @@ def floor_pairs_per_s(s: object, steps: int, batch: int) -> float:
     """The head's math alone on resident 16-bit tokens: the fastest form of one training step found."""
     import torch
 
-    from rewarding_dino_gym.losses import pairwise_logistic_loss
+    from rewarding_dino_gym.training.losses import pairwise_logistic_loss
 
     head, res = s.model.head, s.batcher.resident
     opt = torch.optim.AdamW(head.parameters(), lr=3e-4, weight_decay=0.03)
@@ -93,8 +93,8 @@ def previous_loop_pairs_per_s(s: object, steps: int, batch: int) -> float:
     """The loop as it was before 0.2, rebuilt here: numpy fp16 gather -> float32 batch -> Conv1d per view (fp32)."""
     import torch
 
-    from rewarding_dino_gym.head import RewardHead, conv1d_reference_forward
-    from rewarding_dino_gym.losses import pairwise_logistic_loss
+    from rewarding_dino_gym.model.head import RewardHead, conv1d_reference_forward
+    from rewarding_dino_gym.training.losses import pairwise_logistic_loss
 
     head = RewardHead(s.model.head.config).to(s.device)
     opt = torch.optim.AdamW(head.parameters(), lr=3e-4, weight_decay=0.03)
@@ -134,7 +134,7 @@ def embed_vs_bare(features: Path, batch: int, n_images: int) -> tuple[float, flo
     """(rdino embed img/s, bare timm img/s, the precision both ran in: ``rdino embed``'s ``auto`` on this CPU)."""
     import torch
 
-    from rewarding_dino_gym.encoders import ImageEncoder
+    from rewarding_dino_gym.model.encoders import ImageEncoder
 
     meta = FeatureCache(features).meta
     ds = Dataset(meta["dataset"])

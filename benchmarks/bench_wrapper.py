@@ -29,12 +29,12 @@ import torch
 sys.path.insert(0, str(Path(__file__).parent))
 from common import machine, table  # noqa: E402
 
-from rewarding_dino_gym.envs import make_metaworld_env  # noqa: E402
-from rewarding_dino_gym.model import RewardModel, RewardModelConfig  # noqa: E402
-from rewarding_dino_gym.precision import PRECISIONS, resolve_precision  # noqa: E402
-from rewarding_dino_gym.render import MultiViewRenderer, RenderSpec  # noqa: E402
-from rewarding_dino_gym.shaping import PBRSRewardWrapper  # noqa: E402
-from rewarding_dino_gym.vec_shaping import make_shaped_vec_env  # noqa: E402
+from rewarding_dino_gym.model.precision import PRECISIONS, resolve_precision  # noqa: E402
+from rewarding_dino_gym.model.reward_model import RewardModel, RewardModelConfig  # noqa: E402
+from rewarding_dino_gym.rendering.renderer import MultiViewRenderer, RenderSpec  # noqa: E402
+from rewarding_dino_gym.shaping.pbrs import PBRSRewardWrapper  # noqa: E402
+from rewarding_dino_gym.shaping.sb3 import make_shaped_vec_env  # noqa: E402
+from rewarding_dino_gym.tasks.factory import make_metaworld_env  # noqa: E402
 
 TASK, PROMPT = "window-close-v3", "close the window"
 FULL_DEPTH = 12
@@ -86,7 +86,7 @@ def batched_gymnasium(model: RewardModel, n: int, steps: int, rng: np.random.Gen
 
     from gymnasium.vector import AutoresetMode
 
-    from rewarding_dino_gym.vector import make_shaped_vector_env
+    from rewarding_dino_gym.shaping.gym_vector import make_shaped_vector_env
 
     envs = make_shaped_vector_env([partial(make_metaworld_env, TASK, seed=20 + i) for i in range(n)], model, PROMPT,
                                   vectorization="async", autoreset_mode=AutoresetMode.SAME_STEP)

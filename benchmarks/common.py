@@ -25,7 +25,7 @@ def best_time(fn: Callable[[], object], repeats: int = 5, warmup: int = 1) -> fl
 def machine() -> str:
     import torch
 
-    from rewarding_dino_gym.precision import describe_cpu
+    from rewarding_dino_gym.model.precision import describe_cpu
 
     cpu = describe_cpu()  # the CPU kind: vector flags, ISA caps in force, what ATen / oneDNN use, precision auto
     kind = (f"{cpu['cpu']} ({cpu['flags']}; caps {cpu['caps']}; ATen {cpu['aten']}, oneDNN {cpu['onednn']}; "

@@ -21,11 +21,11 @@ from pathlib import Path
 
 import numpy as np
 
-from rewarding_dino_gym.collect import ExpertSwitchPolicy, RandomRepeatPolicy, run_episode
-from rewarding_dino_gym.defaults import DEFAULT_MIN_DELTA
-from rewarding_dino_gym.envs import expert_policy
-from rewarding_dino_gym.task_spec import TaskSpec
-from rewarding_dino_gym.tasks import get_task
+from rewarding_dino_gym.collect.collector import ExpertSwitchPolicy, RandomRepeatPolicy, run_episode
+from rewarding_dino_gym.common.defaults import DEFAULT_MIN_DELTA
+from rewarding_dino_gym.tasks.catalogue import get_task
+from rewarding_dino_gym.tasks.factory import expert_policy
+from rewarding_dino_gym.tasks.spec import TaskSpec
 
 
 def rollout(spec: TaskSpec, policy: object, seed: int, max_steps: int) -> np.ndarray:

@@ -27,7 +27,7 @@ import gymnasium as gym  # noqa: E402
 import numpy as np  # noqa: E402
 
 import rewarding_dino_gym  # noqa: E402,F401  (registers RewardingDINO/*)
-from rewarding_dino_gym.defaults import DEFAULT_GAMMA, DEFAULT_SCALE  # noqa: E402
+from rewarding_dino_gym.common.defaults import DEFAULT_GAMMA, DEFAULT_SCALE  # noqa: E402
 
 
 @dataclass

@@ -23,10 +23,10 @@ from typing import Any
 
 import numpy as np
 
-from rewarding_dino_gym.dataset import Dataset
-from rewarding_dino_gym.evaluate import EvalConfig, baseline_scores, ensure_features, score_rows
-from rewarding_dino_gym.metrics import pairwise_accuracy, sample_pairs
-from rewarding_dino_gym.model import RewardModel
+from rewarding_dino_gym.collect.dataset import Dataset
+from rewarding_dino_gym.evaluation.evaluate import EvalConfig, baseline_scores, ensure_features, score_rows
+from rewarding_dino_gym.evaluation.metrics import pairwise_accuracy, sample_pairs
+from rewarding_dino_gym.model.reward_model import RewardModel
 
 KINDS = ("expert, same episode", "expert, two episodes", "random, same episode", "random, two episodes",
          "expert vs random")

@@ -38,7 +38,7 @@ import gymnasium as gym
 import numpy as np
 from tqdm import tqdm
 
-from rewarding_dino_gym.diagnostics import spearman
+from rewarding_dino_gym.shaping.diagnostics import spearman
 
 SEED0 = 50_000  # episode layouts apart from the grid's training (seed + i) and evaluation seeds
 SIGNALS = ("phi", "reward", "in_place", "obj_to_target", "tcp_to_obj", "grasp", "success")

@@ -19,8 +19,8 @@ def main() -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from rewarding_dino_gym.pick_cube import PickCubeEnv, PickCubeExpert
-    from rewarding_dino_gym.render import MultiViewRenderer, RenderSpec
+    from rewarding_dino_gym.rendering.renderer import MultiViewRenderer, RenderSpec
+    from rewarding_dino_gym.tasks.pick_cube import PickCubeEnv, PickCubeExpert
 
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--out", type=Path, default=Path("examples/results/pick-cube/views.png"))

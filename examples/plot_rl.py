@@ -192,7 +192,7 @@ def plot_diagnostics(path: Path, out: Path, title: str) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from rewarding_dino_gym.diagnostics import read_diagnostics
+    from rewarding_dino_gym.shaping.diagnostics import read_diagnostics
 
     d = read_diagnostics(path)
     fig, axes = plt.subplots(3, 1, figsize=(7, 6.5), sharex=True)
@@ -218,7 +218,7 @@ def plot_diagnostics(path: Path, out: Path, title: str) -> Path:
 def learned_diagnostics(folder: Path) -> dict[str, dict[int, dict[str, Any]]]:
     """Task -> seed -> the run's diagnostics columns (ShapingDiagnostics CSV) and its first solve (None: not solved),
     for every learned run in ``folder`` that has both a run CSV and a diagnostics CSV."""
-    from rewarding_dino_gym.diagnostics import read_diagnostics
+    from rewarding_dino_gym.shaping.diagnostics import read_diagnostics
 
     out: dict[str, dict[int, dict[str, Any]]] = defaultdict(dict)
     for path in sorted(folder.glob("*_diagnostics.csv")):

@@ -25,8 +25,8 @@ import numpy as np
 from sklearn.ensemble import HistGradientBoostingRegressor
 from sklearn.model_selection import GroupKFold
 
-from rewarding_dino_gym.dataset import Dataset
-from rewarding_dino_gym.metrics import kendall_tau_b
+from rewarding_dino_gym.collect.dataset import Dataset
+from rewarding_dino_gym.evaluation.metrics import kendall_tau_b
 
 GRID_TASKS = ("assembly-v3", "button-press-topdown-v3", "door-open-v3", "drawer-open-v3", "faucet-close-v3",
               "plate-slide-v3", "window-close-v3", "window-open-v3")

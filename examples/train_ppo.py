@@ -10,13 +10,13 @@ Reward modes (ids for Meta-World tasks; pick-cube's are RewardingDINO/pick-cube-
 Every --eval-freq steps: --eval-episodes deterministic rollouts on a separate env; a rollout counts as solved if
 `success` occurs at any step. Training stops once all evaluation rollouts are solved. Logs: TensorBoard (SB3), a
 CSV of evaluations in --out and, for the shaped modes, a CSV of on-policy shaping diagnostics per rollout
-(rdino/phi_mean, phi_std, phi_spearman against the analytic reward; see rewarding_dino_gym.diagnostics).
+(rdino/phi_mean, phi_std, phi_spearman against the analytic reward; see rewarding_dino_gym.shaping.diagnostics).
 
 With --n-envs N the run steps N envs and PPO's rollout is --n-steps // N steps per env, so each update sees the
 same number of samples as the single-env run. --vec-env make_vec (default) is the drop-in path a user takes:
 `gym.make_vec` of the registered id (the learned potential scores all N sub-envs in one encoder pass;
 --vector-strategy async steps and renders them in worker processes), seen by SB3 through
-`rewarding_dino_gym.sb3.SB3VecEnv`; sub-env i of seed s follows seed s + i. --vec-env dummy|subproc build SB3's
+`rewarding_dino_gym.shaping.sb3.SB3VecEnv`; sub-env i of seed s follows seed s + i. --vec-env dummy|subproc build SB3's
 own VecEnvs of single envs (the earlier runs in examples/results used them).
 
 Runs resume: a checkpoint (SB3 zip) is written at every evaluation; the same command continues from the last
@@ -51,8 +51,8 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import gymnasium as gym  # noqa: E402
 
 import rewarding_dino_gym  # noqa: E402,F401  (registers RewardingDINO/*)
-from rewarding_dino_gym.defaults import DEFAULT_SCALE  # noqa: E402
-from rewarding_dino_gym.precision import cpu_kind_line  # noqa: E402
+from rewarding_dino_gym.common.defaults import DEFAULT_SCALE  # noqa: E402
+from rewarding_dino_gym.model.precision import cpu_kind_line  # noqa: E402
 from rewarding_dino_gym.registration import shipped_or_path  # noqa: E402
 
 MODES = ("sparse", "dense", "shaped", "shaped-analytic")
@@ -86,7 +86,7 @@ class Args:
 
     def __post_init__(self) -> None:
         if self.task_file:
-            from rewarding_dino_gym.task_spec import TaskSpec
+            from rewarding_dino_gym.tasks.spec import TaskSpec
 
             self.task = TaskSpec.from_file(self.task_file).name
         if self.mode not in MODES:
@@ -109,7 +109,7 @@ def make_env(a: Args, seed: int) -> gym.Env:
     if a.mode == "sparse":
         return gym.make(env_id(a.task, sparse=True), seed=seed)
     if a.mode == "dense":
-        from rewarding_dino_gym.envs import make_task_env
+        from rewarding_dino_gym.tasks.factory import make_task_env
 
         return make_task_env(a.task, seed=seed)
     kwargs = {"potential": "analytic"} if a.mode == "shaped-analytic" else {"weights": a.weights, "prompt": a.prompt}
@@ -123,7 +123,7 @@ def make_drop_in_vec_env(a: Args) -> Any:
     from stable_baselines3.common.vec_env import VecMonitor
 
     from rewarding_dino_gym.registration import env_id
-    from rewarding_dino_gym.sb3 import SB3VecEnv
+    from rewarding_dino_gym.shaping.sb3 import SB3VecEnv
 
     same_step = AutoresetMode.SAME_STEP
     if a.mode in ("sparse", "dense"):
@@ -148,9 +148,9 @@ def make_vec_env(a: Args) -> Any:
     seeds = [a.seed + 1000 * i for i in range(a.n_envs)]  # env i of seed s; n_envs=1 is the single-env run
     if a.mode != "shaped" or a.n_envs == 1:
         return cls([lambda s=s: Monitor(make_env(a, s)) for s in seeds])
-    from rewarding_dino_gym.envs import make_task_env
     from rewarding_dino_gym.registration import default_prompt, model_for_task
-    from rewarding_dino_gym.vec_shaping import make_shaped_vec_env
+    from rewarding_dino_gym.shaping.sb3 import make_shaped_vec_env
+    from rewarding_dino_gym.tasks.factory import make_task_env
 
     model = model_for_task(a.task, a.weights)
     fns = [lambda s=s: make_task_env(a.task, seed=s) for s in seeds]
@@ -213,8 +213,8 @@ def _train(a: Args) -> list[dict]:
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 
-    from rewarding_dino_gym.diagnostics import ShapingDiagnostics
     from rewarding_dino_gym.registration import env_id
+    from rewarding_dino_gym.shaping.diagnostics import ShapingDiagnostics
 
     if a.task_file:
         from rewarding_dino_gym.registration import register_task

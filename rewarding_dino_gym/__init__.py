@@ -2,48 +2,66 @@
 
 Heavy dependencies (torch, timm, sentence-transformers, SB3, MuJoCo) load only when a class that needs them is
 used, so ``import rewarding_dino_gym`` stays fast and does nothing but register the ids (the MuJoCo/triton
-setup of :mod:`._compat` runs when a module that renders is first imported).
+setup of :mod:`.rendering.headless_gl` runs when a module that renders is first imported).
 """
 
 from __future__ import annotations
 
+import importlib
 from typing import Any
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
+# The public API, one name per job (each has a page in the docs' API reference). Loaded on first use.
 _LAZY = {
-    "RewardModel": ("rewarding_dino_gym.model", "RewardModel"),
-    "RewardModelConfig": ("rewarding_dino_gym.model", "RewardModelConfig"),
-    "EncoderMismatchError": ("rewarding_dino_gym.model", "EncoderMismatchError"),
-    "ImageEncoder": ("rewarding_dino_gym.encoders", "ImageEncoder"),
-    "TextEncoder": ("rewarding_dino_gym.encoders", "TextEncoder"),
-    "RewardHead": ("rewarding_dino_gym.head", "RewardHead"),
-    "HeadConfig": ("rewarding_dino_gym.head", "HeadConfig"),
-    "ranknet_loss": ("rewarding_dino_gym.losses", "ranknet_loss"),
-    "RenderSpec": ("rewarding_dino_gym.render", "RenderSpec"),
-    "MultiViewRenderer": ("rewarding_dino_gym.render", "MultiViewRenderer"),
-    "PBRSRewardWrapper": ("rewarding_dino_gym.shaping", "PBRSRewardWrapper"),
-    "PBRSVecEnvWrapper": ("rewarding_dino_gym.vec_shaping", "PBRSVecEnvWrapper"),
-    "make_shaped_vec_env": ("rewarding_dino_gym.vec_shaping", "make_shaped_vec_env"),
-    "RenderViews": ("rewarding_dino_gym.shaping", "RenderViews"),
-    "PBRSVectorWrapper": ("rewarding_dino_gym.vector", "PBRSVectorWrapper"),
-    "make_shaped_vector_env": ("rewarding_dino_gym.vector", "make_shaped_vector_env"),
-    "SB3VecEnv": ("rewarding_dino_gym.sb3", "SB3VecEnv"),
-    "ShapingDiagnostics": ("rewarding_dino_gym.diagnostics", "ShapingDiagnostics"),
-    "PickCubeEnv": ("rewarding_dino_gym.pick_cube.env", "PickCubeEnv"),
-    "PickCubeExpert": ("rewarding_dino_gym.pick_cube.expert", "PickCubeExpert"),
-    "TaskSpec": ("rewarding_dino_gym.task_spec", "TaskSpec"),
-    "get_task": ("rewarding_dino_gym.tasks", "get_task"),
+    # gymnasium: one env, one vector env (``gym.make`` / ``gym.make_vec`` of a registered id build the same)
+    "make_shaped": ("rewarding_dino_gym.registration", "make_shaped"),
+    "make_shaped_vec": ("rewarding_dino_gym.registration", "make_shaped_vec"),
+    "PBRSRewardWrapper": ("rewarding_dino_gym.shaping.pbrs", "PBRSRewardWrapper"),
+    "PBRSVectorWrapper": ("rewarding_dino_gym.shaping.gym_vector", "PBRSVectorWrapper"),
+    "RenderViews": ("rewarding_dino_gym.shaping.pbrs", "RenderViews"),
+    # Stable-Baselines3: the VecEnvWrapper, and SB3 on a gymnasium vector env
+    "PBRSVecEnvWrapper": ("rewarding_dino_gym.shaping.sb3", "PBRSVecEnvWrapper"),
+    "SB3VecEnv": ("rewarding_dino_gym.shaping.sb3", "SB3VecEnv"),
+    # TorchRL (extra [torchrl]): the transform
+    "PBRSTransform": ("rewarding_dino_gym.shaping.torchrl_transform", "PBRSTransform"),
+    "ShapingDiagnostics": ("rewarding_dino_gym.shaping.diagnostics", "ShapingDiagnostics"),
+    # the reward model and its parts
+    "RewardModel": ("rewarding_dino_gym.model.reward_model", "RewardModel"),
+    "RewardModelConfig": ("rewarding_dino_gym.model.reward_model", "RewardModelConfig"),
+    "EncoderMismatchError": ("rewarding_dino_gym.model.reward_model", "EncoderMismatchError"),
+    "ImageEncoder": ("rewarding_dino_gym.model.encoders", "ImageEncoder"),
+    "TextEncoder": ("rewarding_dino_gym.model.encoders", "TextEncoder"),
+    "RewardHead": ("rewarding_dino_gym.model.head", "RewardHead"),
+    "HeadConfig": ("rewarding_dino_gym.model.head", "HeadConfig"),
+    "ranknet_loss": ("rewarding_dino_gym.training.losses", "ranknet_loss"),
+    "RenderSpec": ("rewarding_dino_gym.rendering.renderer", "RenderSpec"),
+    "MultiViewRenderer": ("rewarding_dino_gym.rendering.renderer", "MultiViewRenderer"),
+    # tasks: your own env as data, and its ids
+    "TaskSpec": ("rewarding_dino_gym.tasks.spec", "TaskSpec"),
+    "get_task": ("rewarding_dino_gym.tasks.catalogue", "get_task"),
     "register_task": ("rewarding_dino_gym.registration", "register_task"),
     "register_head_tasks": ("rewarding_dino_gym.registration", "register_head_tasks"),
+    "PickCubeEnv": ("rewarding_dino_gym.tasks.pick_cube.env", "PickCubeEnv"),
+    "PickCubeExpert": ("rewarding_dino_gym.tasks.pick_cube.expert", "PickCubeExpert"),
+}
+# 0.1 names, kept for one release: each warns on use, naming its replacement (rewarding_dino_gym._deprecated)
+_DEPRECATED = {
+    "make_shaped_vec_env": ("rewarding_dino_gym.shaping.sb3", "make_shaped_vec_env"),
+    "make_shaped_vector_env": ("rewarding_dino_gym.shaping.gym_vector", "make_shaped_vector_env"),
+    "make_shaped_torchrl_env": ("rewarding_dino_gym.shaping.torchrl_transform", "make_shaped_torchrl_env"),
+    "make_shaped_vector": ("rewarding_dino_gym.registration", "make_shaped_vector"),
 }
 
 __all__ = sorted(_LAZY)
 
 
 def _register() -> None:
-    from .registration import register_envs
+    # install the 0.1 module paths' finder (rewarding_dino_gym._deprecated), then register the ids
+    from rewarding_dino_gym._deprecated import install
+    from rewarding_dino_gym.registration import register_envs
 
+    install()
     register_envs()
 
 
@@ -51,10 +69,8 @@ _register()
 
 
 def __getattr__(name: str) -> Any:
-    if name in _LAZY:
-        import importlib
-
-        module, attr = _LAZY[name]
+    if name in _LAZY or name in _DEPRECATED:
+        module, attr = _LAZY.get(name) or _DEPRECATED[name]
         value = getattr(importlib.import_module(module), attr)
         globals()[name] = value
         return value

@@ -15,17 +15,17 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-from .collect import CollectConfig, collect
-from .config_cli import add_config_arguments, config_from_args
-from .dataset import summary_text
-from .embed import EmbedConfig, embed
-from .encoders import choose_encoder_weights
-from .evaluate import EvalConfig, evaluate
-from .precision import Precision
-from .presets import PRESETS, Preset
-from .registration import default_prompt
-from .render import RenderSpec
-from .train import TrainConfig, preset, train
+from rewarding_dino_gym.cli.config import add_config_arguments, config_from_args
+from rewarding_dino_gym.collect.collector import CollectConfig, collect
+from rewarding_dino_gym.collect.dataset import summary_text
+from rewarding_dino_gym.evaluation.evaluate import EvalConfig, evaluate
+from rewarding_dino_gym.features.embed import EmbedConfig, embed
+from rewarding_dino_gym.model.encoders import choose_encoder_weights
+from rewarding_dino_gym.model.precision import Precision
+from rewarding_dino_gym.registration import default_prompt
+from rewarding_dino_gym.rendering.renderer import RenderSpec
+from rewarding_dino_gym.training.loop import TrainConfig, preset, train
+from rewarding_dino_gym.training.presets import PRESETS, Preset
 
 HELD_OUT_EVAL_TASKS = ("drawer-close-v3",)
 
@@ -97,7 +97,7 @@ def run_quickstart(out: Path = QuickstartConfig.out, preset_name: str = Quicksta
                    custom: Any = None, precision: Precision = QuickstartConfig.precision) -> Path:
     """Collect, embed, train and evaluate at the preset's scale; returns the best model's directory.
 
-    ``custom``: a :class:`~rewarding_dino_gym.presets.Preset` to run instead of the named one (benchmarks compare
+    ``custom``: a :class:`~rewarding_dino_gym.training.presets.Preset` to run instead of the named one (benchmarks compare
     resolutions this way); ``preset_name`` then only labels the run. ``precision``: every stage's
     (:mod:`.precision`; ``auto``: bf16 autocast where the device runs it natively, fp32 elsewhere).
     """

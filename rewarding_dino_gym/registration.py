@@ -22,12 +22,13 @@ from typing import Any
 import gymnasium as gym
 from gymnasium.vector import AutoresetMode
 
-from .defaults import DEFAULT_BASE_REWARD, DEFAULT_GAMMA, DEFAULT_SCALE, BaseReward
-from .pick_cube import PICK_CUBE_ENV_ID
-from .precision import uses_bf16
-from .registry import PACKAGE_WEIGHTS, entry_dir, read_registry
-from .task_spec import TaskSpec
-from .tasks import add_task, get_task, is_builtin, metaworld_v3_tasks
+from rewarding_dino_gym._deprecated import renamed
+from rewarding_dino_gym.common.defaults import DEFAULT_BASE_REWARD, DEFAULT_GAMMA, DEFAULT_SCALE, BaseReward
+from rewarding_dino_gym.hub.registry import PACKAGE_WEIGHTS, entry_dir, read_registry
+from rewarding_dino_gym.model.precision import uses_bf16
+from rewarding_dino_gym.tasks.catalogue import add_task, get_task, is_builtin, metaworld_v3_tasks
+from rewarding_dino_gym.tasks.pick_cube import PICK_CUBE_ENV_ID
+from rewarding_dino_gym.tasks.spec import TaskSpec
 
 NAMESPACE = "RewardingDINO"
 HEAD_WEIGHTS_ENV_VAR = "RDINO_WEIGHTS"
@@ -80,9 +81,9 @@ def load_model(weights: str | os.PathLike, device: str = "cpu", precision: str =
 def _load_model(weights: str, device: str, precision: str, encoder_weights: str | None) -> Any:
     import warnings
 
-    from .encoders import SurrogateEncoderWarning, resolve_device
-    from .hub import resolve_head
-    from .model import RewardModel
+    from rewarding_dino_gym.hub.resolve import resolve_head
+    from rewarding_dino_gym.model.encoders import SurrogateEncoderWarning, resolve_device
+    from rewarding_dino_gym.model.reward_model import RewardModel
 
     path = resolve_head(weights)
     if not (path / "config.json").is_file():
@@ -118,7 +119,7 @@ def default_prompt(task: str | TaskSpec) -> str:
     words ("bin picking").
 
     No head knows a task outside the catalogue, so that prompt only lets the id be made; it warns when used
-    (:func:`~rewarding_dino_gym.shaping.warn_outside_training`).
+    (:func:`~rewarding_dino_gym.shaping.pbrs.warn_outside_training`).
     """
     return get_task(task).prompts[0]
 
@@ -150,7 +151,7 @@ def model_for_task(task: str | TaskSpec, weights: str | os.PathLike | None = Non
     whether any shipped head covers the task (:func:`coverage_note`). The single-env ids, the vector examples and
     any user script that picks a head for a task share this.
     """
-    from .shaping import warn_outside_training
+    from rewarding_dino_gym.shaping.pbrs import warn_outside_training
 
     task = get_task(task).name
     model = load_model(str(weights or default_weights()), device, precision, encoder_weights)
@@ -175,8 +176,8 @@ def make_shaped(task: str | TaskSpec, weights: str | os.PathLike | None = None, 
     ``encoder_weights``: this machine's copy of the head's image encoder weights (default: what the head
     recorded; the fingerprint check refuses any other weights).
     """
-    from .envs import make_task_env
-    from .shaping import PBRSRewardWrapper
+    from rewarding_dino_gym.shaping.pbrs import PBRSRewardWrapper
+    from rewarding_dino_gym.tasks.factory import make_task_env
 
     env = make_task_env(task, seed=seed, **env_kwargs)
     if potential == "analytic":
@@ -192,14 +193,14 @@ def check_potential(potential: str) -> None:
         raise ValueError(f"potential must be 'model' or 'analytic', got {potential!r}")
 
 
-def make_shaped_vector(task: str | TaskSpec, num_envs: int = 1, weights: str | os.PathLike | None = None,
-                       prompt: str | None = None, potential: str = "model", gamma: float = DEFAULT_GAMMA,
-                       scale: float = DEFAULT_SCALE, base_reward: BaseReward = DEFAULT_BASE_REWARD,
-                       seed: int | None = None, device: str = "cpu", precision: str = "auto",
-                       encoder_weights: str | None = None, vector_strategy: str = "sync",
-                       autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
-                       env_wrappers: Sequence[Callable[[gym.Env], gym.Env]] = (), context: str | None = "spawn",
-                       **env_kwargs: Any) -> gym.vector.VectorEnv:
+def make_shaped_vec(task: str | TaskSpec, num_envs: int = 1, weights: str | os.PathLike | None = None,
+                    prompt: str | None = None, potential: str = "model", gamma: float = DEFAULT_GAMMA,
+                    scale: float = DEFAULT_SCALE, base_reward: BaseReward = DEFAULT_BASE_REWARD,
+                    seed: int | None = None, device: str = "cpu", precision: str = "auto",
+                    encoder_weights: str | None = None, vector_strategy: str = "sync",
+                    autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+                    env_wrappers: Sequence[Callable[[gym.Env], gym.Env]] = (), context: str | None = "spawn",
+                    **env_kwargs: Any) -> gym.vector.VectorEnv:
     """``gym.make_vec`` of a shaped id: ``num_envs`` sub-envs shaped in **one** encoder pass per vector step.
 
     Sub-env i is the env ``gym.make(id, seed=seed + i)`` would wrap (``seed`` None: fresh entropy for each), and
@@ -213,7 +214,7 @@ def make_shaped_vector(task: str | TaskSpec, num_envs: int = 1, weights: str | o
     "sync"/"async"``, which vectorise single shaped envs: one encoder pass per sub-env). ``potential="analytic"``
     has no encoder to batch; its sub-envs are single analytic wrappers.
     """
-    from .vector import make_shaped_vector_env, vector_env
+    from rewarding_dino_gym.shaping.gym_vector import PBRSVectorWrapper, vector_env
 
     check_potential(potential)
     if int(num_envs) < 1:
@@ -229,12 +230,12 @@ def make_shaped_vector(task: str | TaskSpec, num_envs: int = 1, weights: str | o
                                                                               "potential": "analytic"})
                for s in seeds]
         return vector_env(fns, vector_strategy, mode, context)
-    from .envs import make_task_env
+    from rewarding_dino_gym.tasks.factory import make_task_env
 
     model = model_for_task(task, weights, device, precision, encoder_weights)
     fns = [partial(_sub_env, make_task_env, task, s, tuple(env_wrappers), env_kwargs) for s in seeds]
-    return make_shaped_vector_env(fns, model, prompt or default_prompt(task), vectorization=vector_strategy,
-                                  autoreset_mode=mode, context=context, **shaping)
+    return PBRSVectorWrapper.from_env_fns(fns, model, prompt or default_prompt(task), vectorization=vector_strategy,
+                                          autoreset_mode=mode, context=context, **shaping)
 
 
 def _sub_env(make: Callable[..., gym.Env], task: str | TaskSpec, seed: int | None,
@@ -247,7 +248,7 @@ def _sub_env(make: Callable[..., gym.Env], task: str | TaskSpec, seed: int | Non
 
 def make_sparse(task: str | TaskSpec, seed: int | None = None, **env_kwargs: Any) -> gym.Env:
     """``task`` with the binary success as its reward (the sparse baseline); seeded as :func:`make_shaped`."""
-    from .envs import make_task_env
+    from rewarding_dino_gym.tasks.factory import make_task_env
 
     return SparseSuccessReward(make_task_env(task, seed=seed, **env_kwargs))
 
@@ -259,7 +260,7 @@ def make_dense(task: str | TaskSpec, seed: int | None = None, **env_kwargs: Any)
     Unlike a raw ``gym.make("Meta-World/MT1")``, ``reset(seed=s)`` reseeds the layout and no inner
     ``RecordEpisodeStatistics`` is left (a user's own one records this env's return).
     """
-    from .envs import make_task_env
+    from rewarding_dino_gym.tasks.factory import make_task_env
 
     return make_task_env(task, seed=seed, label_reward=True, **env_kwargs)
 
@@ -288,7 +289,7 @@ class ShapedEntryPoint:
 
 
 class ShapedVectorEntryPoint(ShapedEntryPoint):
-    """``gym.make_vec`` entry point of one shaped id: :func:`make_shaped_vector` (one encoder pass per step).
+    """``gym.make_vec`` entry point of one shaped id: :func:`make_shaped_vec` (one encoder pass per step).
 
     Example:
         >>> import gymnasium as gym, rewarding_dino_gym
@@ -301,10 +302,10 @@ class ShapedVectorEntryPoint(ShapedEntryPoint):
 
     def __init__(self, task: str) -> None:
         self.task = task
-        self.__doc__ = (f"{task}, vectorised: {coverage_note(task)}\n\n" + (make_shaped_vector.__doc__ or ""))
+        self.__doc__ = (f"{task}, vectorised: {coverage_note(task)}\n\n" + (make_shaped_vec.__doc__ or ""))
 
     def __call__(self, **kwargs: Any) -> gym.vector.VectorEnv:
-        return make_shaped_vector(**{"task": self.task, **kwargs})
+        return make_shaped_vec(**{"task": self.task, **kwargs})
 
     def __repr__(self) -> str:
         return f"ShapedVectorEntryPoint({self.task!r})"
@@ -380,7 +381,7 @@ def register_head_tasks(weights: str | os.PathLike, trust_remote_code: bool = Fa
     package's own task modules and registered gymnasium ids are accepted: a spec naming anything else is refused
     (:class:`~.trust.UntrustedCodeError`) before anything is imported or registered.
     """
-    from .hub import resolve_head
+    from rewarding_dino_gym.hub.resolve import resolve_head
 
     path = resolve_head(str(weights)) / "config.json"
     if not path.is_file():
@@ -391,3 +392,7 @@ def register_head_tasks(weights: str | os.PathLike, trust_remote_code: bool = Fa
     for spec in specs:
         spec.check_trusted()  # all refused before any is registered
     return [register_task(spec)[0] for spec in specs]
+
+
+make_shaped_vector = renamed("rewarding_dino_gym.registration.make_shaped_vector", make_shaped_vec,
+                             "rewarding_dino_gym.make_shaped_vec")

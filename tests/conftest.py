@@ -20,14 +20,14 @@ import pytest
 import torch
 
 import rewarding_dino_gym  # noqa: F401
-from rewarding_dino_gym import tasks as _tasks
+from rewarding_dino_gym.tasks import catalogue as _tasks
 
 TINY = {"depth": 1}
 
 
 def pytest_report_header(config):
     """The CPU kind in the header of every run (CI's log too): float kernels and bf16 speed depend on it."""
-    from rewarding_dino_gym.precision import cpu_kind_line
+    from rewarding_dino_gym.model.precision import cpu_kind_line
 
     return cpu_kind_line(probe_libraries=False)
 
@@ -66,14 +66,14 @@ def _process_state_is_restored():
 
 @pytest.fixture(scope="session")
 def text_encoder():
-    from rewarding_dino_gym.encoders import TextEncoder
+    from rewarding_dino_gym.model.encoders import TextEncoder
 
     return TextEncoder()
 
 
 @pytest.fixture(scope="session")
 def tiny_encoder():
-    from rewarding_dino_gym.encoders import ImageEncoder
+    from rewarding_dino_gym.model.encoders import ImageEncoder
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -81,8 +81,8 @@ def tiny_encoder():
 
 
 def tiny_config(**kw):
-    from rewarding_dino_gym.model import RewardModelConfig
-    from rewarding_dino_gym.render import RenderSpec
+    from rewarding_dino_gym.model.reward_model import RewardModelConfig
+    from rewarding_dino_gym.rendering.renderer import RenderSpec
 
     size = kw.pop("image_size", 32)
     cams = kw.pop("cameras", ("gripperPOV", "corner"))
@@ -92,7 +92,7 @@ def tiny_config(**kw):
 
 @pytest.fixture()
 def tiny_model(tiny_encoder, text_encoder):
-    from rewarding_dino_gym.model import RewardModel
+    from rewarding_dino_gym.model.reward_model import RewardModel
 
     return RewardModel.from_config(tiny_config(), image_encoder=tiny_encoder, text_encoder=text_encoder)
 
@@ -102,7 +102,7 @@ def noisy_model(tiny_encoder, text_encoder):
     """A tiny model whose head weights are perturbed, so potentials differ visibly between states."""
     import torch
 
-    from rewarding_dino_gym.model import RewardModel
+    from rewarding_dino_gym.model.reward_model import RewardModel
 
     m = RewardModel.from_config(tiny_config(), image_encoder=tiny_encoder, text_encoder=text_encoder)
     g = torch.Generator().manual_seed(0)  # the same perturbation in every run, whatever ran before

@@ -7,8 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
-from rewarding_dino_gym.dataset import build_index, write_shard
-from rewarding_dino_gym.render import RenderSpec
+from rewarding_dino_gym.collect.dataset import build_index, write_shard
+from rewarding_dino_gym.rendering.renderer import RenderSpec
 
 CAMS = ("gripperPOV", "corner", "corner2")
 TASKS = ("drawer-open-v3", "door-open-v3")
@@ -55,7 +55,7 @@ def write_synthetic_cache(dataset: Path, encoder, out: Path, noise: float = 0.05
     object positions do in real patch features. (A rank-1 code r * u would not do: the LayerNorm after the
     head's first layer divides such a magnitude out.)
     """
-    from rewarding_dino_gym.dataset import Dataset
+    from rewarding_dino_gym.collect.dataset import Dataset
 
     ds = Dataset(dataset)
     rng = np.random.default_rng(seed)

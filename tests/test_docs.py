@@ -36,10 +36,10 @@ def test_cli_imports_only_the_stage_it_runs():
     import subprocess
     import sys
 
-    code = ("import sys; from rewarding_dino_gym.cli import main\n"
+    code = ("import sys; from rewarding_dino_gym.cli.main import main\n"
             "try:\n    main(sys.argv[1:])\nexcept SystemExit:\n    pass\n"
-            "print('MODULES', 'torch' in sys.modules, 'rewarding_dino_gym.train' in sys.modules, "
-            "'rewarding_dino_gym.collect' in sys.modules)")
+            "print('MODULES', 'torch' in sys.modules, 'rewarding_dino_gym.training.loop' in sys.modules, "
+            "'rewarding_dino_gym.collect.collector' in sys.modules)")
     cases = ((["--help"], "MODULES False False False"), (["collect", "--help"], "MODULES False False True"))
     for argv, expect in cases:
         out = subprocess.run([sys.executable, "-c", code, *argv], capture_output=True, text=True, timeout=120)

@@ -16,9 +16,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rewarding_dino_gym.model import RewardModel
-
-from .conftest import tiny_config
+from rewarding_dino_gym.model.reward_model import RewardModel
+from tests.conftest import tiny_config
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -306,7 +305,7 @@ def test_phi_probe_breaks_the_potential_reward_agreement_down_by_component_and_p
 def test_committed_results_name_no_absolute_path():
     import zipfile
 
-    from rewarding_dino_gym.weights import absolute_paths
+    from rewarding_dino_gym.publish import absolute_paths
 
     for root in (ROOT / "examples" / "results", ROOT / "benchmarks"):
         for f in sorted(root.rglob("*.json")):
@@ -360,9 +359,8 @@ def test_train_ppo_resumes_a_run_whose_settings_name_the_shipped_head(tmp_path):
 
 
 def test_pair_kinds_splits_the_reports_own_pairs(tmp_path, noisy_model, tiny_encoder):
-    from rewarding_dino_gym.evaluate import EvalConfig, evaluate
-
-    from .synthetic import write_fake_dataset, write_synthetic_cache
+    from rewarding_dino_gym.evaluation.evaluate import EvalConfig, evaluate
+    from tests.synthetic import write_fake_dataset, write_synthetic_cache
 
     pk = load_example("pair_kinds")
     ds = write_fake_dataset(tmp_path / "eval", tasks=("drawer-open-v3",), episodes=6, steps=20, size=32,

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import json
 
-from rewarding_dino_gym.cli import main
-from rewarding_dino_gym.model import RewardModel
+from rewarding_dino_gym.cli.main import main
+from rewarding_dino_gym.model.reward_model import RewardModel
 
 
 def test_paper_preset_dry_run(tmp_path, capsys):

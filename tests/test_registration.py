@@ -105,7 +105,7 @@ def test_shaped_ids_document_and_warn_about_their_head_coverage():
     import json
 
     from rewarding_dino_gym.registration import PACKAGE_WEIGHTS, shipped_coverage
-    from rewarding_dino_gym.shaping import OutsideTrainingWarning
+    from rewarding_dino_gym.shaping.pbrs import OutsideTrainingWarning
 
     reg = json.loads((PACKAGE_WEIGHTS / "registry.json").read_text())
     default_tasks = reg["models"][reg["default"]]["tasks"]
@@ -132,10 +132,9 @@ def test_encoder_weights_point_a_head_at_this_machines_copy(tmp_path, text_encod
 
     from safetensors.torch import save_file
 
-    from rewarding_dino_gym.encoders import ImageEncoder
-    from rewarding_dino_gym.model import EncoderMismatchError, RewardModel
-
-    from .conftest import TINY, tiny_config
+    from rewarding_dino_gym.model.encoders import ImageEncoder
+    from rewarding_dino_gym.model.reward_model import EncoderMismatchError, RewardModel
+    from tests.conftest import TINY, tiny_config
 
     def weights_file(path, seed):
         with warnings.catch_warnings():

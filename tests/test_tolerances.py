@@ -6,10 +6,9 @@ import numpy as np
 import pytest
 from gymnasium.vector import AutoresetMode
 
-from rewarding_dino_gym.vector import make_shaped_vector_env
-
-from .test_vector import PROMPT, point_mass, vector_and_single_runs
-from .tolerances import FLOAT32_REL, assert_float32_close, float32_tol
+from rewarding_dino_gym.shaping.gym_vector import make_shaped_vector_env
+from tests.shaping.test_vector import PROMPT, point_mass, vector_and_single_runs
+from tests.tolerances import FLOAT32_REL, assert_float32_close, float32_tol
 
 BUG = 1e-3  # the smallest error a wrong frame, sub-env order or stale potential must show to count as caught
 

@@ -10,13 +10,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rewarding_dino_gym.model import RewardModel
+from rewarding_dino_gym.model.reward_model import RewardModel
+from rewarding_dino_gym.model.surrogate import SURROGATE_RECIPE
+from rewarding_dino_gym.publish import absolute_paths, publish, verify
 from rewarding_dino_gym.registration import REPO_WEIGHTS, default_weights
-from rewarding_dino_gym.surrogate import SURROGATE_RECIPE
-from rewarding_dino_gym.weights import absolute_paths, publish, verify
-
-from .conftest import tiny_config
-from .test_surrogate import GOLDEN_S16
+from tests.conftest import tiny_config
+from tests.model.test_surrogate import GOLDEN_S16
 
 
 def test_shipped_registry_checksums_and_default_loads(text_encoder):
@@ -80,7 +79,7 @@ class FakeHubApi:
 
 
 def test_push_uploads_the_verified_files_and_a_model_card(tmp_path, tiny_encoder, text_encoder, monkeypatch):
-    from rewarding_dino_gym.weights import push, sha256
+    from rewarding_dino_gym.publish import push, sha256
 
     monkeypatch.delenv("HF_HUB_OFFLINE", raising=False)
     model = RewardModel.from_config(tiny_config(), image_encoder=tiny_encoder, text_encoder=text_encoder)
@@ -106,7 +105,7 @@ def test_push_uploads_the_verified_files_and_a_model_card(tmp_path, tiny_encoder
 def test_push_without_credentials_says_how_to_log_in(monkeypatch, tmp_path):
     import huggingface_hub
 
-    from rewarding_dino_gym.weights import push
+    from rewarding_dino_gym.publish import push
 
     monkeypatch.delenv("HF_HUB_OFFLINE", raising=False)
     monkeypatch.setattr(huggingface_hub, "get_token", lambda: None)
@@ -137,7 +136,7 @@ def test_publish_refuses_a_head_that_does_not_beat_the_baselines(tmp_path, tiny_
 
 
 def test_model_card_lists_per_task_accuracy():
-    from rewarding_dino_gym.weights import model_card
+    from rewarding_dino_gym.publish import model_card
 
     reg = json.loads((REPO_WEIGHTS / "registry.json").read_text())
     card = model_card(REPO_WEIGHTS, reg["default"])
@@ -156,7 +155,7 @@ def test_shipped_head_loads_and_scores_under_other_cpu_kernels():
     code = (
         "import warnings, numpy as np\n"
         "warnings.simplefilter('ignore')\n"
-        "from rewarding_dino_gym.model import RewardModel\n"
+        "from rewarding_dino_gym.model.reward_model import RewardModel\n"
         "from rewarding_dino_gym.registration import default_weights\n"
         "m = RewardModel.from_pretrained(default_weights())\n"
         "n = m.config.image_size\n"
@@ -173,8 +172,8 @@ def test_shipped_head_loads_and_scores_under_other_cpu_kernels():
 
 
 def test_publish_cli_registers_a_head_in_a_root(tmp_path, tiny_encoder, text_encoder, capsys):
-    from rewarding_dino_gym.cli import build_parser
-    from rewarding_dino_gym.weights import read_registry, run
+    from rewarding_dino_gym.cli.main import build_parser
+    from rewarding_dino_gym.publish import read_registry, run
 
     model = RewardModel.from_config(tiny_config(), image_encoder=tiny_encoder, text_encoder=text_encoder)
     model.save_pretrained(tmp_path / "m")

@@ -18,9 +18,9 @@ sys.path.insert(0, str(RESULTS.parents[1]))  # examples/
 
 import phi_probe  # noqa: E402
 import train_ppo  # noqa: E402
+from rewarding_dino_gym.diagnostics import ShapingDiagnostics, spearman  # noqa: E402
 from stable_baselines3 import PPO  # noqa: E402
 
-from rewarding_dino_gym.diagnostics import ShapingDiagnostics, spearman  # noqa: E402
 from rewarding_dino_gym.registration import env_id, shipped_or_path  # noqa: E402
 
 if __name__ == "__main__":

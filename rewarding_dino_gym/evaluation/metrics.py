@@ -1,0 +1,157 @@
+"""Reward-quality metrics (paper, "Reward Quality Metrics" and "Probabilistic Interpretation").
+
+Pure functions on arrays: pairwise accuracy (overall and stratified by |dr|), Kendall tau-b per trajectory,
+and calibration of P(s0 > s1) from the score difference (temperature scaling, isotonic regression, ECE).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from rewarding_dino_gym.common.defaults import DEFAULT_MIN_DELTA
+
+DELTA_BINS = (0.01, 0.02, 0.04, 0.06, 0.1, 0.2, 0.3, 0.5, 0.7, 1.0 + 1e-9)
+
+
+def pairwise_accuracy(score_a: np.ndarray, score_b: np.ndarray, reward_a: np.ndarray, reward_b: np.ndarray) -> float:
+    """Fraction of pairs ordered as the rewards order them; a tied score counts half (a coin flip)."""
+    sign_s = np.sign(score_a - score_b)
+    sign_r = np.sign(reward_a - reward_b)
+    if len(sign_r) == 0:
+        return float("nan")
+    return float(np.mean(np.where(sign_s == 0, 0.5, (sign_s == sign_r).astype(float))))
+
+
+def stratified_accuracy(score_a: np.ndarray, score_b: np.ndarray, reward_a: np.ndarray, reward_b: np.ndarray,
+                        bins: tuple[float, ...] = DELTA_BINS) -> list[dict[str, float]]:
+    """Pairwise accuracy per bin of |dr| (bins are [lo, hi) edges)."""
+    dr = np.abs(reward_a - reward_b)
+    out = []
+    for lo, hi in zip(bins[:-1], bins[1:]):
+        m = (dr >= lo) & (dr < hi)
+        acc = pairwise_accuracy(score_a[m], score_b[m], reward_a[m], reward_b[m]) if m.any() else float("nan")
+        out.append({"lo": float(lo), "hi": float(min(hi, 1.0)), "pairs": int(m.sum()), "accuracy": acc})
+    return out
+
+
+def kendall_tau_b(x: np.ndarray, y: np.ndarray) -> float:
+    """Kendall's tau-b (ties handled), NaN when either sequence is constant."""
+    from scipy.stats import kendalltau
+
+    if len(x) < 2 or np.all(x == x[0]) or np.all(y == y[0]):
+        return float("nan")
+    return float(kendalltau(x, y, variant="b").statistic)
+
+
+def sample_pairs(groups: np.ndarray, reward: np.ndarray, n: int, rng: np.random.Generator,
+                 min_delta: float = DEFAULT_MIN_DELTA, oriented: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """Up to n random pairs within the same group with |dr| >= min_delta (random order unless oriented)."""
+    a_all, b_all = [], []
+    for g in np.unique(groups):
+        rows = np.flatnonzero(groups == g)
+        if len(rows) < 2:
+            continue
+        i, j = rows[rng.integers(0, len(rows), 4 * n)], rows[rng.integers(0, len(rows), 4 * n)]
+        ok = np.abs(reward[i] - reward[j]) >= min_delta
+        i, j = i[ok][:n], j[ok][:n]
+        if oriented:
+            swap = reward[i] < reward[j]
+            i, j = np.where(swap, j, i), np.where(swap, i, j)
+        a_all.append(i)
+        b_all.append(j)
+    if not a_all:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    return np.concatenate(a_all), np.concatenate(b_all)
+
+
+def _sigmoid(x: np.ndarray) -> np.ndarray:
+    return 0.5 * (1.0 + np.tanh(0.5 * x))  # overflow-free logistic
+
+
+def fit_temperature(delta_s: np.ndarray, y: np.ndarray) -> float:
+    """Temperature T maximising the likelihood of P(y=1) = sigmoid(delta_s / T), y in {0, 1}."""
+    from scipy.optimize import minimize_scalar
+
+    def nll(log_t: float) -> float:
+        p = np.clip(_sigmoid(delta_s / np.exp(log_t)), 1e-12, 1 - 1e-12)
+        return float(-np.mean(y * np.log(p) + (1 - y) * np.log(1 - p)))
+
+    res = minimize_scalar(nll, bounds=(-10.0, 10.0), method="bounded")
+    return float(np.exp(res.x))
+
+
+def expected_calibration_error(prob: np.ndarray, y: np.ndarray, n_bins: int = 15) -> tuple[float, list[dict]]:
+    """ECE over ``n_bins`` equal-width bins of predicted probability; also the reliability table."""
+    edges = np.linspace(0, 1, n_bins + 1)
+    idx = np.clip(np.digitize(prob, edges[1:-1]), 0, n_bins - 1)
+    ece, table = 0.0, []
+    for b in range(n_bins):
+        m = idx == b
+        if not m.any():
+            table.append({"lo": float(edges[b]), "hi": float(edges[b + 1]), "count": 0, "confidence": None,
+                          "frequency": None})
+            continue
+        conf, freq = float(prob[m].mean()), float(y[m].mean())
+        ece += m.mean() * abs(conf - freq)
+        table.append({"lo": float(edges[b]), "hi": float(edges[b + 1]), "count": int(m.sum()), "confidence": conf,
+                      "frequency": freq})
+    return float(ece), table
+
+
+@dataclass
+class Calibrator:
+    """Maps a score difference s0 - s1 to P(state 0 preferred over state 1).
+
+    ``temperature``: sigmoid(ds / T). ``iso_x``/``iso_y``: isotonic regression as monotone interpolation points.
+    """
+
+    temperature: float
+    iso_x: list[float]
+    iso_y: list[float]
+
+    @classmethod
+    def fit(cls, delta_s: np.ndarray, y: np.ndarray) -> Calibrator:
+        from sklearn.isotonic import IsotonicRegression
+
+        iso = IsotonicRegression(y_min=0.0, y_max=1.0, out_of_bounds="clip", increasing=True).fit(delta_s, y)
+        return cls(fit_temperature(delta_s, y), iso.X_thresholds_.tolist(), iso.y_thresholds_.tolist())
+
+    def probability(self, delta_s: np.ndarray, method: str = "isotonic") -> np.ndarray:
+        delta_s = np.asarray(delta_s, np.float64)
+        if method == "temperature":
+            return _sigmoid(delta_s / self.temperature)
+        if method == "isotonic":
+            return np.interp(delta_s, self.iso_x, self.iso_y)
+        raise ValueError(f"unknown calibration method {method!r}; use 'isotonic' or 'temperature'")
+
+    def to_dict(self) -> dict:
+        return {"temperature": self.temperature, "isotonic": {"x": self.iso_x, "y": self.iso_y}}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> Calibrator:
+        return cls(float(d["temperature"]), list(d["isotonic"]["x"]), list(d["isotonic"]["y"]))
+
+
+def value_order_correlation(scores: np.ndarray, steps: np.ndarray) -> float:
+    """VOC: Spearman's rank correlation of the predicted values with time along one trajectory (GVL, ReWiND and
+    Robometer report it on successful expert trajectories); NaN when either is constant."""
+    from scipy.stats import spearmanr
+
+    if len(scores) < 3 or np.ptp(scores) == 0 or np.ptp(steps) == 0:
+        return float("nan")
+    return float(spearmanr(scores, steps).statistic)
+
+
+def overrating(scores: np.ndarray, reward: np.ndarray, subset: np.ndarray) -> float:
+    """How far ``subset``'s states rank higher by score than by reward among all the given states: the mean, over
+    the subset, of (score percentile - reward percentile), in [-1, 1]. Positive: the model overrates those
+    states relative to the rest (the failure a learned potential shows on the states a learning policy visits)."""
+    from scipy.stats import rankdata
+
+    n = len(scores)
+    if n < 2 or not subset.any():
+        return float("nan")
+    pct = lambda x: (rankdata(x) - 1) / (n - 1)  # noqa: E731  (average ranks: ties share a percentile)
+    return float(np.mean(pct(scores)[subset] - pct(reward)[subset]))

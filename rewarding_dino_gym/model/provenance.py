@@ -1,0 +1,99 @@
+"""What a trained head records about its training that later stages read: typed, versioned.
+
+Shaping reads the score percentiles (to map raw scores to ~[0, 1]) and the training tasks and prompts (to warn
+outside them); evaluation reads the second-view choices, the tasks and the RankNet temperature. These are fields
+of :class:`TrainingRecord` in the model config (``config.training``), not keys of the free-form ``metadata``
+dict, which keeps only what no code reads (dataset paths, history, compression notes).
+
+``config.json`` format versions: 1 (before 0.2) kept all of it in ``metadata``; :func:`upgrade_config` converts
+such a config on load, and a version newer than this library's is refused with the fix.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field, fields
+from typing import Any
+
+from rewarding_dino_gym.tasks.spec import TaskSpec
+
+CONFIG_FORMAT_VERSION = 2
+# format-1 metadata keys that became TrainingRecord fields
+_V1_KEYS = ("tasks", "prompts", "held_out_prompts", "second_view_choices", "score_percentiles", "recipe",
+            "supervision", "val_accuracy")
+
+
+@dataclass
+class Recipe:
+    """The training recipe as resolved (``rdino train``'s config)."""
+
+    epochs: int | None = None
+    pairs_per_epoch: int | None = None
+    batch_size: int | None = None
+    lr: float | None = None
+    lr_schedule: str | None = None
+    weight_decay: float | None = None
+    tau: float | None = None
+    min_delta: float | None = None
+    seed: int | None = None
+    preset: str | None = None
+
+
+@dataclass
+class TrainingRecord:
+    """What the head was trained on, as later stages read it.
+
+    Attributes:
+        tasks: training tasks. prompts / held_out_prompts: per task, training prompts and unseen paraphrases.
+        second_view_choices: cameras the second view slot was drawn from.
+        score_percentiles: 5th/95th percentiles of validation scores; the shaping wrapper normalises with them.
+        recipe: the resolved training recipe (tau is the RankNet temperature evaluation calibrates from).
+        supervision: analytic | sparse | demo | preferences.
+        val_accuracy: best validation pairwise accuracy.
+        task_specs: the :class:`~.task_spec.TaskSpec` of each training task outside the catalogue (a user's own
+            env), so the head can make its env and success test again (:func:`~.registration.register_task`);
+            left out of ``to_dict`` when empty, so older records stay byte-equal.
+    """
+
+    tasks: list[str] = field(default_factory=list)
+    prompts: dict[str, list[str]] = field(default_factory=dict)
+    held_out_prompts: dict[str, list[str]] = field(default_factory=dict)
+    second_view_choices: list[str] = field(default_factory=list)
+    score_percentiles: list[float] | None = None
+    recipe: Recipe = field(default_factory=Recipe)
+    supervision: str | None = None
+    val_accuracy: float | None = None
+    task_specs: dict[str, TaskSpec] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        # read back from a head's config.json: data, whose code resolves only with trust (rewarding_dino_gym.common.trust)
+        self.task_specs = {k: v if isinstance(v, TaskSpec) else TaskSpec.from_record(
+            v, "a head's config.json (training.task_specs)") for k, v in dict(self.task_specs).items()}
+        if isinstance(self.recipe, dict):
+            known = {f.name for f in fields(Recipe)}
+            self.recipe = Recipe(**{k: v for k, v in self.recipe.items() if k in known})
+        if self.score_percentiles is not None:
+            p = [float(x) for x in self.score_percentiles]
+            if len(p) != 2 or not p[0] <= p[1]:
+                raise ValueError(f"score_percentiles must be [p5, p95] with p5 <= p95, got {self.score_percentiles}")
+            self.score_percentiles = p
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        del d["task_specs"]
+        if self.task_specs:
+            d["task_specs"] = {k: v.to_dict() for k, v in self.task_specs.items()}
+        return d
+
+
+def upgrade_config(d: dict[str, Any]) -> dict[str, Any]:
+    """A ``config.json`` dict in the current format (a copy): format 1 moves its metadata keys into ``training``."""
+    version = int(d.get("format_version", 1))
+    if version > CONFIG_FORMAT_VERSION:
+        raise ValueError(f"this config.json has format version {version}, newer than this library's "
+                         f"{CONFIG_FORMAT_VERSION}: upgrade rewarding_dino_gym (pip install -U rewarding_dino_gym)")
+    out = {k: v for k, v in d.items() if k != "format_version"}
+    if version == 1:
+        meta = dict(out.get("metadata") or {})
+        out["training"] = {k: meta.pop(k) for k in _V1_KEYS if k in meta}
+        out["metadata"] = meta
+    return out

@@ -1,0 +1,378 @@
+"""Multi-camera rendering of a MuJoCo state, and the record of how pixels were made (:class:`RenderSpec`).
+
+Everything that shapes the pixels the encoder sees (cameras, resolution, quality flags, flips, camera-pose
+jitter) lives in a :class:`RenderSpec` that datasets and model configs store; the shaping wrapper renders from
+the model's spec, so a model never scores frames rendered differently from its training data.
+
+MuJoCo pitfalls handled here (measured on MuJoCo 3.3 with Mesa llvmpipe):
+
+* when one ``mujoco.Renderer`` is garbage-collected while another lives, the survivor silently renders all-zero
+  frames. Renderers therefore live in a process-wide pool, one per (model, resolution), and are only ever freed
+  all together (:func:`release_renderers`), never one by one while others live. A constant frame raises
+  :class:`BlankFrameError` instead of being stored or scored.
+* Meta-World's corner cameras render upside down; ``rotate180`` turns them upright.
+* shadows, reflections and MSAA off ("fast") renders a 224 px frame ~10x faster.
+
+Cameras are the model's named cameras, or :class:`VirtualCamera` s the spec defines (``virtual_cameras``) for envs
+without suitable named ones: a free camera (lookat, distance, azimuth, elevation) or one tracking a body.
+"""
+
+from __future__ import annotations
+
+import atexit
+import gc
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+from rewarding_dino_gym.rendering.headless_gl import use_headless_gl
+from rewarding_dino_gym.rendering.meshes import check_keep, simplified_model
+
+use_headless_gl()
+
+GRIPPER_CAMERA = "gripperPOV"
+METAWORLD_CAMERAS = ("topview", "corner", "corner2", "corner3", "corner4", "behindGripper", "gripperPOV")
+UPSIDE_DOWN = ("corner", "corner2", "corner3", "corner4")
+
+
+class BlankFrameError(RuntimeError):
+    """A rendered frame is constant (all black, typically the MuJoCo multi-renderer failure)."""
+
+
+@dataclass(frozen=True)
+class VirtualCamera:
+    """A camera the model does not name, recorded in the :class:`RenderSpec` like any other pixel setting.
+
+    Three kinds: a free camera (``lookat``, ``distance``, ``azimuth``, ``elevation``); a camera tracking a body's
+    position (``track_body``, same angles); or a camera rigidly fixed to a body (``body``, at ``body_pos`` with
+    orientation ``body_quat`` in the body's frame, MuJoCo's camera convention: it looks along its -z axis, +y up; the
+    model's default field of view), e.g. a gripper view for an env that names none.
+
+    Attributes:
+        lookat: the point looked at, world frame (m); free cameras only.
+        distance: from ``lookat`` (m).
+        azimuth / elevation: viewing angles (degrees, MuJoCo's free-camera convention).
+        track_body: follow this body's position (MuJoCo's tracking camera), keeping the viewing angles.
+        body: fix the camera to this body (position and orientation).
+        body_pos / body_quat: the camera's pose in the body's frame (m; w, x, y, z).
+
+    Example:
+        >>> VirtualCamera(lookat=(0.0, 0.6, 0.1), distance=1.2, azimuth=90, elevation=-30).lookat
+        (0.0, 0.6, 0.1)
+    """
+
+    lookat: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    distance: float = 1.0
+    azimuth: float = 90.0
+    elevation: float = -45.0
+    track_body: str | None = None
+    body: str | None = None
+    body_pos: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    body_quat: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        for name in ("lookat", "body_pos", "body_quat"):
+            object.__setattr__(self, name, tuple(float(x) for x in getattr(self, name)))
+        if len(self.lookat) != 3 or len(self.body_pos) != 3 or len(self.body_quat) != 4 or self.distance <= 0:
+            raise ValueError(f"a VirtualCamera needs 3-d lookat/body_pos, a 4-d body_quat and distance > 0, got "
+                             f"{self.lookat}, {self.body_pos}, {self.body_quat}, {self.distance}")
+        if self.body is not None and self.track_body is not None:
+            raise ValueError("a VirtualCamera is fixed to a body or tracks one, not both")
+
+    @staticmethod
+    def _body_id(model: Any, name: str, what: str) -> int:
+        import mujoco
+
+        body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name)
+        if body < 0:
+            names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, i) for i in range(model.nbody)]
+            raise ValueError(f"{what} {name!r} is not a body of this model; it has {names}")
+        return body
+
+    def place(self, scene: Any, model: Any, data: Any) -> None:
+        """Put a body-fixed camera's pose into ``scene`` (after ``update_scene``): its world position, forward
+        (-z) and up (+y) axes from the body's current pose, and the headlight with it."""
+        import mujoco
+
+        if self.body is None:
+            return
+        b = self._body_id(model, self.body, "body")
+        rot = np.zeros(9)
+        mujoco.mju_quat2Mat(rot, np.asarray(self.body_quat))
+        xmat = data.xmat[b].reshape(3, 3) @ rot.reshape(3, 3)
+        pos = data.xpos[b] + data.xmat[b].reshape(3, 3) @ np.asarray(self.body_pos)
+        for cam in scene.camera:
+            cam.pos[:], cam.forward[:], cam.up[:] = pos, -xmat[:, 2], xmat[:, 1]
+        for i in range(scene.nlight):  # the headlight sits at the camera, as for a named camera
+            if scene.lights[i].headlight:
+                scene.lights[i].pos[:], scene.lights[i].dir[:] = pos, -xmat[:, 2]
+
+    def mjv_camera(self, model: Any) -> Any:
+        """The ``mujoco.MjvCamera`` for ``model`` (a clear error when ``track_body`` is not one of its bodies)."""
+        import mujoco
+
+        cam = mujoco.MjvCamera()
+        cam.distance, cam.azimuth, cam.elevation = self.distance, self.azimuth, self.elevation
+        cam.lookat[:] = self.lookat
+        cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+        if self.track_body is not None:
+            cam.type = mujoco.mjtCamera.mjCAMERA_TRACKING
+            cam.trackbodyid = self._body_id(model, self.track_body, "track_body")
+        if self.body is not None:
+            self._body_id(model, self.body, "body")  # checked here; posed per frame by place()
+        return cam
+
+
+@dataclass
+class RenderSpec:
+    """How frames are rendered. Stored in datasets and model configs.
+
+    Attributes:
+        cameras: named MuJoCo cameras, in view order.
+        width, height: pixels.
+        fast: shadows, reflections and MSAA off (~10x faster; a model must be scored with what it was trained on).
+        rotate180: cameras whose frames are turned 180 degrees (Meta-World's corner cameras are upside down).
+        gripper_camera: the camera whose pose is jittered per episode during collection.
+        jitter_pos: per-axis uniform position offset bound in metres (0 = off).
+        jitter_rot_deg: per-axis uniform rotation offset bound in degrees (0 = off).
+        mesh_keep: fraction of each visual mesh's triangles kept (1 = the full meshes, the paper's look; e.g. 0.2:
+            quadric-decimated meshes, see :mod:`.meshes`). Rendering only: physics keeps the full meshes.
+            Records written before this field existed have 1 (``to_dict`` leaves 1 out, so they stay equal).
+        virtual_cameras: camera name -> :class:`VirtualCamera`, for cameras the model does not name (a JSON
+            object on the command line, e.g. {"front": {"lookat": [0, 0.6, 0.1], "distance": 1.2}}); left out of
+            ``to_dict`` when empty, so older records stay equal.
+
+    Example:
+        >>> spec = RenderSpec(cameras=("gripperPOV", "corner2"), width=512, height=512)
+        >>> spec.pixels_match(RenderSpec(width=224, height=224))
+        ['width', 'height']
+    """
+
+    cameras: tuple[str, ...] = (GRIPPER_CAMERA, "corner")
+    width: int = 224
+    height: int = 224
+    fast: bool = True
+    rotate180: tuple[str, ...] = UPSIDE_DOWN
+    gripper_camera: str = GRIPPER_CAMERA
+    jitter_pos: float = 0.0
+    jitter_rot_deg: float = field(default=0.0, metadata={"flags": ("--jitter-rot",)})
+    mesh_keep: float = 1.0
+    virtual_cameras: dict[str, VirtualCamera] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.cameras = tuple(self.cameras)
+        self.rotate180 = tuple(self.rotate180)
+        self.virtual_cameras = {str(k): v if isinstance(v, VirtualCamera) else VirtualCamera(**v)
+                                for k, v in dict(self.virtual_cameras).items()}
+        if not self.cameras:
+            raise ValueError("RenderSpec.cameras must name at least one camera")
+        if len(set(self.cameras)) != len(self.cameras):
+            raise ValueError(f"RenderSpec.cameras has duplicates: {list(self.cameras)}")
+        if self.width < 1 or self.height < 1:
+            raise ValueError(f"render size must be positive, got {self.width}x{self.height}")
+        if self.jitter_pos < 0 or self.jitter_rot_deg < 0:
+            raise ValueError("jitter bounds must be >= 0")
+
+        self.mesh_keep = check_keep(self.mesh_keep)
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["cameras"], d["rotate180"] = list(self.cameras), list(self.rotate180)
+        if d["mesh_keep"] == 1.0:  # the field's default: records from before it existed stay byte-equal
+            del d["mesh_keep"]
+        if not self.virtual_cameras:
+            del d["virtual_cameras"]
+        else:
+            d["virtual_cameras"] = {k: {**asdict(v), **{f: list(getattr(v, f)) for f in ("lookat", "body_pos",
+                                                                                        "body_quat")}}
+                                    for k, v in self.virtual_cameras.items()}
+        return d
+
+    def pixels_match(self, other: RenderSpec) -> list[str]:
+        """Fields (other than camera choice and jitter bounds) whose values differ: [] if pixels agree."""
+        keys = ("width", "height", "fast", "rotate180", "mesh_keep", "virtual_cameras")
+        return [k for k in keys if getattr(self, k) != getattr(other, k)]
+
+    def with_cameras(self, cameras: tuple[str, ...] | list[str]) -> RenderSpec:
+        return RenderSpec(**{**self.to_dict(), "cameras": tuple(cameras)})
+
+    def nominal(self) -> RenderSpec:
+        """The same pixels without camera-pose jitter (jitter is training-data augmentation, not scoring)."""
+        return RenderSpec(**{**self.to_dict(), "jitter_pos": 0.0, "jitter_rot_deg": 0.0})
+
+
+@dataclass
+class _PoolEntry:
+    renderer: Any
+    model: Any
+    render_model: Any = None  # a simplified-mesh copy of ``model`` the renderer draws with (mesh_keep < 1)
+
+    def sync(self) -> None:
+        """Copy what envs change in their model at run time (goal markers' colours, object poses, sizes) into
+        the render copy, so it draws the same scene as the sim model would."""
+        if self.render_model is None:
+            return
+        for name in _MUTABLE_VISUALS:
+            np.copyto(getattr(self.render_model, name), getattr(self.model, name))
+
+
+# Model fields an env may change between resets that mjv_updateScene reads from the model (Meta-World moves
+# bodies and recolours sites and geoms at reset; camera jitter moves cam_pos).
+_MUTABLE_VISUALS = ("body_pos", "body_quat", "geom_pos", "geom_quat", "geom_size", "geom_rgba", "geom_matid",
+                    "geom_group", "site_pos", "site_quat", "site_size", "site_rgba", "site_group", "cam_pos",
+                    "cam_quat", "cam_fovy", "mat_rgba", "light_pos", "light_dir")
+
+
+_POOL: dict[tuple[int, int, int, bool, float], _PoolEntry] = {}
+
+
+def _get_renderer(model: Any, width: int, height: int, fast: bool, mesh_keep: float = 1.0) -> _PoolEntry:
+    import mujoco
+
+    key = (id(model), width, height, fast, mesh_keep)
+    entry = _POOL.get(key)
+    if entry is not None and entry.model is model:
+        return entry
+    # Offscreen buffers above 640x480 need a larger framebuffer; MSAA samples are fixed at context creation.
+    model.vis.global_.offwidth = max(int(model.vis.global_.offwidth), width)
+    model.vis.global_.offheight = max(int(model.vis.global_.offheight), height)
+    if fast:
+        model.vis.quality.offsamples = 0
+    # Simplified meshes: the renderer gets a copy of the model with decimated meshes and renders the sim's data
+    # (same bodies and geoms, so update_scene(data) reads it as is); meshes upload to the context at creation.
+    render_model = model
+    if mesh_keep < 1.0:
+
+        render_model = simplified_model(model, mesh_keep)
+    renderer = mujoco.Renderer(render_model, height=height, width=width)
+    global _ATEXIT_REGISTERED
+    if not _ATEXIT_REGISTERED:
+        # Registered after mujoco's EGL backend registered its own teardown, so (LIFO) ours runs first and
+        # frees the contexts while the display is still alive.
+        atexit.register(release_renderers)
+        _ATEXIT_REGISTERED = True
+    # The pool keeps a reference to the model so its id cannot be reused by another model while we live.
+    _POOL[key] = _PoolEntry(renderer, model, None if render_model is model else render_model)
+    return _POOL[key]
+
+
+def release_renderers() -> None:
+    """Close every pooled renderer at once (safe: no survivor is left to break), e.g. between tasks."""
+    for entry in _POOL.values():
+        try:
+            entry.renderer.close()
+        except Exception:  # a display already torn down at exit: nothing left to free
+            pass
+    _POOL.clear()
+    gc.collect()
+
+
+_ATEXIT_REGISTERED = False
+
+def mujoco_handles(env: Any) -> tuple[Any, Any]:
+    """``(model, data)`` of a gymnasium MuJoCo env (through wrappers), or a clear error."""
+    base = getattr(env, "unwrapped", env)
+    model, data = getattr(base, "model", None), getattr(base, "data", None)
+    if model is None or data is None or not hasattr(model, "ncam"):
+        raise TypeError(f"{type(base).__name__} is not a MuJoCo env: it exposes no mujoco `model`/`data` "
+                        "(expected env.unwrapped.model and env.unwrapped.data, as gymnasium MuJoCo envs and "
+                        "Meta-World have)")
+    return model, data
+
+
+def camera_names(model: Any) -> list[str]:
+    import mujoco
+
+    return [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_CAMERA, i) for i in range(model.ncam)]
+
+
+class MultiViewRenderer:
+    """Renders the spec's cameras of an env's current MuJoCo state.
+
+    Works for any gymnasium MuJoCo env exposing ``model``/``data`` (Meta-World included). Frames are uint8
+    ``(H, W, 3)``, upright. Constant frames raise :class:`BlankFrameError`.
+
+    Example:
+        >>> import gymnasium as gym
+        >>> env = gym.make("InvertedPendulum-v5")
+        >>> _ = env.reset(seed=0)
+        >>> r = MultiViewRenderer(RenderSpec(cameras=("track",), width=32, height=32))  # doctest: +SKIP
+        >>> [f.shape for f in r.render(env)]  # doctest: +SKIP
+        [(32, 32, 3)]
+    """
+
+    def __init__(self, spec: RenderSpec) -> None:
+        self.spec = spec
+        self._nominal: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+    def check_cameras(self, env: Any) -> None:
+        model, _ = mujoco_handles(env)
+        names = camera_names(model)
+        unknown = [c for c in self.spec.cameras if c not in names and c not in self.spec.virtual_cameras]
+        if unknown:
+            raise ValueError(f"unknown camera(s) {unknown}; this model has {names}; define others in "
+                             "RenderSpec.virtual_cameras (a free or body-tracking camera)")
+        for v in self.spec.virtual_cameras.values():
+            v.mjv_camera(model)  # a track_body the model lacks fails here, not mid-episode
+
+    def render(self, env: Any) -> list[np.ndarray]:
+        import mujoco
+
+        model, data = mujoco_handles(env)
+        s = self.spec
+        entry = _get_renderer(model, s.width, s.height, s.fast, s.mesh_keep)
+        entry.sync()
+        renderer = entry.renderer
+        frames = []
+        for cam in s.cameras:
+            virtual = s.virtual_cameras.get(cam)
+            try:
+                renderer.update_scene(data, camera=virtual.mjv_camera(model) if virtual else cam)
+            except (ValueError, KeyError) as e:
+                raise ValueError(f"unknown camera {cam!r}; this model has {camera_names(model)}") from e
+            if virtual is not None:
+                virtual.place(renderer.scene, model, data)
+            if s.fast:
+                renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
+                renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
+            img = renderer.render()
+            if cam in s.rotate180:
+                img = img[::-1, ::-1]
+            img = np.ascontiguousarray(img)
+            if img.min() == img.max():
+                raise BlankFrameError(
+                    f"camera {cam!r} rendered a constant frame (value {int(img.min())}): typically a second "
+                    "mujoco.Renderer was garbage-collected in this process. Keep one renderer per process "
+                    "(rewarding_dino_gym.rendering.renderer pools them) or call release_renderers() before making new ones.")
+            frames.append(img)
+        return frames
+
+    # ------------------------------------------------------------------------------- gripper-camera jitter
+    def jitter_gripper_camera(self, env: Any, rng: np.random.Generator) -> np.ndarray:
+        """Offset the gripper camera's pose within the spec's bounds; returns ``[dx, dy, dz, rx, ry, rz]``.
+
+        Offsets are applied to the nominal pose (remembered on first use), so they never accumulate.
+        """
+        import mujoco
+
+        model, _ = mujoco_handles(env)
+        if self.spec.gripper_camera in self.spec.virtual_cameras:
+            raise ValueError(f"gripper camera {self.spec.gripper_camera!r} is a virtual camera: pose jitter needs a "
+                             "named model camera (set jitter_pos = jitter_rot_deg = 0)")
+        cam_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, self.spec.gripper_camera)
+        if cam_id < 0:
+            raise ValueError(f"gripper camera {self.spec.gripper_camera!r} not in {camera_names(model)}")
+        key = id(model)
+        if key not in self._nominal:
+            self._nominal[key] = (model.cam_pos[cam_id].copy(), model.cam_quat[cam_id].copy())
+        pos0, quat0 = self._nominal[key]
+        dpos = rng.uniform(-self.spec.jitter_pos, self.spec.jitter_pos, 3)
+        drot = rng.uniform(-self.spec.jitter_rot_deg, self.spec.jitter_rot_deg, 3)
+        dq = np.zeros(4)
+        mujoco.mju_euler2Quat(dq, np.deg2rad(drot), "xyz")
+        q = np.zeros(4)
+        mujoco.mju_mulQuat(q, quat0, dq)
+        model.cam_pos[cam_id] = pos0 + dpos
+        model.cam_quat[cam_id] = q
+        return np.concatenate([dpos, drot]).astype(np.float32)

@@ -1,0 +1,148 @@
+"""TorchRL: potential-based shaping as a ``torchrl.envs.Transform`` (optional extra ``[torchrl]``).
+
+:class:`PBRSTransform` adds ``base + scale * (gamma * phi(s') - phi(s))`` inside ``env.step``: its ``_step`` sees
+the step's tensordict (``rdino_potential``: phi(s), carried from the previous step or the reset) and the next one
+(the reached state's rendered views), and ``_reset`` starts the potential. The views come from each sub-env
+(:class:`ViewsInInfo`, a gymnasium wrapper that renders the model's cameras into ``info``, read by TorchRL's info
+dict reader), so a ``SerialEnv``/``ParallelEnv`` batch is scored in **one** encoder pass per step, and the rule is
+the one every other wrapper applies (:func:`~.shaping.pbrs`). The next tensordict gets the shaped ``reward``,
+the env's own reward as ``original_reward``, ``rdino_potential`` and ``rdino_shaping``.
+
+Example:
+    >>> from rewarding_dino_gym import PBRSTransform  # doctest: +SKIP
+    >>> env = PBRSTransform.from_env_fns([make_env] * 2, model, "open the drawer", batch="parallel")  # doctest: +SKIP
+    >>> rollout = env.rollout(100)  # doctest: +SKIP
+    >>> rollout["next", "reward"], rollout["next", "original_reward"]  # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from functools import partial
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+from tensordict import TensorDictBase
+from torchrl.data import Composite, Unbounded
+from torchrl.envs import GymWrapper, ParallelEnv, SerialEnv, Transform, TransformedEnv
+from torchrl.envs.gym_like import default_info_dict_reader
+
+from rewarding_dino_gym._deprecated import renamed
+from rewarding_dino_gym.common.defaults import DEFAULT_BASE_REWARD, DEFAULT_GAMMA, DEFAULT_SCALE
+from rewarding_dino_gym.rendering.renderer import MultiViewRenderer, RenderSpec
+from rewarding_dino_gym.shaping.pbrs import ModelPotential, check_gamma, pbrs
+
+FRAMES, SUCCESS, POTENTIAL, SHAPING, ORIGINAL = ("rdino_frames", "rdino_success", "rdino_potential", "rdino_shaping",
+                                                 "original_reward")
+
+
+class ViewsInInfo(gym.Wrapper):
+    """Renders the spec's cameras after every reset/step into ``info["rdino_frames"]`` (uint8 ``(V, H, W, 3)``)
+    and the success flag into ``info["rdino_success"]``, for TorchRL's info dict reader.
+
+    Example:
+        >>> env = ViewsInInfo(make_env(), model.config.render.nominal())  # doctest: +SKIP
+    """
+
+    def __init__(self, env: gym.Env, spec: RenderSpec) -> None:
+        super().__init__(env)
+        self.renderer = MultiViewRenderer(spec)
+        self.renderer.check_cameras(env)
+
+    def _add(self, info: dict) -> dict:
+        info[FRAMES] = np.stack(self.renderer.render(self.env))
+        info[SUCCESS] = np.float32(info.get("success", 0.0))
+        return info
+
+    def reset(self, **kwargs: Any) -> tuple[Any, dict]:
+        obs, info = self.env.reset(**kwargs)
+        return obs, self._add(info)
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict]:
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        return obs, reward, terminated, truncated, self._add(info)
+
+
+class PBRSTransform(Transform):
+    """Shaping with a learned potential inside a TorchRL env's ``step``, batched over a batched env.
+
+    Args:
+        model: the ``RewardModel``; ``prompt``: the goal text.
+        gamma, scale, base_reward: as every shaping wrapper (defaults: :mod:`.defaults`); ``base_reward`` is
+            ``"success"`` (the env's success flag) or ``"env"`` (its own reward).
+
+    Example:
+        >>> env = TransformedEnv(SerialEnv(2, make_torchrl_env), PBRSTransform(model, "reach"))  # doctest: +SKIP
+    """
+
+
+    @classmethod
+    def from_env_fns(cls, env_fns: Sequence[Callable[[], gym.Env]], model: Any, prompt: str,
+                     batch: str = "serial", gamma: float = DEFAULT_GAMMA, scale: float = DEFAULT_SCALE,
+                     base_reward: str = DEFAULT_BASE_REWARD) -> TransformedEnv:
+        """A ``SerialEnv`` (``batch="serial"``) or ``ParallelEnv`` of your own ``env_fns`` (each a gymnasium env
+        that renders the model's views into its info: :func:`make_torchrl_env`), shaped by this transform."""
+        if batch not in ("serial", "parallel"):
+            raise ValueError(f"batch must be 'serial' or 'parallel', got {batch!r}")
+        spec = model.config.render.nominal()
+        fns = [partial(make_torchrl_env, f, spec) for f in env_fns]
+        base = (SerialEnv if batch == "serial" else ParallelEnv)(len(fns), fns)
+        return TransformedEnv(base, cls(model, prompt, gamma, scale, base_reward))
+    def __init__(self, model: Any, prompt: str, gamma: float = DEFAULT_GAMMA, scale: float = DEFAULT_SCALE,
+                 base_reward: str = DEFAULT_BASE_REWARD) -> None:
+        super().__init__(in_keys=[], out_keys=[POTENTIAL, SHAPING, ORIGINAL])
+        if base_reward not in ("success", "env"):
+            raise ValueError(f"base_reward must be 'success' or 'env' here, got {base_reward!r}")
+        self.potential = ModelPotential(model, prompt)
+        self.gamma, self.scale, self.base_reward = check_gamma(gamma), float(scale), base_reward
+
+    def _phi(self, frames: torch.Tensor) -> torch.Tensor:
+        """phi of a batch of states' views ``(..., V, H, W, 3)``: one encoder pass for all of them."""
+        flat = frames.reshape(-1, *frames.shape[-4:]).cpu().numpy()
+        phi = self.potential.from_frames([list(f) for f in flat])
+        return torch.as_tensor(phi, dtype=torch.float32).reshape(*frames.shape[:-4], 1)
+
+    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
+        phi = self._phi(tensordict_reset.get(FRAMES))
+        reset = tensordict.get("_reset", None) if tensordict is not None else None
+        old = tensordict.get(POTENTIAL, None) if tensordict is not None else None
+        if reset is not None and old is not None:  # a partial reset keeps the running sub-envs' potentials
+            phi = torch.where(reset.reshape(phi.shape), phi, old)
+        tensordict_reset.set(POTENTIAL, phi)
+        return tensordict_reset
+
+    def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
+        reward = next_tensordict.get("reward")
+        terminated = next_tensordict.get("terminated")
+        base = next_tensordict.get(SUCCESS).reshape(reward.shape) if self.base_reward == "success" else reward
+        phi_next = self._phi(next_tensordict.get(FRAMES))
+        shaped, shaping, phi_next = pbrs(tensordict.get(POTENTIAL).numpy(), phi_next.numpy(), terminated.numpy(),
+                                         base.numpy(), self.gamma, self.scale)
+        next_tensordict.set(ORIGINAL, reward.clone())
+        next_tensordict.set("reward", torch.as_tensor(shaped, dtype=reward.dtype))
+        next_tensordict.set(SHAPING, torch.as_tensor(shaping, dtype=torch.float32))
+        next_tensordict.set(POTENTIAL, torch.as_tensor(phi_next, dtype=torch.float32))
+        return next_tensordict
+
+    def transform_observation_spec(self, observation_spec: Composite) -> Composite:
+        shape = (*observation_spec.shape, 1)
+        observation_spec[POTENTIAL] = Unbounded(shape, dtype=torch.float32, device=observation_spec.device)
+        observation_spec[SHAPING] = Unbounded(shape, dtype=torch.float32, device=observation_spec.device)
+        observation_spec[ORIGINAL] = Unbounded(shape, dtype=torch.float32, device=observation_spec.device)
+        return observation_spec
+
+
+def make_torchrl_env(env_fn: Callable[[], gym.Env], spec: RenderSpec) -> GymWrapper:
+    """One TorchRL ``GymWrapper`` of ``env_fn()`` whose info carries the rendered views and the success flag."""
+    env = ViewsInInfo(env_fn(), spec)
+    wrapped = GymWrapper(env)
+    views = (len(spec.cameras), spec.height, spec.width, 3)
+    specs = {FRAMES: Unbounded(views, dtype=torch.uint8), SUCCESS: Unbounded((), dtype=torch.float32)}
+    wrapped.set_info_dict_reader(default_info_dict_reader([FRAMES, SUCCESS], spec=specs))
+    return wrapped
+
+
+make_shaped_torchrl_env = renamed("rewarding_dino_gym.make_shaped_torchrl_env", PBRSTransform.from_env_fns,
+                                  "rewarding_dino_gym.PBRSTransform.from_env_fns")

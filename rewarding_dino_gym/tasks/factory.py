@@ -1,0 +1,156 @@
+"""Task envs: Meta-World MT1 envs, the pick-cube Franka env and any :class:`~.task_spec.TaskSpec`'s env, their
+TCP positions and experts.
+
+:func:`make_task_env` and :func:`expert_policy` read a task's spec (:func:`~.tasks.get_task`), so collection,
+shaping and registration treat the catalogue's tasks and a user's own alike.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from rewarding_dino_gym.rendering.headless_gl import use_headless_gl
+from rewarding_dino_gym.tasks.catalogue import catalogue, get_task, registered_tasks
+from rewarding_dino_gym.tasks.pick_cube import PICK_CUBE_ENV_ID  # importing it registers the plain pick-cube env
+from rewarding_dino_gym.tasks.spec import TaskSpec
+
+use_headless_gl()
+
+
+def make_metaworld_env(task: str, seed: int | None = 0, max_episode_steps: int | None = None,
+                       record_episode_statistics: bool = False, **kwargs: Any) -> Any:
+    """One Meta-World v3 MT1 env without rendering (we render ourselves; see render.py).
+
+    ``seed`` fixes the env's randomness: Meta-World builds 50 object/goal variants from it and draws one per reset
+    (None: seed 0's variants, drawn from fresh entropy);
+    ``reset(seed=s)`` reseeds it (:class:`MetaWorldSeeding`), so vector envs' ``seed + i`` give distinct layouts.
+    Meta-World's ``gym.make`` wraps its env in ``RecordEpisodeStatistics``; that inner one records the *unshaped*
+    return and makes a user's own ``RecordEpisodeStatistics`` (CleanRL's stack) assert at the first episode end,
+    so it is taken out unless ``record_episode_statistics``.
+    """
+    import metaworld  # noqa: F401  (registers Meta-World/MT1)
+
+    names = metaworld_task_names()
+    if task not in names:
+        raise ValueError(f"unknown Meta-World task {task!r}; v3 tasks are e.g. {names[:5]} ... ({len(names)} in all)")
+    # Meta-World's goal dims violate its own observation space (see README); the passive checker would repeat
+    # that warning from every env and worker without telling anything new.
+    kwargs.setdefault("disable_env_checker", True)
+    env = gym.make("Meta-World/MT1", env_name=task, seed=CANONICAL_VARIANTS_SEED if seed is None else int(seed),
+                   max_episode_steps=max_episode_steps, terminate_on_success=False, **kwargs)
+    if seed is None:  # the canonical variants, drawn from fresh entropy until reset(seed=...)
+        env.unwrapped.seed(int(np.random.SeedSequence().generate_state(1)[0]))
+    return MetaWorldSeeding(env if record_episode_statistics else without_episode_statistics(env))
+
+
+# MT1's 50 object/goal variants depend on the seed given at make; an env made without one uses this seed's list,
+# so that reset(seed=s) gives the same layout in every process (gymnasium's promise), whatever else is random.
+CANONICAL_VARIANTS_SEED = 0
+
+
+class MetaWorldSeeding(gym.Wrapper, gym.utils.RecordConstructorArgs):
+    """Makes ``reset(seed=s)`` of a Meta-World MT1 env pick its object/goal layout from ``s``, as gymnasium envs do.
+
+    Meta-World 3.1.1 ignores ``reset(seed=)`` (``SawyerXYZEnv.reset``): its layout is one of the benchmark's 50
+    variants, drawn at every reset by ``RandomTaskSelectWrapper`` from the base env's ``np_random``, seeded only at
+    ``gym.make``. So a vector env's ``reset(seed=s)`` (sub-env i: ``s + i``) left all sub-envs identical. Here a
+    seeded reset first reseeds the base env (``SawyerXYZEnv.seed``, Meta-World's own way), so the layout, and
+    everything after it, follows ``s``; unseeded resets continue that stream, as before.
+
+    Example:
+        >>> env = make_metaworld_env("window-close-v3")
+        >>> goal = lambda s: env.reset(seed=s)[0][36:39].round(3).tolist()
+        >>> goal(1) == goal(1), goal(1) != goal(2)
+        (True, True)
+    """
+
+    def __init__(self, env: gym.Env) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self)  # so env.spec.make() remakes the chain, as gymnasium's do
+        super().__init__(env)
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[Any, dict]:
+        if seed is not None:
+            self.env.unwrapped.seed(int(seed))
+        return self.env.reset(seed=seed, options=options)
+
+
+def without_episode_statistics(env: Any) -> Any:
+    """``env`` with every ``RecordEpisodeStatistics`` unlinked from its wrapper chain (for envs made here)."""
+    outer = env
+    while isinstance(outer, gym.Wrapper):
+        inner = outer.env
+        if isinstance(inner, gym.wrappers.RecordEpisodeStatistics):
+            outer.env = inner.env
+            continue
+        outer = inner
+    if isinstance(env, gym.wrappers.RecordEpisodeStatistics):
+        return env.env
+    return env
+
+
+
+def suite_of(task: str | TaskSpec) -> str:
+    """The task's family: ``"metaworld"``, ``"pick_cube"``, or ``"custom"`` for a user's registered task."""
+    return get_task(task).suite
+
+
+def task_names() -> list[str]:
+    """Every task an env can be made for: Meta-World v3's, the catalogue's own (pick-cube) and registered ones."""
+
+    return metaworld_task_names() + sorted({t for t, i in catalogue().items() if i.suite != "metaworld"}
+                                           | set(registered_tasks()))
+
+
+def make_task_env(task: str | TaskSpec, seed: int | None = 0, max_episode_steps: int | None = None,
+                  **kwargs: Any) -> Any:
+    """The env of any task (a name :func:`~.tasks.get_task` knows, or a :class:`~.task_spec.TaskSpec`), its
+    randomness fixed by ``seed``: :meth:`TaskSpec.make_env <.task_spec.TaskSpec.make_env>`.
+
+    Meta-World tasks: :func:`make_metaworld_env`. ``pick-cube``: :func:`make_pick_cube_env`.
+    """
+    if max_episode_steps is not None:
+        kwargs["max_episode_steps"] = max_episode_steps
+    return get_task(task).make_env(seed=seed, **kwargs)
+
+
+def make_pick_cube_env(seed: int | None = 0, max_episode_steps: int | None = None, **kwargs: Any) -> Any:
+    """``gym.make(PICK_CUBE_ENV_ID)`` (500 steps unless ``max_episode_steps``), reset once with ``seed`` so later
+    unseeded resets continue one seeded stream, as a Meta-World env's do."""
+    kwargs.pop("record_episode_statistics", None)  # the pick-cube env never adds one
+    env = gym.make(PICK_CUBE_ENV_ID, max_episode_steps=max_episode_steps, **kwargs)
+    env.reset(seed=None if seed is None else int(seed))
+    return env
+
+
+def metaworld_task_names() -> list[str]:
+    import metaworld
+
+    return sorted(metaworld.MT1.ENV_NAMES) if hasattr(metaworld.MT1, "ENV_NAMES") else sorted(
+        metaworld.ALL_V3_ENVIRONMENTS)
+
+
+def tcp_position(env: Any) -> np.ndarray:
+    """Tool-centre point (between the fingers), metres (``tcp_center`` of Meta-World's and the pick-cube env)."""
+    return np.asarray(env.unwrapped.tcp_center, dtype=np.float64).copy()
+
+
+def expert_policy(task: str | TaskSpec) -> Any:
+    """The task's expert: an object with ``get_action(obs)`` (Meta-World's policies' interface)."""
+    expert = get_task(task).make_expert()
+    if expert is None:
+        name = getattr(task, "name", task)
+        raise ValueError(f"task {name!r} has no expert: set its TaskSpec.expert, or collect random episodes only "
+                         "(--expert-episodes 0)")
+    return expert
+
+
+def metaworld_expert(task: str) -> Any:
+    """Meta-World's scripted policy of ``task``."""
+    from metaworld.policies import ENV_POLICY_MAP
+
+    if task not in ENV_POLICY_MAP:
+        raise ValueError(f"no scripted expert for {task!r}")
+    return ENV_POLICY_MAP[task]()

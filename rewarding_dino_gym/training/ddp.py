@@ -1,0 +1,108 @@
+"""``rdino train`` under ``torchrun``: data-parallel training where each rank owns some tasks.
+
+Pairs are always within one task, so the training tasks are split round-robin into ``world_size`` groups and
+rank ``r`` samples its share of every global batch (``batch_size / world_size`` pairs) from group ``r`` only,
+with its own RNG stream: a rank reads only its own tasks' rows of the cache (memory-mapped). Gradients are
+averaged across ranks by ``DistributedDataParallel`` (gloo on CPU, NCCL on CUDA), which makes the update that of
+the mean loss over the global batch; rank 0 validates, writes checkpoints and logs; every rank resumes from the
+same checkpoint. A single process with ``task_partitions=world_size`` draws exactly the same global batches, so
+it reproduces a distributed run (the test compares them).
+
+    torchrun --nproc-per-node 2 -m rewarding_dino_gym.cli.main train data/train/features --out runs/ddp
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class DistInfo:
+    rank: int = 0
+    world_size: int = 1
+    local_rank: int = 0
+
+    @property
+    def enabled(self) -> bool:
+        return self.world_size > 1
+
+    @property
+    def is_main(self) -> bool:
+        return self.rank == 0
+
+
+def launched_by_torchrun() -> DistInfo:
+    """Rank and world size from torchrun's environment (WORLD_SIZE, RANK, LOCAL_RANK), else a single rank."""
+    world = int(os.environ.get("WORLD_SIZE", "1"))
+    return DistInfo(int(os.environ.get("RANK", "0")), world, int(os.environ.get("LOCAL_RANK", "0")))
+
+
+def init_process_group(info: DistInfo, device: Any) -> None:
+    import torch.distributed as dist
+
+    if info.enabled and not dist.is_initialized():
+        dist.init_process_group("nccl" if device.type == "cuda" else "gloo")
+
+
+def device_for(info: DistInfo, device: Any) -> Any:
+    """Each rank's own GPU (``cuda:LOCAL_RANK``) when training on CUDA; the CPU otherwise."""
+    import torch
+
+    if info.enabled and device.type == "cuda":
+        torch.cuda.set_device(info.local_rank)
+        return torch.device("cuda", info.local_rank)
+    return device
+
+
+def task_groups(tasks: list[int], parts: int) -> list[list[int]]:
+    """Round-robin split of task indices into ``parts`` non-empty groups."""
+    if parts < 1 or parts > len(tasks):
+        raise ValueError(f"cannot split {len(tasks)} training task(s) into {parts} groups: each rank (task "
+                         "partition) needs at least one task; use fewer ranks or more tasks")
+    return [tasks[p::parts] for p in range(parts)]
+
+
+def partition_rngs(seed: int, epoch: int, parts: int) -> list[np.random.Generator]:
+    """One RNG stream per task group and epoch (the single-group stream is the historical ``[seed, epoch]``)."""
+    if parts == 1:
+        return [np.random.default_rng([seed, epoch])]
+    return [np.random.default_rng([seed, epoch, p]) for p in range(parts)]
+
+
+def wrap(module: Any, info: DistInfo, device: Any) -> Any:
+    """``module`` in DistributedDataParallel when distributed (its parameters are broadcast from rank 0)."""
+    if not info.enabled:
+        return module
+    from torch.nn.parallel import DistributedDataParallel
+
+    return DistributedDataParallel(module, device_ids=[device.index] if device.type == "cuda" else None)
+
+
+def mean_across_ranks(value: float, info: DistInfo, device: Any) -> float:
+    if not info.enabled:
+        return value
+    import torch
+    import torch.distributed as dist
+
+    t = torch.tensor([value], dtype=torch.float64, device=device)
+    dist.all_reduce(t)
+    return float(t.item()) / info.world_size
+
+
+def barrier(info: DistInfo) -> None:
+    if info.enabled:
+        import torch.distributed as dist
+
+        dist.barrier()
+
+
+def shutdown(info: DistInfo) -> None:
+    if info.enabled:
+        import torch.distributed as dist
+
+        if dist.is_initialized():
+            dist.destroy_process_group()
