@@ -16,13 +16,12 @@ from typing import Any
 from rewarding_dino_gym.collect.dataset import run_relative
 from rewarding_dino_gym.common.checksums import mismatched, sha256
 from rewarding_dino_gym.evaluation.evaluate import verdict
-from rewarding_dino_gym.evaluation.metrics import Calibrator
 from rewarding_dino_gym.evaluation.report import write_report
-from rewarding_dino_gym.hub.registry import REGISTRY_NAME, entry_dir, read_registry
+from rewarding_dino_gym.hub.registry import PACKAGE_WEIGHTS, REGISTRY_NAME, entry_dir, read_registry, shipped_weights
+from rewarding_dino_gym.model.calibration import Calibrator
 from rewarding_dino_gym.model.encoders import DEFAULT_ENCODER
 from rewarding_dino_gym.model.reward_model import CALIBRATION_NAME, RewardModel, RewardModelConfig, recorded_recipe
 from rewarding_dino_gym.model.surrogate import SURROGATE_RECIPE
-from rewarding_dino_gym.registration import PACKAGE_WEIGHTS, shipped_weights
 
 DINOV3_HUB_ID = "timm/" + DEFAULT_ENCODER
 

@@ -16,7 +16,6 @@ import json
 import os
 from collections.abc import Callable, Sequence
 from functools import lru_cache, partial
-from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
@@ -24,45 +23,22 @@ from gymnasium.vector import AutoresetMode
 
 from rewarding_dino_gym._deprecated import renamed
 from rewarding_dino_gym.common.defaults import DEFAULT_BASE_REWARD, DEFAULT_GAMMA, DEFAULT_SCALE, BaseReward
-from rewarding_dino_gym.hub.registry import PACKAGE_WEIGHTS, entry_dir, read_registry
+from rewarding_dino_gym.hub.registry import (  # noqa: F401  (re-exported: their 0.1 home)
+    HEAD_WEIGHTS_ENV_VAR,
+    PACKAGE_WEIGHTS,
+    REPO_WEIGHTS,
+    default_weights,
+    entry_dir,
+    read_registry,
+    shipped_or_path,
+    shipped_weights,
+)
 from rewarding_dino_gym.model.precision import uses_bf16
 from rewarding_dino_gym.tasks.catalogue import add_task, get_task, is_builtin, metaworld_v3_tasks
 from rewarding_dino_gym.tasks.pick_cube import PICK_CUBE_ENV_ID
 from rewarding_dino_gym.tasks.spec import TaskSpec
 
 NAMESPACE = "RewardingDINO"
-HEAD_WEIGHTS_ENV_VAR = "RDINO_WEIGHTS"
-REPO_WEIGHTS = PACKAGE_WEIGHTS  # the same folder seen from a checkout
-
-
-def default_weights() -> Path:
-    """``$RDINO_WEIGHTS``, else the registry's default checkpoint shipped in the package (``rdino weights list``)."""
-    if os.environ.get(HEAD_WEIGHTS_ENV_VAR):
-        return Path(os.environ[HEAD_WEIGHTS_ENV_VAR])
-    return shipped_weights()
-
-
-def shipped_or_path(weights: str | None) -> str | None:
-    """A shipped head's registry name (``rdino weights list``) as its folder here; anything else as given."""
-    if weights is None:
-        return None
-    return str(shipped_weights(weights)) if weights in read_registry(PACKAGE_WEIGHTS)["models"] else weights
-
-
-def shipped_weights(name: str | None = None) -> Path:
-    """The folder of a shipped checkpoint (default: the registry's default), from the package data."""
-    try:
-        reg = read_registry(PACKAGE_WEIGHTS)
-    except FileNotFoundError as e:
-        raise FileNotFoundError(f"no reward model given and none shipped ({e}): pass weights=DIR (a directory from "
-                                f"rdino train) or a hub repo, set ${HEAD_WEIGHTS_ENV_VAR}, or reinstall the package "
-                                "from its wheel") from e
-    name = name or reg["default"]
-    if name not in reg["models"]:
-        raise ValueError(f"no shipped checkpoint {name!r}; shipped: {sorted(reg['models'])}")
-    return entry_dir(PACKAGE_WEIGHTS, reg["models"][name])
-
-
 def load_model(weights: str | os.PathLike, device: str = "cpu", precision: str = "auto",
                encoder_weights: str | None = None) -> Any:
     """One RewardModel per (weights, device, precision, encoder_weights) per process, shared by all envs made here.

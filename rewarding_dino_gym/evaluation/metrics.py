@@ -6,11 +6,10 @@ and calibration of P(s0 > s1) from the score difference (temperature scaling, is
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from rewarding_dino_gym.common.defaults import DEFAULT_MIN_DELTA
+from rewarding_dino_gym.model.calibration import Calibrator, _sigmoid, fit_temperature  # noqa: F401  (re-exported)
 
 DELTA_BINS = (0.01, 0.02, 0.04, 0.06, 0.1, 0.2, 0.3, 0.5, 0.7, 1.0 + 1e-9)
 
@@ -66,22 +65,6 @@ def sample_pairs(groups: np.ndarray, reward: np.ndarray, n: int, rng: np.random.
     return np.concatenate(a_all), np.concatenate(b_all)
 
 
-def _sigmoid(x: np.ndarray) -> np.ndarray:
-    return 0.5 * (1.0 + np.tanh(0.5 * x))  # overflow-free logistic
-
-
-def fit_temperature(delta_s: np.ndarray, y: np.ndarray) -> float:
-    """Temperature T maximising the likelihood of P(y=1) = sigmoid(delta_s / T), y in {0, 1}."""
-    from scipy.optimize import minimize_scalar
-
-    def nll(log_t: float) -> float:
-        p = np.clip(_sigmoid(delta_s / np.exp(log_t)), 1e-12, 1 - 1e-12)
-        return float(-np.mean(y * np.log(p) + (1 - y) * np.log(1 - p)))
-
-    res = minimize_scalar(nll, bounds=(-10.0, 10.0), method="bounded")
-    return float(np.exp(res.x))
-
-
 def expected_calibration_error(prob: np.ndarray, y: np.ndarray, n_bins: int = 15) -> tuple[float, list[dict]]:
     """ECE over ``n_bins`` equal-width bins of predicted probability; also the reliability table."""
     edges = np.linspace(0, 1, n_bins + 1)
@@ -98,40 +81,6 @@ def expected_calibration_error(prob: np.ndarray, y: np.ndarray, n_bins: int = 15
         table.append({"lo": float(edges[b]), "hi": float(edges[b + 1]), "count": int(m.sum()), "confidence": conf,
                       "frequency": freq})
     return float(ece), table
-
-
-@dataclass
-class Calibrator:
-    """Maps a score difference s0 - s1 to P(state 0 preferred over state 1).
-
-    ``temperature``: sigmoid(ds / T). ``iso_x``/``iso_y``: isotonic regression as monotone interpolation points.
-    """
-
-    temperature: float
-    iso_x: list[float]
-    iso_y: list[float]
-
-    @classmethod
-    def fit(cls, delta_s: np.ndarray, y: np.ndarray) -> Calibrator:
-        from sklearn.isotonic import IsotonicRegression
-
-        iso = IsotonicRegression(y_min=0.0, y_max=1.0, out_of_bounds="clip", increasing=True).fit(delta_s, y)
-        return cls(fit_temperature(delta_s, y), iso.X_thresholds_.tolist(), iso.y_thresholds_.tolist())
-
-    def probability(self, delta_s: np.ndarray, method: str = "isotonic") -> np.ndarray:
-        delta_s = np.asarray(delta_s, np.float64)
-        if method == "temperature":
-            return _sigmoid(delta_s / self.temperature)
-        if method == "isotonic":
-            return np.interp(delta_s, self.iso_x, self.iso_y)
-        raise ValueError(f"unknown calibration method {method!r}; use 'isotonic' or 'temperature'")
-
-    def to_dict(self) -> dict:
-        return {"temperature": self.temperature, "isotonic": {"x": self.iso_x, "y": self.iso_y}}
-
-    @classmethod
-    def from_dict(cls, d: dict) -> Calibrator:
-        return cls(float(d["temperature"]), list(d["isotonic"]["x"]), list(d["isotonic"]["y"]))
 
 
 def value_order_correlation(scores: np.ndarray, steps: np.ndarray) -> float:

@@ -19,8 +19,7 @@ from pathlib import Path
 
 from rewarding_dino_gym.common.checksums import mismatched
 from rewarding_dino_gym.hub.registry import shipped_head_dir
-
-from rewarding_dino_gym.model.dinov3_formats import HUB_PREFIX, hub_repo
+from rewarding_dino_gym.hub.repo_ids import HUB_PREFIX, hub_repo
 
 REGISTRY_ENTRY = "registry_entry.json"
 

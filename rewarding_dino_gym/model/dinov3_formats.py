@@ -31,8 +31,9 @@ from pathlib import Path
 
 import torch
 
+from rewarding_dino_gym.hub.repo_ids import HUB_PREFIX, hub_repo  # noqa: F401  (re-exported)
+
 FORMATS = ("timm", "meta", "transformers")
-HUB_PREFIX = "hf-hub:"
 WEIGHT_FILES = ("model.safetensors", "pytorch_model.bin")
 FORMAT_HELP = ("DINOv3 weights must be timm's format (timm/vit_small_patch16_dinov3.lvd1689m), Meta's original "
                ".pth (storage_tokens, ls1.gamma), or transformers' DINOv3ViTModel (save_pretrained directory or "
@@ -51,17 +52,6 @@ class LoadReport:
     format: str
     path: str
     dropped: list[str] = field(default_factory=list)
-
-
-def hub_repo(source: str) -> tuple[str, str | None] | None:
-    """``("owner/name", revision)`` for ``hf-hub:owner/name[@revision]``, else None."""
-    if not source.startswith(HUB_PREFIX):
-        return None
-    repo, _, rev = source[len(HUB_PREFIX):].partition("@")
-    if not re.fullmatch(r"[\w.-]+/[\w.-]+", repo):
-        raise WeightsFormatError(f"{source!r} is not a hub repo id; write hf-hub:owner/name or "
-                                 "hf-hub:owner/name@revision")
-    return repo, rev or None
 
 
 def resolve_source(source: str | Path) -> Path:

@@ -37,9 +37,8 @@ import numpy as np
 import torch
 
 from rewarding_dino_gym.common.checksums import sha256
-from rewarding_dino_gym.model.surrogate import SURROGATE_RECIPE, build_surrogate
-
 from rewarding_dino_gym.model.dinov3_formats import LoadReport, load_into
+from rewarding_dino_gym.model.surrogate import SURROGATE_RECIPE, build_surrogate
 
 log = logging.getLogger(__name__)
 

@@ -18,8 +18,8 @@ from typing import Any
 import numpy as np
 import torch
 
-from rewarding_dino_gym.evaluation.metrics import Calibrator
 from rewarding_dino_gym.hub.resolve import resolve_head
+from rewarding_dino_gym.model.calibration import Calibrator
 from rewarding_dino_gym.model.encoders import (
     DEFAULT_ENCODER,
     DEFAULT_TEXT_ENCODER,

@@ -14,7 +14,8 @@ import pytest
 import torch
 from safetensors.torch import save_file
 
-from rewarding_dino_gym.model.dinov3_formats import WeightsFormatError, hub_repo
+from rewarding_dino_gym.hub.repo_ids import hub_repo
+from rewarding_dino_gym.model.dinov3_formats import WeightsFormatError
 from rewarding_dino_gym.model.encoders import ImageEncoder
 from tests.hub_cache import lay_out_hub_cache
 
@@ -132,7 +133,7 @@ def test_unknown_formats_are_refused_with_the_formats_named(tmp_path):
     (tmp_path / "empty").mkdir()
     with pytest.raises(FileNotFoundError, match="no single weights file"):
         encoder(tmp_path / "empty")
-    with pytest.raises(WeightsFormatError, match="hf-hub:owner/name"):
+    with pytest.raises(HubRepoIdError, match="hf-hub:owner/name"):
         hub_repo("hf-hub:not a repo")
     assert hub_repo("hf-hub:facebook/x@v1") == ("facebook/x", "v1") and hub_repo("runs/x.pth") is None
 
