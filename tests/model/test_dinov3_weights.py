@@ -14,7 +14,7 @@ import pytest
 import torch
 from safetensors.torch import save_file
 
-from rewarding_dino_gym.hub.repo_ids import hub_repo
+from rewarding_dino_gym.hub.repo_ids import HubRepoIdError, hub_repo
 from rewarding_dino_gym.model.dinov3_formats import WeightsFormatError
 from rewarding_dino_gym.model.encoders import ImageEncoder
 from tests.hub_cache import lay_out_hub_cache
