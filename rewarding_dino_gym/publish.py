@@ -7,7 +7,6 @@
 
 from __future__ import annotations
 
-import argparse
 import json
 import shutil
 from pathlib import Path
@@ -17,7 +16,7 @@ from rewarding_dino_gym.collect.dataset import run_relative
 from rewarding_dino_gym.common.checksums import mismatched, sha256
 from rewarding_dino_gym.evaluation.evaluate import verdict
 from rewarding_dino_gym.evaluation.report import write_report
-from rewarding_dino_gym.hub.registry import PACKAGE_WEIGHTS, REGISTRY_NAME, entry_dir, read_registry, shipped_weights
+from rewarding_dino_gym.hub.registry import REGISTRY_NAME, entry_dir, read_registry
 from rewarding_dino_gym.model.calibration import Calibrator
 from rewarding_dino_gym.model.encoders import DEFAULT_ENCODER
 from rewarding_dino_gym.model.reward_model import CALIBRATION_NAME, RewardModel, RewardModelConfig, recorded_recipe
@@ -238,52 +237,3 @@ def _hub_card(root: Path, name: str, entry: dict[str, Any]) -> str:
     usage = ("\nLoad it with `RewardModel.from_pretrained(DIR)` after `huggingface_hub.snapshot_download"
              "(REPO_ID)`; checksums of the files are in `registry_entry.json` (`rdino weights verify`).\n")
     return front + "---\n\n" + model_card(root, name) + usage
-
-
-# ------------------------------------------------------------------------------------------------- CLI
-def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("action", choices=["list", "verify", "path", "publish", "push", "card"], help="list shipped "
-                   "heads, verify their checksums, print a head's folder or model card, publish a trained head under "
-                   "a name (refused when its report loses to a baseline), or push a head to the Hub")
-    p.add_argument("name", nargs="?", default=None, help="checkpoint name (default: the default head)")
-    p.add_argument("--repo-id", default=None, help="push: the Hub model repo, e.g. USER/rdino-head")
-    p.add_argument("--token", default=None, help="push: a Hub token (default: your `hf auth login`)")
-    p.add_argument("--private", action="store_true", help="push: create the repo private")
-    p.add_argument("--model", type=Path, default=None, help="publish: the model directory (rdino train's best/)")
-    p.add_argument("--report", type=Path, default=None, help="publish: its rdino evaluate report directory")
-    p.add_argument("--no-default", action="store_true", help="publish: do not make it the registry's default")
-    p.add_argument("--root", type=Path, default=None, help="the heads folder (default: the package's weights/, "
-                   "the repository's weights/ in a checkout)")
-
-
-def run(args: argparse.Namespace) -> int:
-
-    root = args.root or PACKAGE_WEIGHTS
-    if args.action == "path":
-        print(shipped_weights(args.name) if args.root is None else entry_dir(root, registry_entry(root, args.name)))
-        return 0
-    if args.action == "publish":
-        if not (args.name and args.model):
-            raise SystemExit("rdino weights publish NAME --model DIR --report DIR: NAME and --model are required")
-        print(publish(args.model, args.report, root, args.name, make_default=not args.no_default))
-        return 0
-    reg = read_registry(root)
-    name = args.name or reg["default"]
-    if args.action == "card":
-        print(model_card(root, name))
-        return 0
-    if args.action == "push":
-        if not args.repo_id:
-            raise SystemExit("rdino weights push NAME --repo-id USER/REPO: --repo-id is required")
-        print(push(root, name, args.repo_id, token=args.token, private=args.private))
-        return 0
-    if args.action == "verify":
-        bad = verify(root)
-        print("all checksums match" if not bad else "checksum MISMATCH: " + ", ".join(bad))
-        return 0 if not bad else 1
-    for name, e in reg["models"].items():
-        enc = (f"SURROGATE (recipe v{e.get('surrogate_recipe') or 1})" if e["surrogate"]
-               else e["encoder_weights"])
-        print(f"{'*' if name == reg['default'] else ' '} {name}: {e['image_size']} px, cameras {e['cameras']}, "
-              f"encoder {enc} {e['encoder_fingerprint']}, tasks {', '.join(e['tasks'])}")
-    return 0

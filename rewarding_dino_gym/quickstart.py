@@ -8,14 +8,12 @@ the model config and report record.
 
 from __future__ import annotations
 
-import argparse
 import json
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-from rewarding_dino_gym.cli.config import add_config_arguments, config_from_args
 from rewarding_dino_gym.collect.collector import CollectConfig, collect
 from rewarding_dino_gym.collect.dataset import summary_text
 from rewarding_dino_gym.evaluation.evaluate import EvalConfig, evaluate
@@ -190,13 +188,3 @@ Use it:
   # score recorded frames offline
   rdino score {model_dir} frames_gripper/ frames_corner/ --prompt "{prompt}"
 """
-
-
-def add_arguments(p: argparse.ArgumentParser) -> None:
-    add_config_arguments(p, QuickstartConfig)
-
-
-def run(args: argparse.Namespace) -> int:
-    c = config_from_args(QuickstartConfig, args)
-    run_quickstart(c.out, c.preset, c.weights, c.workers, c.epochs, c.dry_run, precision=c.precision)
-    return 0

@@ -135,6 +135,8 @@ def add_config_arguments(p: argparse.ArgumentParser, cls: type, positional: tupl
         if isinstance(default, tuple):
             default = list(default)
         if f.name in positional:
+            if default is not _MISSING:  # an optional positional: argparse's nargs="?" with the field's default
+                kw.update(nargs="?", default=default)
             p.add_argument(f.name, help=help_text, **kw)
             continue
         flags = [f"--{f.name.replace('_', '-')}", *f.metadata.get("flags", ())]

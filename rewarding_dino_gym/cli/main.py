@@ -1,7 +1,8 @@
 """``rdino``: one subcommand per pipeline stage (collect -> embed -> train -> evaluate -> score, and quickstart).
 
 Each subcommand is a thin layer over a stage's config dataclass and library function. Only the stage a command
-names is imported (its arguments live next to it), so ``rdino --help`` imports no stage and no torch, and
+names is imported (its arguments live in that command's module, ``rewarding_dino_gym.cli.<name>``), so
+``rdino --help`` imports no stage and no torch, and
 ``rdino collect ...`` does not load the encoders (tested).
 """
 
@@ -12,25 +13,34 @@ import importlib
 import logging
 import sys
 from collections.abc import Callable, Sequence
+from types import ModuleType
 
 from rewarding_dino_gym.common.trust import UntrustedCodeError
 from rewarding_dino_gym.rendering.headless_gl import use_headless_gl
 
 use_headless_gl()
 
-# subcommand -> (module, help). Each module defines add_arguments(parser) and run(args) -> int.
-SUBCOMMANDS: dict[str, tuple[str, str]] = {
-    "quickstart": ("rewarding_dino_gym.quickstart", "the whole pipeline at small scale (collect..evaluate)"),
-    "smoke": ("rewarding_dino_gym.cli.smoke", "render one Meta-World frame (2 views) and score it"),
-    "collect": ("rewarding_dino_gym.collect.collector", "collect multi-camera Meta-World trajectories (random + expert)"),
-    "data": ("rewarding_dino_gym.collect.dataset", "summarise a dataset and write coverage plots"),
-    "embed": ("rewarding_dino_gym.features.embed", "run the frozen image encoder once over a dataset into a feature cache"),
-    "compress": ("rewarding_dino_gym.features.compress", "PCA-compress a feature cache (heads fold back to full tokens)"),
-    "train": ("rewarding_dino_gym.training.loop", "train the reward head with the RankNet loss on a feature cache"),
-    "evaluate": ("rewarding_dino_gym.evaluation.evaluate", "pairwise accuracy, Kendall tau, calibration and plots on an eval set"),
-    "score": ("rewarding_dino_gym.evaluation.score", "score recorded frames/videos offline: CSV + reward-curve PNG"),
-    "weights": ("rewarding_dino_gym.publish", "the shipped reward heads: list, verify checksums, path"),
+# subcommand -> its module under rewarding_dino_gym.cli, in pipeline order. Each module defines
+# add_arguments(parser) (generated from the stage's config dataclass) and run(args) -> int.
+SUBCOMMANDS: tuple[str, ...] = ("quickstart", "smoke", "collect", "data", "embed", "compress", "train", "evaluate",
+                                "score", "weights")
+# one-line help per subcommand, written here so that `rdino --help` imports no stage module (and no torch)
+HELP: dict[str, str] = {
+    "quickstart": "the whole pipeline at small scale (collect..evaluate)",
+    "smoke": "render one task state from a model's views and score it",
+    "collect": "collect multi-camera trajectories (random, expert and saved-policy episodes) into a dataset",
+    "data": "summarise a dataset and write coverage plots",
+    "embed": "run the frozen image encoder once over a dataset into a feature cache",
+    "compress": "PCA-compress a feature cache (heads fold back to full tokens)",
+    "train": "train the reward head with the RankNet loss on a feature cache",
+    "evaluate": "pairwise accuracy, Kendall tau, VOC, calibration and plots on an evaluation dataset",
+    "score": "score recorded frames/videos offline: CSV + reward-curve PNG",
+    "weights": "the shipped reward heads: list, verify checksums, path, model card; publish or push a head",
 }
+
+
+def _module(name: str) -> ModuleType:
+    return importlib.import_module(f"rewarding_dino_gym.cli.{name}")
 
 
 def build_parser(commands: Sequence[str] | None = None) -> argparse.ArgumentParser:
@@ -39,11 +49,10 @@ def build_parser(commands: Sequence[str] | None = None) -> argparse.ArgumentPars
     parser = argparse.ArgumentParser(prog="rdino", description="Rewarding DINO: learned image+language rewards")
     parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for name, (module, help_text) in SUBCOMMANDS.items():
-        p = sub.add_parser(name, help=help_text, description=help_text)
-        p.set_defaults(_module=module)
+    for name in SUBCOMMANDS:
+        p = sub.add_parser(name, help=HELP[name], description=HELP[name])
         if commands is None or name in commands:
-            importlib.import_module(module).add_arguments(p)
+            _module(name).add_arguments(p)
     return parser
 
 
@@ -57,7 +66,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not getattr(args, "command", None):
         parser.print_help()
         return 2
-    run: Callable[[argparse.Namespace], int] = importlib.import_module(args._module).run
+    run: Callable[[argparse.Namespace], int] = _module(args.command).run
     try:
         return int(run(args) or 0)
     except (ValueError, FileNotFoundError, TypeError, UntrustedCodeError) as e:  # user errors: a message, no traceback

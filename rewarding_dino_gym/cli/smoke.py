@@ -5,49 +5,67 @@ from __future__ import annotations
 import argparse
 import time
 import warnings
+from dataclasses import dataclass
 
+from rewarding_dino_gym.cli.config import add_config_arguments, config_from_args
+from rewarding_dino_gym.common.defaults import DEFAULT_IMAGE_SIZE, DEFAULT_TASK
 from rewarding_dino_gym.model.encoders import SurrogateEncoderWarning
 from rewarding_dino_gym.model.reward_model import RewardModel, RewardModelConfig
-from rewarding_dino_gym.registration import register_head_tasks
+from rewarding_dino_gym.registration import default_prompt, register_head_tasks
 from rewarding_dino_gym.rendering.renderer import MultiViewRenderer, RenderSpec
 from rewarding_dino_gym.tasks.catalogue import is_builtin
 from rewarding_dino_gym.tasks.factory import make_task_env
 
 
+@dataclass
+class SmokeConfig:
+    """What ``rdino smoke`` renders and scores.
+
+    Attributes:
+        task: a catalogue task (Meta-World v3, pick-cube) or one the head at --weights recorded.
+        prompt: the goal text (default: the task's first catalogue prompt).
+        weights: a model directory or shipped head name (default: a fresh head on the seeded surrogate encoder).
+        size: render and encoder resolution of the fresh head (ignored with --weights: the head's own).
+        seed: the env's layout and the fresh head's seed.
+        trust_remote_code: let --weights' recorded task specs (a --task of your own that the head was trained on)
+            import the code they name; without it only this package's tasks and registered ids resolve.
+    """
+
+    task: str = DEFAULT_TASK
+    prompt: str | None = None
+    weights: str | None = None
+    size: int = DEFAULT_IMAGE_SIZE
+    seed: int = 0
+    trust_remote_code: bool = False
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--task", default="drawer-open-v3")
-    p.add_argument("--prompt", default="open the drawer")
-    p.add_argument("--weights", default=None, help="model directory (default: a fresh head on the surrogate encoder)")
-    p.add_argument("--size", type=int, default=224)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--trust-remote-code", action="store_true",
-                   help="let --weights' recorded task specs (a --task of your own that the head was trained on) "
-                        "import the code they name; without it only this package's tasks and registered ids resolve")
+    add_config_arguments(p, SmokeConfig)
 
 
 def run(args: argparse.Namespace) -> int:
-
+    c = config_from_args(SmokeConfig, args)
     t0 = time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", SurrogateEncoderWarning)
-        if args.weights:
-            model = RewardModel.from_pretrained(args.weights)
+        if c.weights:
+            model = RewardModel.from_pretrained(c.weights)
         else:
-            cfg = RewardModelConfig(image_size=args.size, seed=args.seed,
-                                    render=RenderSpec(width=args.size, height=args.size))
-            model = RewardModel.from_config(cfg)
+            model = RewardModel.from_config(RewardModelConfig(image_size=c.size, seed=c.seed,
+                                                              render=RenderSpec(width=c.size, height=c.size)))
     if model.surrogate:
         print("NOTE: surrogate encoder (seeded random-init ViT-S/16, not pretrained DINOv3)")
-    if args.weights and not is_builtin(args.task):  # a task of the user's own that the head recorded
-        register_head_tasks(args.weights, trust_remote_code=args.trust_remote_code)
-    env = make_task_env(args.task, seed=args.seed)
+    if c.weights and not is_builtin(c.task):  # a task of the user's own that the head recorded
+        register_head_tasks(c.weights, trust_remote_code=c.trust_remote_code)
+    prompt = c.prompt or default_prompt(c.task)
+    env = make_task_env(c.task, seed=c.seed)
     try:
-        env.reset(seed=args.seed)
+        env.reset(seed=c.seed)
         frames = MultiViewRenderer(model.config.render).render(env)
-        score = model.score([f[None] for f in frames], args.prompt)[0]
+        score = model.score([f[None] for f in frames], prompt)[0]
     finally:
         env.close()
     cams = ", ".join(f"{c} {f.shape[1]}x{f.shape[0]}" for c, f in zip(model.config.render.cameras, frames))
-    print(f"task={args.task} views=[{cams}] prompt={args.prompt!r} score={score:.4f} "
+    print(f"task={c.task} views=[{cams}] prompt={prompt!r} score={score:.4f} "
           f"encoder={model.image_encoder.fingerprint} ({time.perf_counter() - t0:.1f} s)")
     return 0

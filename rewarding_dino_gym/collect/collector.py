@@ -9,7 +9,6 @@ exactly the chunks without a complete shard and the result equals an uninterrupt
 
 from __future__ import annotations
 
-import argparse
 import json
 import multiprocessing as mp
 import time
@@ -21,19 +20,22 @@ from typing import Any
 
 import numpy as np
 
-from rewarding_dino_gym.cli.config import add_config_arguments
-from rewarding_dino_gym.cli.config import config_from_args as _config_from_args
 from rewarding_dino_gym.collect.dataset import (
     FORMAT_VERSION,
     META_NAME,
     build_index,
     complete_shards,
-    summary_text,
     write_shard,
 )
 from rewarding_dino_gym.collect.policies import PolicySource, parse_policies
+from rewarding_dino_gym.common.defaults import DEFAULT_MAX_STEPS, DEFAULT_TASK
 from rewarding_dino_gym.rendering.headless_gl import use_headless_gl
-from rewarding_dino_gym.rendering.renderer import GRIPPER_CAMERA, MultiViewRenderer, RenderSpec, release_renderers
+from rewarding_dino_gym.rendering.renderer import (
+    PAPER_CAMERAS,
+    MultiViewRenderer,
+    RenderSpec,
+    release_renderers,
+)
 from rewarding_dino_gym.tasks.catalogue import catalogue, get_task, is_builtin, training_tasks
 from rewarding_dino_gym.tasks.factory import expert_policy
 from rewarding_dino_gym.tasks.spec import TaskSpec
@@ -124,15 +126,15 @@ class CollectConfig:
     """
 
     out: Path
-    tasks: list[str] = field(default_factory=lambda: ["drawer-open-v3"])
+    tasks: list[str] = field(default_factory=lambda: [DEFAULT_TASK])
     task_files: list[Path] = field(default_factory=list)
     random_episodes: int = 2
     expert_episodes: int = 2
     policies: list[str] = field(default_factory=list)
     policy_episodes: int = 0
-    max_steps: int = 500
+    max_steps: int = DEFAULT_MAX_STEPS
     render: RenderSpec = field(default_factory=lambda: RenderSpec(
-        cameras=(GRIPPER_CAMERA, "corner", "corner2"), jitter_pos=0.01, jitter_rot_deg=3.0))
+        cameras=PAPER_CAMERAS, jitter_pos=0.01, jitter_rot_deg=3.0))
     action_repeat: int | None = None
     episodes_per_chunk: int = 2
     seed: int = 0
@@ -151,8 +153,7 @@ class CollectConfig:
             self.render = RenderSpec(**self.render)
         self.task_files = [Path(p) for p in self.task_files]
         file_specs = [TaskSpec.from_file(p) for p in self.task_files]
-        if self.task_files and self.tasks == ["drawer-open-v3"] and not any(
-                s.name == "drawer-open-v3" for s in file_specs):
+        if self.task_files and self.tasks == [DEFAULT_TASK] and not any(s.name == DEFAULT_TASK for s in file_specs):
             self.tasks = []  # the field's default stands for "nothing else" when task files are given
         self.tasks = list(dict.fromkeys([*self.tasks, *(s.name for s in file_specs)]))
         if not self.tasks:
@@ -368,25 +369,3 @@ def collect(config: CollectConfig, progress: bool = True) -> dict[str, Any]:
     stats["collected_frames"] = frames
     stats["seconds"] = time.perf_counter() - t0
     return stats
-
-
-# ------------------------------------------------------------------------------------------------- CLI
-def add_arguments(p: argparse.ArgumentParser) -> None:
-    add_config_arguments(p, CollectConfig, skip=("specs",))
-    p.add_argument("--size", type=int, default=None, help="square render resolution: sets --width and --height")
-
-
-def config_from_args(args: argparse.Namespace) -> CollectConfig:
-    config = _config_from_args(CollectConfig, args, ray=args.ray or bool(args.ray_address))
-    if args.size is not None:
-        config.render = replace(config.render, width=args.size, height=args.size)
-    return config
-
-
-def run(args: argparse.Namespace) -> int:
-
-    config = config_from_args(args)  # an unknown task fails here, naming the fix (tasks.get_task)
-    stats = collect(config)
-    print(summary_text(config.out))
-    print(f"collected {stats['collected_frames']} new frames in {stats['seconds']:.0f} s")
-    return 0

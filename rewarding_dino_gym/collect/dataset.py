@@ -284,19 +284,3 @@ def coverage_plots(root: str | Path, out_dir: str | Path) -> list[Path]:
         fig.savefig(path, dpi=90)
         paths.append(path)
     return paths
-
-
-# ------------------------------------------------------------------------------------------------- CLI (rdino data)
-def add_arguments(p: Any) -> None:
-    p.add_argument("root", type=Path, help="dataset directory")
-    p.add_argument("--plots", type=Path, default=None, help="where to write coverage plots (default ROOT/plots)")
-    p.add_argument("--reindex", action="store_true", help="rebuild index.npz/stats.json from the shards first")
-
-
-def run(args: Any) -> int:
-    if args.reindex:
-        build_index(args.root)
-    print(summary_text(args.root))
-    for path in coverage_plots(args.root, args.plots or Path(args.root) / "plots"):
-        print(f"wrote {path}")
-    return 0

@@ -26,3 +26,11 @@ BaseReward = str | Callable[[Any, float, dict], float]
 DEFAULT_TAU = 2.0
 #: Pairs are ordered by the analytic reward only when their normalised rewards differ by at least this.
 DEFAULT_MIN_DELTA = 0.01
+
+#: The encoder's input side in pixels and every render's default: DINOv3 ViT-S/16's pretraining resolution, the
+#: paper's (224 / 16 = 14 x 14 patches).
+DEFAULT_IMAGE_SIZE = 224
+#: The task a command or config uses when none is named (the paper's running example).
+DEFAULT_TASK = "drawer-open-v3"
+#: Episode length cap: Meta-World v3's own truncation, used for every suite's collection and ids alike.
+DEFAULT_MAX_STEPS = 500

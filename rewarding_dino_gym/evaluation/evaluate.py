@@ -12,7 +12,6 @@ and ``weights.publish`` ships it). Paths in these files are relative to ``out``,
 
 from __future__ import annotations
 
-import argparse
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,7 +19,6 @@ from typing import Any
 
 import numpy as np
 
-from rewarding_dino_gym.cli.config import add_config_arguments, config_from_args
 from rewarding_dino_gym.collect.dataset import POLICY_KINDS, Dataset, run_relative
 from rewarding_dino_gym.common.defaults import DEFAULT_TAU
 from rewarding_dino_gym.evaluation.metrics import (
@@ -392,13 +390,3 @@ def _prompt_deltas(results: list[dict[str, Any]]) -> dict[str, Any] | None:
             out[key] = {"train_prompts": float(np.mean(tr)), "held_out_prompts": float(np.mean(ho)),
                         "delta": float(np.mean(ho) - np.mean(tr))}
     return out
-
-
-def add_arguments(p: argparse.ArgumentParser) -> None:
-    add_config_arguments(p, EvalConfig, positional=("model", "dataset"))
-
-
-def run(args: argparse.Namespace) -> int:
-    report = evaluate(config_from_args(EvalConfig, args))
-    print((args.out / "report.md").read_text())
-    return 0 if report else 1

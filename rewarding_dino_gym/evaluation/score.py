@@ -8,7 +8,6 @@ centre-cropped to a square and resized to the model's size. Output: a CSV of per
 
 from __future__ import annotations
 
-import argparse
 import csv
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -17,7 +16,6 @@ from typing import Any
 
 import numpy as np
 
-from rewarding_dino_gym.cli.config import add_config_arguments, config_from_args
 from rewarding_dino_gym.common.plotting import subplots
 from rewarding_dino_gym.model.precision import Precision, uses_bf16
 from rewarding_dino_gym.model.reward_model import RewardModel
@@ -153,15 +151,3 @@ def _plot(scores: np.ndarray, config: ScoreConfig, surrogate: bool) -> Path:
     path = config.out.with_suffix(".png")
     fig.savefig(path, dpi=100)
     return path
-
-
-def add_arguments(p: argparse.ArgumentParser) -> None:
-    add_config_arguments(p, ScoreConfig, positional=("model", "views"))
-
-
-def run(args: argparse.Namespace) -> int:
-    cfg = config_from_args(ScoreConfig, args)
-    scores = score_trajectory(cfg)
-    print(f"scored {len(scores)} frames: min {scores.min():.3f} max {scores.max():.3f}; wrote {cfg.out} and "
-          f"{cfg.out.with_suffix('.png')}")
-    return 0

@@ -25,7 +25,6 @@ Example:
 
 from __future__ import annotations
 
-import argparse
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -33,7 +32,6 @@ from typing import Any
 
 import numpy as np
 
-from rewarding_dino_gym.cli.config import add_config_arguments, config_from_args
 from rewarding_dino_gym.collect.dataset import run_relative
 from rewarding_dino_gym.features.embed import CACHE_NAME, FeatureCache, _open_tokens, _save_atomic, check_disk
 from rewarding_dino_gym.model.head import HeadConfig, RewardHead
@@ -251,17 +249,3 @@ def cache_projection(cache: Any) -> PCAProjection | None:
     if not cache.meta.get("compression"):
         return None
     return PCAProjection.load(Path(cache.root) / PCA_NAME)
-
-
-# ------------------------------------------------------------------------------------------------- CLI
-def add_arguments(p: argparse.ArgumentParser) -> None:
-    add_config_arguments(p, CompressConfig, positional=("features",))
-
-
-def run(args: argparse.Namespace) -> int:
-    cache = compress(config_from_args(CompressConfig, args))
-    c = cache.meta["compression"]
-    print(f"compressed cache {cache.root}: {c['k']} of {c['full_dim']} dims per token, slots {c['slots']}, "
-          f"explained variance {c['explained_variance']}; train on it with rdino train {cache.root} (the saved "
-          "head is folded back to full tokens)")
-    return 0

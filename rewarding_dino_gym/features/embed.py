@@ -14,7 +14,6 @@ same bytes an uninterrupted run would.
 
 from __future__ import annotations
 
-import argparse
 import json
 import time
 from dataclasses import asdict, dataclass, field, replace
@@ -23,7 +22,6 @@ from typing import Any
 
 import numpy as np
 
-from rewarding_dino_gym.cli.config import add_config_arguments, config_from_args
 from rewarding_dino_gym.collect.dataset import Dataset
 from rewarding_dino_gym.model.encoders import DEFAULT_ENCODER, EncoderSpec, choose_encoder_weights, resolve_device
 from rewarding_dino_gym.model.precision import Precision, check_precision, resolve_precision, uses_bf16
@@ -339,19 +337,3 @@ class EmbedActor:
 
     def embed_shard(self, shard: int) -> tuple[int, int]:
         return shard, self.writer.embed_shard(shard)
-
-
-def add_arguments(p: argparse.ArgumentParser) -> None:
-    add_config_arguments(p, EmbedConfig, positional=("dataset",))
-
-
-def run(args: argparse.Namespace) -> int:
-    cfg = config_from_args(EmbedConfig, args, encoder_weights=choose_encoder_weights(args.encoder_weights,
-                                                                                      args.encoder_name),
-                           ray=args.ray or bool(args.ray_address))
-    cache = embed(cfg)
-    enc = cache.meta["encoder"]
-    label = " (SURROGATE: random-init, not pretrained DINOv3)" if enc["surrogate"] else ""
-    print(f"feature cache {cache.root}: {len(cache.rows)} rows x {cache.cameras}, encoder {enc['name']} "
-          f"fingerprint {enc['fingerprint']}{label}")
-    return 0

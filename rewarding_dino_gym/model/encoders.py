@@ -37,6 +37,7 @@ import numpy as np
 import torch
 
 from rewarding_dino_gym.common.checksums import sha256
+from rewarding_dino_gym.common.defaults import DEFAULT_IMAGE_SIZE
 from rewarding_dino_gym.model.dinov3_formats import LoadReport, load_into
 from rewarding_dino_gym.model.surrogate import SURROGATE_RECIPE, build_surrogate
 
@@ -96,7 +97,7 @@ class EncoderSpec:
 
     name: str = DEFAULT_ENCODER
     weights: str = "random"
-    image_size: int = 224
+    image_size: int = DEFAULT_IMAGE_SIZE
     seed: int = 0
     model_kwargs: dict[str, Any] = field(default_factory=dict)
     fingerprint: str | None = None
@@ -144,7 +145,7 @@ class ImageEncoder:
         self,
         name: str = DEFAULT_ENCODER,
         weights: str | os.PathLike = "random",
-        image_size: int = 224,
+        image_size: int = DEFAULT_IMAGE_SIZE,
         seed: int = 0,
         device: str | torch.device | None = "cpu",
         bf16: bool = False,

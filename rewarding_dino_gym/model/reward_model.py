@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from rewarding_dino_gym.common.defaults import DEFAULT_IMAGE_SIZE
 from rewarding_dino_gym.hub.resolve import resolve_head
 from rewarding_dino_gym.model.calibration import Calibrator
 from rewarding_dino_gym.model.encoders import (
@@ -106,7 +107,7 @@ class RewardModelConfig:
 
     encoder_name: str = DEFAULT_ENCODER
     encoder_weights: str = "random"
-    image_size: int = 224
+    image_size: int = DEFAULT_IMAGE_SIZE
     num_views: int = 2
     seed: int = 0
     encoder_kwargs: dict[str, Any] = field(default_factory=dict)

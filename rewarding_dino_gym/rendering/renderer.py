@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from rewarding_dino_gym.common.defaults import DEFAULT_IMAGE_SIZE
 from rewarding_dino_gym.rendering.headless_gl import use_headless_gl
 from rewarding_dino_gym.rendering.meshes import check_keep, simplified_model
 
@@ -34,6 +35,10 @@ use_headless_gl()
 GRIPPER_CAMERA = "gripperPOV"
 METAWORLD_CAMERAS = ("topview", "corner", "corner2", "corner3", "corner4", "behindGripper", "gripperPOV")
 UPSIDE_DOWN = ("corner", "corner2", "corner3", "corner4")
+#: A model's two views by default (the RL heads'): the gripper camera and the corner one.
+DEFAULT_CAMERAS = (GRIPPER_CAMERA, "corner")
+#: The paper's three views, which collection records by default (a head may train on any subset).
+PAPER_CAMERAS = (GRIPPER_CAMERA, "corner", "corner2")
 
 
 class BlankFrameError(RuntimeError):
@@ -149,9 +154,9 @@ class RenderSpec:
         ['width', 'height']
     """
 
-    cameras: tuple[str, ...] = (GRIPPER_CAMERA, "corner")
-    width: int = 224
-    height: int = 224
+    cameras: tuple[str, ...] = DEFAULT_CAMERAS
+    width: int = DEFAULT_IMAGE_SIZE
+    height: int = DEFAULT_IMAGE_SIZE
     fast: bool = True
     rotate180: tuple[str, ...] = UPSIDE_DOWN
     gripper_camera: str = GRIPPER_CAMERA

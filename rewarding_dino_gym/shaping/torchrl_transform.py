@@ -8,6 +8,14 @@ dict reader), so a ``SerialEnv``/``ParallelEnv`` batch is scored in **one** enco
 the one every other wrapper applies (:func:`~.shaping.pbrs`). The next tensordict gets the shaped ``reward``,
 the env's own reward as ``original_reward``, ``rdino_potential`` and ``rdino_shaping``.
 
+Every key is declared where TorchRL expects it, so the env passes ``torchrl.envs.utils.check_env_specs`` and a
+``torchrl.collectors.Collector`` (which preallocates its batch from the specs) can fill it:
+``original_reward`` and ``rdino_shaping`` are per-step rewards in the reward spec (like ``reward``, they live
+only under ``"next"`` and ``step_mdp`` never carries them to the root), so ``env.reward_keys`` lists three keys
+and anything that needs one (``env.reward_key``, a bare ``RewardSum()``) should name ``"reward"``.
+``rdino_potential`` is phi of the current state: an observation, set by ``reset`` and by every step, and carried to
+the root by ``step_mdp``, which is where the next step reads phi(s) from.
+
 Example:
     >>> from rewarding_dino_gym import PBRSTransform  # doctest: +SKIP
     >>> env = PBRSTransform.from_env_fns([make_env] * 2, model, "open the drawer", batch="parallel")  # doctest: +SKIP
@@ -77,7 +85,6 @@ class PBRSTransform(Transform):
         >>> env = TransformedEnv(SerialEnv(2, make_torchrl_env), PBRSTransform(model, "reach"))  # doctest: +SKIP
     """
 
-
     @classmethod
     def from_env_fns(cls, env_fns: Sequence[Callable[[], gym.Env]], model: Any, prompt: str,
                      batch: str = "serial", gamma: float = DEFAULT_GAMMA, scale: float = DEFAULT_SCALE,
@@ -90,6 +97,7 @@ class PBRSTransform(Transform):
         fns = [partial(make_torchrl_env, f, spec) for f in env_fns]
         base = (SerialEnv if batch == "serial" else ParallelEnv)(len(fns), fns)
         return TransformedEnv(base, cls(model, prompt, gamma, scale, base_reward))
+
     def __init__(self, model: Any, prompt: str, gamma: float = DEFAULT_GAMMA, scale: float = DEFAULT_SCALE,
                  base_reward: str = DEFAULT_BASE_REWARD) -> None:
         super().__init__(in_keys=[], out_keys=[POTENTIAL, SHAPING, ORIGINAL])
@@ -127,11 +135,21 @@ class PBRSTransform(Transform):
         return next_tensordict
 
     def transform_observation_spec(self, observation_spec: Composite) -> Composite:
-        shape = (*observation_spec.shape, 1)
-        observation_spec[POTENTIAL] = Unbounded(shape, dtype=torch.float32, device=observation_spec.device)
-        observation_spec[SHAPING] = Unbounded(shape, dtype=torch.float32, device=observation_spec.device)
-        observation_spec[ORIGINAL] = Unbounded(shape, dtype=torch.float32, device=observation_spec.device)
+        # phi(s) is part of the state the next step shapes from: an observation, so step_mdp carries it to the root
+        observation_spec[POTENTIAL] = Unbounded((*observation_spec.shape, 1), dtype=torch.float32,
+                                                device=observation_spec.device)
         return observation_spec
+
+    def transform_reward_spec(self, reward_spec: Composite) -> Composite:
+        # Per-step rewards, not observations: declared as observations, step_mdp copied them to the root, where a
+        # reset tensordict has none, so rollouts and the Collector's preallocated batch could not be stacked
+        if "reward" not in reward_spec.keys():
+            raise KeyError(f"PBRSTransform shapes the env's 'reward', but its reward spec has only "
+                           f"{list(reward_spec.keys(True, True))}")
+        reward = reward_spec["reward"]
+        reward_spec[ORIGINAL] = reward.clone()  # the env's own reward: its spec, whatever its dtype
+        reward_spec[SHAPING] = Unbounded(reward.shape, dtype=torch.float32, device=reward.device)
+        return reward_spec
 
 
 def make_torchrl_env(env_fn: Callable[[], gym.Env], spec: RenderSpec) -> GymWrapper:

@@ -12,7 +12,6 @@ Outputs in ``out``: ``best/`` and ``last/`` (``save_pretrained`` model directori
 
 from __future__ import annotations
 
-import argparse
 import json
 import logging
 import time
@@ -24,8 +23,6 @@ from typing import Any, Literal, get_args
 import numpy as np
 import torch
 
-from rewarding_dino_gym.cli.config import add_config_arguments
-from rewarding_dino_gym.cli.config import config_from_args as _config_from_args
 from rewarding_dino_gym.collect.dataset import Dataset, run_relative
 from rewarding_dino_gym.common.defaults import DEFAULT_MIN_DELTA, DEFAULT_TAU
 from rewarding_dino_gym.features.compress import TrainingHead, cache_projection
@@ -40,7 +37,7 @@ from rewarding_dino_gym.tasks.catalogue import held_out_tasks, is_builtin
 from rewarding_dino_gym.training import ddp
 from rewarding_dino_gym.training.batches import TokenBatcher, compute_dtype, prefetch
 from rewarding_dino_gym.training.checkpoint import resolved_recipe, restore, resume_keys, save_checkpoint  # noqa: F401  (resume_keys re-exported)
-from rewarding_dino_gym.training.ddp import barrier, launched_by_torchrun, mean_across_ranks, partition_rngs
+from rewarding_dino_gym.training.ddp import barrier, mean_across_ranks, partition_rngs
 from rewarding_dino_gym.training.losses import pairwise_logistic_loss
 from rewarding_dino_gym.training.pairs import (
     AnalyticRewardSource,
@@ -476,25 +473,3 @@ def _run_epochs(config: TrainConfig, s: Setup, progress: bool) -> TrainResult:
         writer.close()
     barrier(s.dist)  # the last checkpoint is on disk before any rank returns
     return TrainResult(config.out, best if best >= 0 else None, history)
-
-
-# ------------------------------------------------------------------------------------------------- CLI
-def add_arguments(p: argparse.ArgumentParser) -> None:
-    add_config_arguments(p, TrainConfig, positional=("features",), skip=("metadata",))
-    p.add_argument("--in-ram", action="store_true", help="same as --token-storage resident")
-
-
-def config_from_args(args: argparse.Namespace) -> TrainConfig:
-    """The flags' config; a named ``--preset`` also supplies its tasks unless ``--tasks`` is given."""
-    tasks = tuple(args.tasks) if args.tasks else (preset(args.preset).tasks if args.preset else None)
-    return _config_from_args(TrainConfig, args, tasks=tasks,
-                             token_storage="resident" if args.in_ram else args.token_storage)
-
-
-def run(args: argparse.Namespace) -> int:
-    result = train(config_from_args(args))
-    if not launched_by_torchrun().is_main:
-        return 0
-    acc = "-" if result.best_val_accuracy is None else f"{result.best_val_accuracy:.4f}"
-    print(f"best validation pairwise accuracy {acc}; model in {result.out / 'best'}")
-    return 0

@@ -9,7 +9,8 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
-from rewarding_dino_gym.rendering.renderer import GRIPPER_CAMERA
+from rewarding_dino_gym.common.defaults import DEFAULT_MAX_STEPS
+from rewarding_dino_gym.rendering.renderer import DEFAULT_CAMERAS, PAPER_CAMERAS
 from rewarding_dino_gym.tasks.catalogue import training_tasks
 
 
@@ -41,7 +42,7 @@ class Preset:
     eval_episodes: int
     lr_schedule: str
     note: str
-    cameras: tuple[str, ...] = (GRIPPER_CAMERA, "corner", "corner2")
+    cameras: tuple[str, ...] = PAPER_CAMERAS
     lr: float = 3e-4
     encoder_kwargs: dict[str, Any] = field(default_factory=dict)
     rl_envs: int = 1
@@ -68,7 +69,7 @@ PRESETS: dict[str, Preset] = {
     # The paper's recipe: 25 tasks (24 Meta-World + pick-cube), 512 px, second view drawn from several scene
     # cameras, constant lr 3e-4.
     "paper": Preset(image_size=512, tasks=(), epochs=3000, pairs_per_epoch=100_000, batch_size=512,
-                    random_episodes=16, expert_episodes=16, max_steps=500, eval_episodes=10, lr_schedule="constant",
+                    random_episodes=16, expert_episodes=16, max_steps=DEFAULT_MAX_STEPS, eval_episodes=10, lr_schedule="constant",
                     note="paper scale: 25 tasks at 512 px, 3000 epochs of 100k pairs; for a GPU machine"),
     # ~23 minutes on 2 CPU cores with native bf16 (the embedding alone ~40 without). Embedding is the costly stage,
     # so one scene camera (not two) and the time goes to more, more varied episodes (16 + 16 per task: more object
@@ -76,7 +77,7 @@ PRESETS: dict[str, Preset] = {
     # (see README, "What the quickstart trades").
     "cpu-small": Preset(image_size=224, tasks=("drawer-open-v3", "door-open-v3", "button-press-topdown-v3"),
                         epochs=16, pairs_per_epoch=32768, batch_size=512, random_episodes=16, expert_episodes=16,
-                        max_steps=150, eval_episodes=3, lr_schedule="cosine", cameras=(GRIPPER_CAMERA, "corner"),
+                        max_steps=150, eval_episodes=3, lr_schedule="cosine", cameras=DEFAULT_CAMERAS,
                         lr=1e-3, note="minutes on 2 CPU cores: 3 tasks at 224 px, 2 cameras, 16 epochs of 32k pairs"),
     # What `rdino quickstart` runs (issue 22): cpu-small's tasks, data and recipe at 64 px. At 224 px the embedding
     # alone takes ~40 min on a 2-core CPU without native bf16 (fp32, ~8 img/s); at 64 px the full-depth ViT-S/16
@@ -85,7 +86,7 @@ PRESETS: dict[str, Preset] = {
     # the quickstart trades"); cpu-small stays for the 224 px look.
     "cpu-quick": Preset(image_size=64, tasks=("drawer-open-v3", "door-open-v3", "button-press-topdown-v3"),
                         epochs=16, pairs_per_epoch=32768, batch_size=512, random_episodes=16, expert_episodes=16,
-                        max_steps=150, eval_episodes=3, lr_schedule="cosine", cameras=(GRIPPER_CAMERA, "corner"),
+                        max_steps=150, eval_episodes=3, lr_schedule="cosine", cameras=DEFAULT_CAMERAS,
                         lr=1e-3, note="rdino quickstart: cpu-small's 3 tasks and recipe at 64 px, 7-11 min on 2 CPU "
                                       "cores (AVX2-only: 10.2)"),
     # Learned-potential PPO on a 2-core CPU (issue 12): at 64 px a shaped step is dominated by MuJoCo rendering
@@ -94,28 +95,28 @@ PRESETS: dict[str, Preset] = {
     # default (224/512 px, full ViT-S/16); benchmarks/bench_rl_config.py measures the trade-off against 224 px.
     "cpu-rl": Preset(image_size=64, tasks=("window-close-v3",), epochs=16, pairs_per_epoch=32768, batch_size=512,
                      random_episodes=16, expert_episodes=16, max_steps=150, eval_episodes=3, lr_schedule="cosine",
-                     cameras=(GRIPPER_CAMERA, "corner"), lr=1e-3, encoder_kwargs={"depth": 4}, rl_envs=8,
+                     cameras=DEFAULT_CAMERAS, lr=1e-3, encoder_kwargs={"depth": 4}, rl_envs=8,
                      note="learned-potential PPO on 2 CPU cores: window-close at 64 px, 4-block surrogate, 8 envs"),
     # The default shipped head (issue 15): every paper Meta-World training task, so no registered training task's
     # default potential is untrained. 64 px and 2 cameras keep 24 tasks at ~40 minutes on 2 cores; the full-depth
     # ViT-S/16 (not cpu-rl's 4 blocks), so the same preset is meaningful with pretrained DINOv3 weights.
     "cpu-24task": Preset(image_size=64, tasks=METAWORLD_PAPER_TASKS, epochs=24, pairs_per_epoch=65536,
                          batch_size=512, random_episodes=16, expert_episodes=16, max_steps=150, eval_episodes=3,
-                         lr_schedule="cosine", cameras=(GRIPPER_CAMERA, "corner"), lr=1e-3, rl_envs=8,
+                         lr_schedule="cosine", cameras=DEFAULT_CAMERAS, lr=1e-3, rl_envs=8,
                          note="the shipped default head: all 24 paper Meta-World tasks at 64 px, 2 cameras, ~40 min"),
     # The head of the CPU RL grid (issue 20): cpu-rl's encoder (4 blocks) and cpu-24task's data over all 24 paper
     # Meta-World tasks, rendered with simplified meshes (mesh_keep 0.2: a 64 px view 0.44x the cost, mean pixel
     # difference 2.5/255; benchmarks/bench_render.py), so PPO's learned-potential runs cost ~8 ms per env step.
     "cpu-rl-24task": Preset(image_size=64, tasks=METAWORLD_PAPER_TASKS, epochs=24, pairs_per_epoch=65536,
                             batch_size=512, random_episodes=16, expert_episodes=16, max_steps=150, eval_episodes=3,
-                            lr_schedule="cosine", cameras=(GRIPPER_CAMERA, "corner"), lr=1e-3,
+                            lr_schedule="cosine", cameras=DEFAULT_CAMERAS, lr=1e-3,
                             encoder_kwargs={"depth": 4}, rl_envs=8, mesh_keep=0.2,
                             note="the CPU RL grid's head: 24 tasks, 64 px, 4-block surrogate, simplified meshes"),
     # Issue 14's check that the pipeline runs unchanged on a non-Meta-World env: pick-cube beside one Meta-World
     # task, at the cpu-24task scale (64 px, the two cameras both suites name alike).
     "cpu-pick-cube": Preset(image_size=64, tasks=("pick-cube", "drawer-open-v3"), epochs=16, pairs_per_epoch=32768,
                             batch_size=512, random_episodes=16, expert_episodes=16, max_steps=150, eval_episodes=3,
-                            lr_schedule="cosine", cameras=(GRIPPER_CAMERA, "corner"), lr=1e-3, rl_envs=8,
+                            lr_schedule="cosine", cameras=DEFAULT_CAMERAS, lr=1e-3, rl_envs=8,
                             note="pick-cube (Franka) + drawer-open at 64 px, 2 cameras: ~8 min on 2 CPU cores"),
 }
 

@@ -12,7 +12,10 @@ from typing import Literal
 import pytest
 
 from rewarding_dino_gym.cli.config import add_config_arguments, config_from_args, field_docs
-from rewarding_dino_gym.cli.main import build_parser
+from rewarding_dino_gym.cli.data import DataConfig
+from rewarding_dino_gym.cli.main import SUBCOMMANDS, build_parser
+from rewarding_dino_gym.cli.smoke import SmokeConfig
+from rewarding_dino_gym.cli.weights import WeightsConfig
 from rewarding_dino_gym.collect.collector import CollectConfig
 from rewarding_dino_gym.evaluation.evaluate import EvalConfig
 from rewarding_dino_gym.evaluation.score import ScoreConfig
@@ -25,7 +28,8 @@ from rewarding_dino_gym.training.loop import TrainConfig
 GENERATED = {"embed": (EmbedConfig, ["data"]), "compress": (CompressConfig, ["feats"]),
              "evaluate": (EvalConfig, ["m", "d", "--out", "o"]), "score": (ScoreConfig, ["m", "v", "--prompt", "p"]),
              "collect": (CollectConfig, ["--out", "x"]), "train": (TrainConfig, ["feats", "--out", "run"]),
-             "quickstart": (QuickstartConfig, [])}
+             "quickstart": (QuickstartConfig, []), "data": (DataConfig, ["root"]), "weights": (WeightsConfig, []),
+             "smoke": (SmokeConfig, [])}
 NO_FLAG = {"metadata", "specs"}  # free-form notes; the task specs collect resolves from --tasks and --task-files
 
 
@@ -45,7 +49,7 @@ def test_every_field_has_a_flag_and_its_default(command):
         assert f.name in have, f"{cls.__name__}.{f.name} has no flag"
     args = parser.parse_args([command, *required])
     parsed = (config_from_args(cls, args) if command != "train" else
-              __import__("rewarding_dino_gym.training.loop", fromlist=["x"]).config_from_args(args))
+              __import__("rewarding_dino_gym.cli.train", fromlist=["x"]).config_from_args(args))
     defaults = cls(**{f.name: getattr(parsed, f.name) for f in dataclasses.fields(cls)
                       if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING})
     assert parsed == defaults  # the CLI's defaults are the dataclass's, written once
@@ -54,7 +58,7 @@ def test_every_field_has_a_flag_and_its_default(command):
 def test_collect_flattens_its_render_spec_with_the_outer_default():
     parser = build_parser(["collect"])
     assert {f.name for f in dataclasses.fields(RenderSpec)} <= dests(parser, "collect")
-    from rewarding_dino_gym.collect.collector import config_from_args as collect_args
+    from rewarding_dino_gym.cli.collect import config_from_args as collect_args
 
     c = collect_args(parser.parse_args(["collect", "--out", "x", "--size", "32", "--no-fast", "--jitter-rot", "2"]))
     assert c.render == dataclasses.replace(CollectConfig(out="x").render, width=32, height=32, fast=False,
@@ -98,7 +102,8 @@ def test_one_default_recipe_for_library_and_cli():
     """TrainConfig without a recipe and rdino train without flags both get cpu-small's; a preset fills only what
     is left None, and the fields it fills are those Preset and TrainConfig share."""
     from rewarding_dino_gym.training.checkpoint import resume_keys
-    from rewarding_dino_gym.training.loop import DEFAULT_PRESET, PRESET_RECIPE, config_from_args, preset
+    from rewarding_dino_gym.cli.train import config_from_args
+    from rewarding_dino_gym.training.loop import DEFAULT_PRESET, PRESET_RECIPE, preset
 
     lib = TrainConfig(features="f", out="o")
     cli = config_from_args(build_parser(["train"]).parse_args(["train", "f", "--out", "o"]))
@@ -108,3 +113,14 @@ def test_one_default_recipe_for_library_and_cli():
     paper = TrainConfig(features="f", out="o", preset="paper", lr=1e-4)
     assert (paper.epochs, paper.lr, paper.lr_schedule) == (3000, 1e-4, "constant")
     assert set(PRESET_RECIPE) <= set(resume_keys(lib)) and "device" not in resume_keys(lib)
+
+
+def test_every_subcommand_is_generated_from_a_config_and_every_option_has_help():
+    """No hand-written subcommand: each one's options are its config's fields, each with its docstring's help."""
+    assert set(GENERATED) == set(SUBCOMMANDS)
+    parser = build_parser()
+    subs = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction)).choices
+    for command in SUBCOMMANDS:
+        for action in subs[command]._actions:
+            if action.dest != "help":
+                assert (action.help or "").strip(), f"rdino {command} {action.option_strings or action.dest}: no help"

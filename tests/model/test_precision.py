@@ -46,10 +46,8 @@ def test_isa_caps_emulating_a_cpu_without_bf16_turn_auto_to_fp32():
 def test_every_computing_stage_takes_the_flag():
     import argparse
 
-    from rewarding_dino_gym import quickstart
-    from rewarding_dino_gym.evaluation import evaluate, score
-    from rewarding_dino_gym.features import embed as embed_mod
-    from rewarding_dino_gym.training import loop as train
+    from rewarding_dino_gym.cli import embed as embed_mod
+    from rewarding_dino_gym.cli import evaluate, quickstart, score, train
 
     for mod in (embed_mod, train, evaluate, score, quickstart):
         p = argparse.ArgumentParser()

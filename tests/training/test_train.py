@@ -174,12 +174,14 @@ def test_held_out_task_is_never_trained_on_unless_named(tmp_path, tiny_encoder):
 def test_cli_preset_applies_its_tasks():
     import argparse
 
+    from rewarding_dino_gym.cli import train as train_cli
+
     p = argparse.ArgumentParser()
-    train_mod.add_arguments(p)
-    with_preset = train_mod.config_from_args(p.parse_args(["f", "--out", "o", "--preset", "cpu-small"]))
+    train_cli.add_arguments(p)
+    with_preset = train_cli.config_from_args(p.parse_args(["f", "--out", "o", "--preset", "cpu-small"]))
     assert with_preset.tasks == preset("cpu-small").tasks and with_preset.preset == "cpu-small"
-    assert train_mod.config_from_args(p.parse_args(["f", "--out", "o"])).tasks is None
-    paper = train_mod.config_from_args(p.parse_args(["f", "--out", "o", "--preset", "paper"]))
+    assert train_cli.config_from_args(p.parse_args(["f", "--out", "o"])).tasks is None
+    paper = train_cli.config_from_args(p.parse_args(["f", "--out", "o", "--preset", "paper"]))
     assert "drawer-close-v3" not in paper.tasks and len(paper.tasks) == 25 and "pick-cube" in paper.tasks
 
 

@@ -12,6 +12,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from rewarding_dino_gym.common.defaults import DEFAULT_IMAGE_SIZE
 from rewarding_dino_gym.rendering.headless_gl import use_headless_gl
 from rewarding_dino_gym.tasks.pick_cube.scene import CUBE_HALF, TABLE_TOP, TCP_IN_HAND, scene_xml
 
@@ -63,7 +64,7 @@ class PickCubeEnv(gym.Env[np.ndarray, np.ndarray]):
     reward_max = 1.0  # the analytic potential divides by this (Meta-World's is 10)
 
     def __init__(self, render_mode: str | None = None, action_scale: float = 0.015, frame_skip: int = 20,
-                 width: int = 224, height: int = 224, camera_name: str = "corner2") -> None:
+                 width: int = DEFAULT_IMAGE_SIZE, height: int = DEFAULT_IMAGE_SIZE, camera_name: str = "corner2") -> None:
         import mujoco
 
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:

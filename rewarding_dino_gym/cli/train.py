@@ -1,0 +1,32 @@
+"""``rdino train``: :func:`rewarding_dino_gym.training.loop.train`, its flags from :class:`TrainConfig`."""
+
+from __future__ import annotations
+
+import argparse
+
+from rewarding_dino_gym.cli.config import add_config_arguments
+from rewarding_dino_gym.cli.config import config_from_args as _config_from_args
+from rewarding_dino_gym.training.ddp import launched_by_torchrun
+from rewarding_dino_gym.training.loop import TrainConfig, train
+from rewarding_dino_gym.training.presets import preset
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    add_config_arguments(p, TrainConfig, positional=("features",), skip=("metadata",))
+    p.add_argument("--in-ram", action="store_true", help="same as --token-storage resident")
+
+
+def config_from_args(args: argparse.Namespace) -> TrainConfig:
+    """The flags' config; a named ``--preset`` also supplies its tasks unless ``--tasks`` is given."""
+    tasks = tuple(args.tasks) if args.tasks else (preset(args.preset).tasks if args.preset else None)
+    return _config_from_args(TrainConfig, args, tasks=tasks,
+                             token_storage="resident" if args.in_ram else args.token_storage)
+
+
+def run(args: argparse.Namespace) -> int:
+    result = train(config_from_args(args))
+    if not launched_by_torchrun().is_main:
+        return 0
+    acc = "-" if result.best_val_accuracy is None else f"{result.best_val_accuracy:.4f}"
+    print(f"best validation pairwise accuracy {acc}; model in {result.out / 'best'}")
+    return 0
