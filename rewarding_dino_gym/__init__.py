@@ -10,6 +10,9 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
+from rewarding_dino_gym._deprecated import install
+from rewarding_dino_gym.registration import register_envs
+
 __version__ = "0.2.0"
 
 # The public API, one name per job (each has a page in the docs' API reference). Loaded on first use.
@@ -58,8 +61,6 @@ __all__ = sorted(_LAZY)
 
 def _register() -> None:
     # install the 0.1 module paths' finder (rewarding_dino_gym._deprecated), then register the ids
-    from rewarding_dino_gym._deprecated import install
-    from rewarding_dino_gym.registration import register_envs
 
     install()
     register_envs()

@@ -3,7 +3,7 @@
 0.2 moved the flat package into one subpackage per pipeline stage (``CHANGELOG.md`` lists every move). An old
 module path (``rewarding_dino_gym.vec_shaping``) imports as an alias of its new home: the import warns, naming the
 new path, and every attribute is the new module's. Where an old module's name is now a subpackage's
-(``collect``, ``tasks``, ``model``, ``shaping``, ``cli``), the subpackage forwards the old module's names the same way
+(``collect``, ``tasks``, ``model``, ``shaping``, ``cli``, ``hub``), the subpackage forwards the old module's names the same way
 (:func:`forward_names`). Renamed functions warn when called (:func:`renamed`).
 """
 
@@ -22,7 +22,7 @@ from typing import Any
 PKG = "rewarding_dino_gym"
 REMOVED_IN = "0.3"
 
-# old module (relative to the package) -> its new home. The four whose name is now a subpackage's are forwarded
+# old module (relative to the package) -> its new home. Those whose name is now a subpackage's are forwarded
 # by that subpackage (NAME_HOMES) rather than aliased here.
 MOVED_MODULES: dict[str, str] = {
     "defaults": "common.defaults", "checksums": "common.checksums", "trust": "common.trust",
@@ -32,7 +32,7 @@ MOVED_MODULES: dict[str, str] = {
     "pick_cube": "tasks.pick_cube", "pick_cube.env": "tasks.pick_cube.env",
     "pick_cube.expert": "tasks.pick_cube.expert", "pick_cube.scene": "tasks.pick_cube.scene",
     "dataset": "collect.dataset", "policies": "collect.policies",
-    "hub": "hub.resolve", "registry": "hub.registry",
+    "registry": "hub.registry",
     "encoders": "model.encoders", "dinov3_weights": "model.dinov3_formats", "head": "model.head",
     "surrogate": "model.surrogate", "precision": "model.precision", "provenance": "model.provenance",
     "vector": "shaping.gym_vector", "vec_shaping": "shaping.sb3", "sb3": "shaping.sb3",
@@ -47,7 +47,7 @@ MOVED_MODULES: dict[str, str] = {
 # old module whose name is now a subpackage -> the module its names live in now
 NAME_HOMES: dict[str, str] = {"collect": "collect.collector", "tasks": "tasks.catalogue",
                               "model": "model.reward_model", "shaping": "shaping.pbrs",
-                              "cli": "cli.main"}
+                              "cli": "cli.main", "hub": "hub.resolve"}
 
 
 def _warn(old: str, new: str, stacklevel: int = 3) -> None:

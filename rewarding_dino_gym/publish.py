@@ -8,9 +8,14 @@
 from __future__ import annotations
 
 import json
+import os
 import shutil
+import tempfile
 from pathlib import Path
 from typing import Any
+
+import huggingface_hub
+import torch
 
 from rewarding_dino_gym.collect.dataset import run_relative
 from rewarding_dino_gym.common.checksums import mismatched, sha256
@@ -98,8 +103,6 @@ def publish(model_dir: Path, report_dir: Path | None, root: Path, name: str, mak
     Paths recorded by training and evaluation are made relative, and the result is checked to name no absolute
     path of this machine.
     """
-    import torch
-
     _check_beats_baselines(report_dir)
     model = RewardModel.from_pretrained(model_dir)
     if report_dir is not None and (report_dir / CALIBRATION_NAME).is_file():
@@ -204,9 +207,6 @@ def push(root: Path, name: str, repo_id: str, token: str | None = None, private:
     ``token`` None: the login of ``hf auth login`` / ``$HF_TOKEN``. ``api``: an ``huggingface_hub.HfApi``
     (tests pass a stand-in). Returns the commit URL. Nothing is uploaded when a checksum does not match.
     """
-    import os
-    import tempfile
-
     entry = registry_entry(root, name)
     bad = [b for b in verify(root) if b.startswith(f"{name}/")]
     if bad:
@@ -214,8 +214,6 @@ def push(root: Path, name: str, repo_id: str, token: str | None = None, private:
     if os.environ.get("HF_HUB_OFFLINE", "0") not in ("0", "", "false", "False"):
         raise RuntimeError("HF_HUB_OFFLINE is set: unset it to push to the Hub")
     if api is None:
-        import huggingface_hub
-
         if token is None and huggingface_hub.get_token() is None:
             raise RuntimeError("no Hugging Face credentials: run `hf auth login`, set $HF_TOKEN, or pass --token")
         api = huggingface_hub.HfApi(token=token)

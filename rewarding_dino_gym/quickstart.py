@@ -21,7 +21,7 @@ from rewarding_dino_gym.features.embed import EmbedConfig, embed
 from rewarding_dino_gym.model.encoders import choose_encoder_weights
 from rewarding_dino_gym.model.precision import Precision
 from rewarding_dino_gym.registration import default_prompt
-from rewarding_dino_gym.rendering.renderer import RenderSpec
+from rewarding_dino_gym.rendering.spec import RenderSpec
 from rewarding_dino_gym.training.loop import TrainConfig, preset, train
 from rewarding_dino_gym.training.presets import PRESETS, Preset
 

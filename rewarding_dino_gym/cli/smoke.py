@@ -12,7 +12,8 @@ from rewarding_dino_gym.common.defaults import DEFAULT_IMAGE_SIZE, DEFAULT_TASK
 from rewarding_dino_gym.model.encoders import SurrogateEncoderWarning
 from rewarding_dino_gym.model.reward_model import RewardModel, RewardModelConfig
 from rewarding_dino_gym.registration import default_prompt, register_head_tasks
-from rewarding_dino_gym.rendering.renderer import MultiViewRenderer, RenderSpec
+from rewarding_dino_gym.rendering.renderer import MultiViewRenderer
+from rewarding_dino_gym.rendering.spec import RenderSpec
 from rewarding_dino_gym.tasks.catalogue import is_builtin
 from rewarding_dino_gym.tasks.factory import make_task_env
 

@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from tqdm import tqdm
 
 from rewarding_dino_gym.collect.dataset import (
     FORMAT_VERSION,
@@ -29,6 +30,7 @@ from rewarding_dino_gym.collect.dataset import (
 )
 from rewarding_dino_gym.collect.policies import PolicySource, parse_policies
 from rewarding_dino_gym.common.defaults import DEFAULT_MAX_STEPS, DEFAULT_TASK
+from rewarding_dino_gym.common.ray_jobs import ray_imap_unordered
 from rewarding_dino_gym.rendering.headless_gl import use_headless_gl
 from rewarding_dino_gym.rendering.renderer import (
     PAPER_CAMERAS,
@@ -336,8 +338,6 @@ def prepare(config: CollectConfig) -> list[tuple[str, int]]:
 
 def collect(config: CollectConfig, progress: bool = True) -> dict[str, Any]:
     """Collect every missing chunk (in ``workers`` processes), then rebuild the index; returns the stats."""
-    from tqdm import tqdm
-
     todo = prepare(config)
     total = sum(config.num_chunks(t) for t in config.tasks)
     t0, frames = time.perf_counter(), 0
@@ -347,8 +347,6 @@ def collect(config: CollectConfig, progress: bool = True) -> dict[str, Any]:
     jobs = [(cfg_dict, t, c) for t, c in todo]
     pool = None
     if config.ray:
-        from rewarding_dino_gym.common.ray_jobs import ray_imap_unordered
-
         results = ray_imap_unordered(_worker, jobs, config.ray_address)
     elif config.workers == 1:
         results = map(_worker, jobs)

@@ -33,7 +33,7 @@ import numpy as np
 
 from rewarding_dino_gym.common.plotting import subplots
 from rewarding_dino_gym.common.trust import contained
-from rewarding_dino_gym.rendering.renderer import RenderSpec
+from rewarding_dino_gym.rendering.spec import RenderSpec
 from rewarding_dino_gym.tasks.catalogue import get_task
 from rewarding_dino_gym.tasks.spec import TaskSpec
 

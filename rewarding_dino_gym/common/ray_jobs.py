@@ -25,7 +25,7 @@ FORWARDED_ENV = ("MUJOCO_GL", "HF_HUB_OFFLINE", "PYOPENGL_PLATFORM", "RDINO_DINO
 def init_ray(address: str | None = None) -> Any:
     """``ray`` initialised (local cluster when ``address`` is None), with the driver's rendering/hub env forwarded."""
     try:
-        import ray
+        import ray  # the optional [distributed] extra, imported only for --ray
     except ImportError as e:
         raise ImportError("--ray needs Ray: pip install -e \".[distributed]\" (or pip install 'ray>=2.9')") from e
     if not ray.is_initialized():

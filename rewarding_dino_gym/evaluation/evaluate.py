@@ -18,6 +18,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import torch
+from tqdm import tqdm
 
 from rewarding_dino_gym.collect.dataset import POLICY_KINDS, Dataset, run_relative
 from rewarding_dino_gym.common.defaults import DEFAULT_TAU
@@ -112,8 +114,6 @@ def cache_precision(meta: dict[str, Any]) -> str:
 def score_rows(model: Any, cache: Any, rows: np.ndarray, second: str, prompts: list[str],
                batch: int = 256) -> dict[str, np.ndarray]:
     """Scores of dataset rows under each prompt, views (gripper, second), from cached tokens."""
-    import torch
-
     grip = model.config.render.gripper_camera
     goals = {p: model.goal_embedding(p) for p in prompts}
     out = {p: np.empty(len(rows), np.float32) for p in prompts}
@@ -324,8 +324,6 @@ def verdict(overall: dict[str, Any], goals: dict[str, float] = QUALITY_GOALS) ->
 
 def evaluate(config: EvalConfig, model: Any | None = None, progress: bool = True) -> dict[str, Any]:
     """Run the whole evaluation; writes report.json, report.md, plots and the model's calibration.json."""
-    from tqdm import tqdm
-
     model = model or RewardModel.from_pretrained(config.model)
     ds = Dataset(config.dataset)
     cache = ensure_features(config, model, ds)

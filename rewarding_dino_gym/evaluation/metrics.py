@@ -7,6 +7,7 @@ and calibration of P(s0 > s1) from the score difference (temperature scaling, is
 from __future__ import annotations
 
 import numpy as np
+from scipy.stats import kendalltau, rankdata, spearmanr
 
 from rewarding_dino_gym.common.defaults import DEFAULT_MIN_DELTA
 from rewarding_dino_gym.model.calibration import Calibrator, _sigmoid, fit_temperature  # noqa: F401  (re-exported)
@@ -37,8 +38,6 @@ def stratified_accuracy(score_a: np.ndarray, score_b: np.ndarray, reward_a: np.n
 
 def kendall_tau_b(x: np.ndarray, y: np.ndarray) -> float:
     """Kendall's tau-b (ties handled), NaN when either sequence is constant."""
-    from scipy.stats import kendalltau
-
     if len(x) < 2 or np.all(x == x[0]) or np.all(y == y[0]):
         return float("nan")
     return float(kendalltau(x, y, variant="b").statistic)
@@ -86,8 +85,6 @@ def expected_calibration_error(prob: np.ndarray, y: np.ndarray, n_bins: int = 15
 def value_order_correlation(scores: np.ndarray, steps: np.ndarray) -> float:
     """VOC: Spearman's rank correlation of the predicted values with time along one trajectory (GVL, ReWiND and
     Robometer report it on successful expert trajectories); NaN when either is constant."""
-    from scipy.stats import spearmanr
-
     if len(scores) < 3 or np.ptp(scores) == 0 or np.ptp(steps) == 0:
         return float("nan")
     return float(spearmanr(scores, steps).statistic)
@@ -97,8 +94,6 @@ def overrating(scores: np.ndarray, reward: np.ndarray, subset: np.ndarray) -> fl
     """How far ``subset``'s states rank higher by score than by reward among all the given states: the mean, over
     the subset, of (score percentile - reward percentile), in [-1, 1]. Positive: the model overrates those
     states relative to the rest (the failure a learned potential shows on the states a learning policy visits)."""
-    from scipy.stats import rankdata
-
     n = len(scores)
     if n < 2 or not subset.any():
         return float("nan")

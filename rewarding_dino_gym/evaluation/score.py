@@ -14,7 +14,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import imageio.v3 as iio
 import numpy as np
+from PIL import Image
 
 from rewarding_dino_gym.common.plotting import subplots
 from rewarding_dino_gym.model.precision import Precision, uses_bf16
@@ -52,8 +54,6 @@ class ScoreConfig:
 
 def to_model_size(frames: np.ndarray, size: int) -> np.ndarray:
     """Centre-crop each frame to a square and resize it to ``size`` (uint8 in, uint8 out)."""
-    from PIL import Image
-
     n, h, w = frames.shape[:3]
     if (h, w) == (size, size):
         return frames
@@ -75,8 +75,6 @@ def _rgb(img: np.ndarray, where: str) -> np.ndarray:
 
 def load_view(path: Path) -> np.ndarray:
     """Frames ``(N, H, W, 3)`` uint8 from a folder of images or a video file."""
-    from PIL import Image
-
     if path.is_dir():
         files = sorted(p for p in path.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
         if not files:
@@ -92,7 +90,6 @@ def load_view(path: Path) -> np.ndarray:
         return np.stack(frames)
     if not path.is_file():
         raise FileNotFoundError(f"view {path} does not exist (expected a folder of frames or a video file)")
-    import imageio.v3 as iio
 
     try:
         video = iio.imread(path, index=None)

@@ -31,11 +31,15 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import torch
+from safetensors import safe_open
+from safetensors.numpy import save_file
+from tqdm import tqdm
 
 from rewarding_dino_gym.collect.dataset import run_relative
 from rewarding_dino_gym.features.embed import CACHE_NAME, FeatureCache, _open_tokens, _save_atomic, check_disk
 from rewarding_dino_gym.model.head import HeadConfig, RewardHead
-from rewarding_dino_gym.rendering.renderer import RenderSpec
+from rewarding_dino_gym.rendering.spec import RenderSpec
 
 PCA_NAME = "pca.safetensors"
 
@@ -106,15 +110,11 @@ class PCAProjection:
         return (np.asarray(tokens, np.float64) - self.mean[v]) @ self.components[v].T
 
     def save(self, path: Path) -> None:
-        from safetensors.numpy import save_file
-
         save_file({"mean": self.mean, "components": self.components, "explained": self.explained}, str(path),
                   metadata={"slots": json.dumps(self.slots)})
 
     @classmethod
     def load(cls, path: Path) -> PCAProjection:
-        from safetensors import safe_open
-
         with safe_open(str(path), framework="numpy") as f:
             slots = json.loads(f.metadata()["slots"])
             return cls(slots, f.get_tensor("mean"), f.get_tensor("components"), f.get_tensor("explained"))
@@ -167,8 +167,6 @@ def fit_pca(tokens: dict[str, Any], slots: list[list[str]], k: int, sample_rows:
 
 def compress(config: CompressConfig, progress: bool = True) -> Any:
     """Fit the PCA and write the compressed cache (same rows and layout, ``k``-dim tokens); returns it."""
-    from tqdm import tqdm
-
     src = FeatureCache(config.features)
     if src.meta.get("compression"):
         raise ValueError(f"{src.root} is already compressed (k={src.meta['compression']['k']}); compress a full cache")
@@ -225,8 +223,6 @@ def fold_into_head(head: Any, pca: PCAProjection) -> Any:
 
     ``W z + b`` with ``z = P (x - mu)`` is ``(W P) x + (b - W P mu)``; the fold is computed in float64.
     """
-    import torch
-
     c = head.config
     if c.token_dim != pca.k or c.num_views != len(pca.slots):
         raise ValueError(f"head takes {c.num_views} views of {c.token_dim}-dim tokens; the PCA has "

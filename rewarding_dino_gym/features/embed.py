@@ -15,14 +15,18 @@ same bytes an uninterrupted run would.
 from __future__ import annotations
 
 import json
+import shutil
 import time
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import torch
+from tqdm import tqdm
 
 from rewarding_dino_gym.collect.dataset import Dataset
+from rewarding_dino_gym.common.ray_jobs import ray_actor_map
 from rewarding_dino_gym.model.encoders import DEFAULT_ENCODER, EncoderSpec, choose_encoder_weights, resolve_device
 from rewarding_dino_gym.model.precision import Precision, check_precision, resolve_precision, uses_bf16
 
@@ -266,8 +270,6 @@ def check_disk(out: Path, files: list[Path], shape: tuple[int, ...], announce: b
 
     Memmaps are sparse until written, so the need is the full size less what the files already occupy (a resume).
     """
-    import shutil
-
     total = cache_bytes(shape, len(files))
     held = sum(f.stat().st_blocks * 512 for f in files if f.is_file())
     need = max(total - held, 0)
@@ -285,8 +287,6 @@ def check_disk(out: Path, files: list[Path], shape: tuple[int, ...], announce: b
 
 def _embed_shards(config: EmbedConfig, ds: Dataset, enc: Any, meta: dict[str, Any], rows: np.ndarray,
                   done: np.ndarray, progress: bool) -> None:
-    from tqdm import tqdm
-
     shape = (len(rows), meta["tokens"], meta["dim"])
     check_disk(config.out, [config.out / f"tokens_{c}.npy" for c in meta["cameras"]], shape, progress)
     for c in meta["cameras"]:
@@ -303,8 +303,6 @@ def _embed_shards(config: EmbedConfig, ds: Dataset, enc: Any, meta: dict[str, An
         bar.set_postfix(img_per_s=f"{n_img / (time.perf_counter() - t0):.1f}")
 
     if config.ray:
-        from rewarding_dino_gym.common.ray_jobs import ray_actor_map
-
         cfg = {**asdict(config), "ray": False}
         results = ray_actor_map(EmbedActor, (cfg, config.ray_threads), todo, config.ray_address, config.ray_workers,
                                 config.ray_threads, method="embed_shard")
@@ -324,8 +322,6 @@ class EmbedActor:
     """A Ray actor (:func:`~.ray_jobs.ray_actor_map`) holding one encoder; embeds whole shards into the cache."""
 
     def __init__(self, config_dict: dict[str, Any], threads: int) -> None:
-        import torch
-
         torch.set_num_threads(threads)
         self.config = EmbedConfig(**config_dict)
         self.writer = open_cache_writer(self.config)

@@ -17,6 +17,8 @@ import os
 import re
 from pathlib import Path
 
+from huggingface_hub import snapshot_download
+
 from rewarding_dino_gym.common.checksums import mismatched
 from rewarding_dino_gym.hub.registry import shipped_head_dir
 from rewarding_dino_gym.hub.repo_ids import HUB_PREFIX, hub_repo
@@ -44,7 +46,6 @@ def resolve_head(source: str | os.PathLike, revision: str | None = None, token: 
     repo = head_repo(source)
     if repo is None:
         return Path(source)
-    from huggingface_hub import snapshot_download
 
     repo_id, pinned = repo
     try:

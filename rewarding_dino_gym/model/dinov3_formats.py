@@ -30,10 +30,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import torch
+from huggingface_hub import snapshot_download
+from safetensors.torch import load_file
 
 from rewarding_dino_gym.hub.repo_ids import HUB_PREFIX, hub_repo  # noqa: F401  (re-exported)
 
-FORMATS = ("timm", "meta", "transformers")
 WEIGHT_FILES = ("model.safetensors", "pytorch_model.bin")
 FORMAT_HELP = ("DINOv3 weights must be timm's format (timm/vit_small_patch16_dinov3.lvd1689m), Meta's original "
                ".pth (storage_tokens, ls1.gamma), or transformers' DINOv3ViTModel (save_pretrained directory or "
@@ -58,8 +59,6 @@ def resolve_source(source: str | Path) -> Path:
     """A local weights file for ``source``: a file, a directory holding one, or a hub repo (downloaded)."""
     repo = hub_repo(str(source))
     if repo is not None:
-        from huggingface_hub import snapshot_download
-
         path = Path(snapshot_download(repo[0], revision=repo[1],
                                       allow_patterns=["*.json", "*.safetensors", "*.bin", "*.pth"]))
     else:
@@ -81,8 +80,6 @@ def resolve_source(source: str | Path) -> Path:
 def read_state_dict(path: Path) -> dict[str, torch.Tensor]:
     """Tensors of a weights file, unwrapped from the usual containers (``model``, ``state_dict``, ``teacher``)."""
     if path.suffix == ".safetensors":
-        from safetensors.torch import load_file
-
         sd: dict = load_file(str(path))
     else:
         try:
@@ -167,7 +164,7 @@ def _has_qv_bias(model: torch.nn.Module) -> bool:
 
 def from_meta(sd: dict[str, torch.Tensor], model: torch.nn.Module) -> tuple[dict, list[str]]:
     """Meta's keys -> timm's, by timm's own ``checkpoint_filter_fn``; what it skips is listed as dropped."""
-    from timm.models.eva import checkpoint_filter_fn
+    from timm.models.eva import checkpoint_filter_fn  # heavy (timm); only when Meta's .pth is converted
 
     dropped = [k for k in sd if any(re.search(p, k) for p in META_DROPPED)]
     if not _has_qv_bias(model):  # timm skips the biases then: make sure they carry nothing

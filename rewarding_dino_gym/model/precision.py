@@ -7,7 +7,7 @@ emulated such CPU). ``bf16`` and ``fp32`` force one. The CPU is probed once per 
 ran in is recorded (feature caches: ``precision``; reports: ``precision``).
 
 Example:
-    >>> import torch
+    >>> import torch  # torch off the import path: registration (import rewarding_dino_gym) imports this module
     >>> resolve_precision("fp32", torch.device("cpu")), resolve_precision("bf16", torch.device("cpu"))
     ('fp32', 'bf16')
     >>> resolve_precision("auto", torch.device("cpu")) == ("bf16" if cpu_has_fast_bf16() else "fp32")
@@ -49,7 +49,7 @@ def cpu_has_fast_bf16() -> bool:
     oneDNN's own probe says whether it will use bf16 kernels at all; the CPU flags then say whether they are native
     or emulated, and the ISA caps (:func:`isa_caps_allow_native_bf16`) whether this process may use them.
     """
-    import torch
+    import torch  # torch off the import path: registration (import rewarding_dino_gym) imports this module
 
     if not isa_caps_allow_native_bf16():
         return False
@@ -87,7 +87,7 @@ ISA_CAPS = ("ATEN_CPU_CAPABILITY", "DNNL_MAX_CPU_ISA", "MKL_ENABLE_INSTRUCTIONS"
 CPU_FLAGS = ("avx2", "fma", "avx512f", "avx512_bf16", "amx_bf16")
 
 _LIBRARY_PROBE = """
-import torch
+import torch  # torch off the import path: registration (import rewarding_dino_gym) imports this module
 torch.nn.Conv2d(64, 64, 3)(torch.randn(4, 64, 32, 32))  # a convolution large enough for oneDNN
 torch.randn(64, 64) @ torch.randn(64, 64)  # an SGEMM through MKL
 """
@@ -111,7 +111,7 @@ def describe_cpu(probe_libraries: bool = True) -> dict[str, str]:
     """The CPU kind a run measured: the CPU and its vector flags, the ISA caps set, what ATen, oneDNN and MKL use,
     and what ``precision="auto"`` picks. :func:`cpu_kind_line` is it in one line (CI's log and the benchmarks print
     it)."""
-    import torch
+    import torch  # torch off the import path: registration (import rewarding_dino_gym) imports this module
 
     info = open("/proc/cpuinfo").read() if os.path.exists("/proc/cpuinfo") else ""
     model = re.search(r"model name\s*:\s*(.+)", info)

@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 import torch
+from safetensors.torch import load_file, save_file
 
 from rewarding_dino_gym.common.defaults import DEFAULT_IMAGE_SIZE
 from rewarding_dino_gym.hub.resolve import resolve_head
@@ -33,7 +34,7 @@ from rewarding_dino_gym.model.encoders import (
 from rewarding_dino_gym.model.head import HeadConfig, RewardHead
 from rewarding_dino_gym.model.provenance import CONFIG_FORMAT_VERSION, TrainingRecord, upgrade_config
 from rewarding_dino_gym.model.surrogate import SURROGATE_RECIPE
-from rewarding_dino_gym.rendering.renderer import RenderSpec
+from rewarding_dino_gym.rendering.spec import RenderSpec
 
 log = logging.getLogger(__name__)
 
@@ -323,8 +324,6 @@ class RewardModel:
     # ----------------------------------------------------------------------------------------- persistence
     def save_pretrained(self, directory: str | Path, dtype: torch.dtype = torch.float32) -> Path:
         """Write ``config.json`` + ``head.safetensors`` (``dtype`` float16 halves the file)."""
-        from safetensors.torch import save_file
-
         directory = Path(directory)
         directory.mkdir(parents=True, exist_ok=True)
         state = {k: v.detach().to("cpu", dtype).contiguous() for k, v in self.head.state_dict().items()}
@@ -360,8 +359,6 @@ class RewardModel:
         code from the head; the task specs its training record holds (``config.training.task_specs``) resolve
         their import paths only with ``trust_remote_code`` (:mod:`.trust`).
         """
-        from safetensors.torch import load_file
-
         directory = resolve_head(directory, revision, token)
         config = cls.load_config(directory)
         rec = config.training

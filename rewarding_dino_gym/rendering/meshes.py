@@ -27,6 +27,7 @@ import hashlib
 from functools import lru_cache
 from typing import Any
 
+import fast_simplification
 import numpy as np
 
 #: meshes with at most this many triangles are left as they are (small parts: little to gain, shape to lose)
@@ -73,8 +74,6 @@ def simplified_model(model: Any, keep: float, min_faces: int = MIN_FACES) -> Any
 @lru_cache(maxsize=256)
 def _decimate(vert_bytes: bytes, face_bytes: bytes, keep: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(vertices, faces, unit vertex normals) of one mesh decimated to ``keep`` of its faces; cached by bytes."""
-    import fast_simplification
-
     verts = np.frombuffer(vert_bytes, np.float32).reshape(-1, 3).astype(np.float64)
     faces = np.frombuffer(face_bytes, np.int32).reshape(-1, 3).astype(np.int64)
     pts, tris = fast_simplification.simplify(verts, faces, target_reduction=1.0 - keep)

@@ -1,8 +1,4 @@
-"""Multi-camera rendering of a MuJoCo state, and the record of how pixels were made (:class:`RenderSpec`).
-
-Everything that shapes the pixels the encoder sees (cameras, resolution, quality flags, flips, camera-pose
-jitter) lives in a :class:`RenderSpec` that datasets and model configs store; the shaping wrapper renders from
-the model's spec, so a model never scores frames rendered differently from its training data.
+"""Multi-camera rendering of a MuJoCo state, as a :class:`~rewarding_dino_gym.rendering.spec.RenderSpec` records it.
 
 MuJoCo pitfalls handled here (measured on MuJoCo 3.3 with Mesa llvmpipe):
 
@@ -21,190 +17,68 @@ from __future__ import annotations
 
 import atexit
 import gc
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from rewarding_dino_gym.common.defaults import DEFAULT_IMAGE_SIZE
 from rewarding_dino_gym.rendering.headless_gl import use_headless_gl
-from rewarding_dino_gym.rendering.meshes import check_keep, simplified_model
+from rewarding_dino_gym.rendering.meshes import simplified_model
 
-use_headless_gl()
+use_headless_gl()  # before MuJoCo is imported: it reads MUJOCO_GL once
 
-GRIPPER_CAMERA = "gripperPOV"
-METAWORLD_CAMERAS = ("topview", "corner", "corner2", "corner3", "corner4", "behindGripper", "gripperPOV")
-UPSIDE_DOWN = ("corner", "corner2", "corner3", "corner4")
-#: A model's two views by default (the RL heads'): the gripper camera and the corner one.
-DEFAULT_CAMERAS = (GRIPPER_CAMERA, "corner")
-#: The paper's three views, which collection records by default (a head may train on any subset).
-PAPER_CAMERAS = (GRIPPER_CAMERA, "corner", "corner2")
+import mujoco  # noqa: E402
+
+from rewarding_dino_gym.rendering.spec import (  # noqa: E402, F401  (re-exported: their 0.1 home)
+    DEFAULT_CAMERAS,
+    GRIPPER_CAMERA,
+    METAWORLD_CAMERAS,
+    PAPER_CAMERAS,
+    UPSIDE_DOWN,
+    RenderSpec,
+    VirtualCamera,
+)
 
 
 class BlankFrameError(RuntimeError):
     """A rendered frame is constant (all black, typically the MuJoCo multi-renderer failure)."""
 
 
-@dataclass(frozen=True)
-class VirtualCamera:
-    """A camera the model does not name, recorded in the :class:`RenderSpec` like any other pixel setting.
+def _body_id(model: Any, name: str, what: str) -> int:
+    body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name)
+    if body < 0:
+        names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, i) for i in range(model.nbody)]
+        raise ValueError(f"{what} {name!r} is not a body of this model; it has {names}")
+    return body
 
-    Three kinds: a free camera (``lookat``, ``distance``, ``azimuth``, ``elevation``); a camera tracking a body's
-    position (``track_body``, same angles); or a camera rigidly fixed to a body (``body``, at ``body_pos`` with
-    orientation ``body_quat`` in the body's frame, MuJoCo's camera convention: it looks along its -z axis, +y up; the
-    model's default field of view), e.g. a gripper view for an env that names none.
+def place_virtual_camera(self: VirtualCamera, scene: Any, model: Any, data: Any) -> None:
+    """Put a body-fixed camera's pose into ``scene`` (after ``update_scene``): its world position, forward
+    (-z) and up (+y) axes from the body's current pose, and the headlight with it."""
+    if self.body is None:
+        return
+    b = _body_id(model, self.body, "body")
+    rot = np.zeros(9)
+    mujoco.mju_quat2Mat(rot, np.asarray(self.body_quat))
+    xmat = data.xmat[b].reshape(3, 3) @ rot.reshape(3, 3)
+    pos = data.xpos[b] + data.xmat[b].reshape(3, 3) @ np.asarray(self.body_pos)
+    for cam in scene.camera:
+        cam.pos[:], cam.forward[:], cam.up[:] = pos, -xmat[:, 2], xmat[:, 1]
+    for i in range(scene.nlight):  # the headlight sits at the camera, as for a named camera
+        if scene.lights[i].headlight:
+            scene.lights[i].pos[:], scene.lights[i].dir[:] = pos, -xmat[:, 2]
 
-    Attributes:
-        lookat: the point looked at, world frame (m); free cameras only.
-        distance: from ``lookat`` (m).
-        azimuth / elevation: viewing angles (degrees, MuJoCo's free-camera convention).
-        track_body: follow this body's position (MuJoCo's tracking camera), keeping the viewing angles.
-        body: fix the camera to this body (position and orientation).
-        body_pos / body_quat: the camera's pose in the body's frame (m; w, x, y, z).
-
-    Example:
-        >>> VirtualCamera(lookat=(0.0, 0.6, 0.1), distance=1.2, azimuth=90, elevation=-30).lookat
-        (0.0, 0.6, 0.1)
-    """
-
-    lookat: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    distance: float = 1.0
-    azimuth: float = 90.0
-    elevation: float = -45.0
-    track_body: str | None = None
-    body: str | None = None
-    body_pos: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    body_quat: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)
-
-    def __post_init__(self) -> None:
-        for name in ("lookat", "body_pos", "body_quat"):
-            object.__setattr__(self, name, tuple(float(x) for x in getattr(self, name)))
-        if len(self.lookat) != 3 or len(self.body_pos) != 3 or len(self.body_quat) != 4 or self.distance <= 0:
-            raise ValueError(f"a VirtualCamera needs 3-d lookat/body_pos, a 4-d body_quat and distance > 0, got "
-                             f"{self.lookat}, {self.body_pos}, {self.body_quat}, {self.distance}")
-        if self.body is not None and self.track_body is not None:
-            raise ValueError("a VirtualCamera is fixed to a body or tracks one, not both")
-
-    @staticmethod
-    def _body_id(model: Any, name: str, what: str) -> int:
-        import mujoco
-
-        body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name)
-        if body < 0:
-            names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, i) for i in range(model.nbody)]
-            raise ValueError(f"{what} {name!r} is not a body of this model; it has {names}")
-        return body
-
-    def place(self, scene: Any, model: Any, data: Any) -> None:
-        """Put a body-fixed camera's pose into ``scene`` (after ``update_scene``): its world position, forward
-        (-z) and up (+y) axes from the body's current pose, and the headlight with it."""
-        import mujoco
-
-        if self.body is None:
-            return
-        b = self._body_id(model, self.body, "body")
-        rot = np.zeros(9)
-        mujoco.mju_quat2Mat(rot, np.asarray(self.body_quat))
-        xmat = data.xmat[b].reshape(3, 3) @ rot.reshape(3, 3)
-        pos = data.xpos[b] + data.xmat[b].reshape(3, 3) @ np.asarray(self.body_pos)
-        for cam in scene.camera:
-            cam.pos[:], cam.forward[:], cam.up[:] = pos, -xmat[:, 2], xmat[:, 1]
-        for i in range(scene.nlight):  # the headlight sits at the camera, as for a named camera
-            if scene.lights[i].headlight:
-                scene.lights[i].pos[:], scene.lights[i].dir[:] = pos, -xmat[:, 2]
-
-    def mjv_camera(self, model: Any) -> Any:
-        """The ``mujoco.MjvCamera`` for ``model`` (a clear error when ``track_body`` is not one of its bodies)."""
-        import mujoco
-
-        cam = mujoco.MjvCamera()
-        cam.distance, cam.azimuth, cam.elevation = self.distance, self.azimuth, self.elevation
-        cam.lookat[:] = self.lookat
-        cam.type = mujoco.mjtCamera.mjCAMERA_FREE
-        if self.track_body is not None:
-            cam.type = mujoco.mjtCamera.mjCAMERA_TRACKING
-            cam.trackbodyid = self._body_id(model, self.track_body, "track_body")
-        if self.body is not None:
-            self._body_id(model, self.body, "body")  # checked here; posed per frame by place()
-        return cam
-
-
-@dataclass
-class RenderSpec:
-    """How frames are rendered. Stored in datasets and model configs.
-
-    Attributes:
-        cameras: named MuJoCo cameras, in view order.
-        width, height: pixels.
-        fast: shadows, reflections and MSAA off (~10x faster; a model must be scored with what it was trained on).
-        rotate180: cameras whose frames are turned 180 degrees (Meta-World's corner cameras are upside down).
-        gripper_camera: the camera whose pose is jittered per episode during collection.
-        jitter_pos: per-axis uniform position offset bound in metres (0 = off).
-        jitter_rot_deg: per-axis uniform rotation offset bound in degrees (0 = off).
-        mesh_keep: fraction of each visual mesh's triangles kept (1 = the full meshes, the paper's look; e.g. 0.2:
-            quadric-decimated meshes, see :mod:`.meshes`). Rendering only: physics keeps the full meshes.
-            Records written before this field existed have 1 (``to_dict`` leaves 1 out, so they stay equal).
-        virtual_cameras: camera name -> :class:`VirtualCamera`, for cameras the model does not name (a JSON
-            object on the command line, e.g. {"front": {"lookat": [0, 0.6, 0.1], "distance": 1.2}}); left out of
-            ``to_dict`` when empty, so older records stay equal.
-
-    Example:
-        >>> spec = RenderSpec(cameras=("gripperPOV", "corner2"), width=512, height=512)
-        >>> spec.pixels_match(RenderSpec(width=224, height=224))
-        ['width', 'height']
-    """
-
-    cameras: tuple[str, ...] = DEFAULT_CAMERAS
-    width: int = DEFAULT_IMAGE_SIZE
-    height: int = DEFAULT_IMAGE_SIZE
-    fast: bool = True
-    rotate180: tuple[str, ...] = UPSIDE_DOWN
-    gripper_camera: str = GRIPPER_CAMERA
-    jitter_pos: float = 0.0
-    jitter_rot_deg: float = field(default=0.0, metadata={"flags": ("--jitter-rot",)})
-    mesh_keep: float = 1.0
-    virtual_cameras: dict[str, VirtualCamera] = field(default_factory=dict)
-
-    def __post_init__(self) -> None:
-        self.cameras = tuple(self.cameras)
-        self.rotate180 = tuple(self.rotate180)
-        self.virtual_cameras = {str(k): v if isinstance(v, VirtualCamera) else VirtualCamera(**v)
-                                for k, v in dict(self.virtual_cameras).items()}
-        if not self.cameras:
-            raise ValueError("RenderSpec.cameras must name at least one camera")
-        if len(set(self.cameras)) != len(self.cameras):
-            raise ValueError(f"RenderSpec.cameras has duplicates: {list(self.cameras)}")
-        if self.width < 1 or self.height < 1:
-            raise ValueError(f"render size must be positive, got {self.width}x{self.height}")
-        if self.jitter_pos < 0 or self.jitter_rot_deg < 0:
-            raise ValueError("jitter bounds must be >= 0")
-
-        self.mesh_keep = check_keep(self.mesh_keep)
-
-    def to_dict(self) -> dict[str, Any]:
-        d = asdict(self)
-        d["cameras"], d["rotate180"] = list(self.cameras), list(self.rotate180)
-        if d["mesh_keep"] == 1.0:  # the field's default: records from before it existed stay byte-equal
-            del d["mesh_keep"]
-        if not self.virtual_cameras:
-            del d["virtual_cameras"]
-        else:
-            d["virtual_cameras"] = {k: {**asdict(v), **{f: list(getattr(v, f)) for f in ("lookat", "body_pos",
-                                                                                        "body_quat")}}
-                                    for k, v in self.virtual_cameras.items()}
-        return d
-
-    def pixels_match(self, other: RenderSpec) -> list[str]:
-        """Fields (other than camera choice and jitter bounds) whose values differ: [] if pixels agree."""
-        keys = ("width", "height", "fast", "rotate180", "mesh_keep", "virtual_cameras")
-        return [k for k in keys if getattr(self, k) != getattr(other, k)]
-
-    def with_cameras(self, cameras: tuple[str, ...] | list[str]) -> RenderSpec:
-        return RenderSpec(**{**self.to_dict(), "cameras": tuple(cameras)})
-
-    def nominal(self) -> RenderSpec:
-        """The same pixels without camera-pose jitter (jitter is training-data augmentation, not scoring)."""
-        return RenderSpec(**{**self.to_dict(), "jitter_pos": 0.0, "jitter_rot_deg": 0.0})
+def virtual_mjv_camera(self: VirtualCamera, model: Any) -> Any:
+    """The ``mujoco.MjvCamera`` for ``model`` (a clear error when ``track_body`` is not one of its bodies)."""
+    cam = mujoco.MjvCamera()
+    cam.distance, cam.azimuth, cam.elevation = self.distance, self.azimuth, self.elevation
+    cam.lookat[:] = self.lookat
+    cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+    if self.track_body is not None:
+        cam.type = mujoco.mjtCamera.mjCAMERA_TRACKING
+        cam.trackbodyid = _body_id(model, self.track_body, "track_body")
+    if self.body is not None:
+        _body_id(model, self.body, "body")  # checked here; posed per frame by place()
+    return cam
 
 
 @dataclass
@@ -233,8 +107,6 @@ _POOL: dict[tuple[int, int, int, bool, float], _PoolEntry] = {}
 
 
 def _get_renderer(model: Any, width: int, height: int, fast: bool, mesh_keep: float = 1.0) -> _PoolEntry:
-    import mujoco
-
     key = (id(model), width, height, fast, mesh_keep)
     entry = _POOL.get(key)
     if entry is not None and entry.model is model:
@@ -287,8 +159,6 @@ def mujoco_handles(env: Any) -> tuple[Any, Any]:
 
 
 def camera_names(model: Any) -> list[str]:
-    import mujoco
-
     return [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_CAMERA, i) for i in range(model.ncam)]
 
 
@@ -319,11 +189,9 @@ class MultiViewRenderer:
             raise ValueError(f"unknown camera(s) {unknown}; this model has {names}; define others in "
                              "RenderSpec.virtual_cameras (a free or body-tracking camera)")
         for v in self.spec.virtual_cameras.values():
-            v.mjv_camera(model)  # a track_body the model lacks fails here, not mid-episode
+            virtual_mjv_camera(v, model)  # a track_body the model lacks fails here, not mid-episode
 
     def render(self, env: Any) -> list[np.ndarray]:
-        import mujoco
-
         model, data = mujoco_handles(env)
         s = self.spec
         entry = _get_renderer(model, s.width, s.height, s.fast, s.mesh_keep)
@@ -333,11 +201,11 @@ class MultiViewRenderer:
         for cam in s.cameras:
             virtual = s.virtual_cameras.get(cam)
             try:
-                renderer.update_scene(data, camera=virtual.mjv_camera(model) if virtual else cam)
+                renderer.update_scene(data, camera=virtual_mjv_camera(virtual, model) if virtual else cam)
             except (ValueError, KeyError) as e:
                 raise ValueError(f"unknown camera {cam!r}; this model has {camera_names(model)}") from e
             if virtual is not None:
-                virtual.place(renderer.scene, model, data)
+                place_virtual_camera(virtual, renderer.scene, model, data)
             if s.fast:
                 renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
                 renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
@@ -349,7 +217,8 @@ class MultiViewRenderer:
                 raise BlankFrameError(
                     f"camera {cam!r} rendered a constant frame (value {int(img.min())}): typically a second "
                     "mujoco.Renderer was garbage-collected in this process. Keep one renderer per process "
-                    "(rewarding_dino_gym.rendering.renderer pools them) or call release_renderers() before making new ones.")
+                    "(rewarding_dino_gym.rendering.renderer pools them) or call release_renderers() before making "
+                    "new ones.")
             frames.append(img)
         return frames
 
@@ -359,8 +228,6 @@ class MultiViewRenderer:
 
         Offsets are applied to the nominal pose (remembered on first use), so they never accumulate.
         """
-        import mujoco
-
         model, _ = mujoco_handles(env)
         if self.spec.gripper_camera in self.spec.virtual_cameras:
             raise ValueError(f"gripper camera {self.spec.gripper_camera!r} is a virtual camera: pose jitter needs a "

@@ -29,6 +29,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from scipy.stats import spearmanr
 from stable_baselines3.common.callbacks import BaseCallback
 
 from rewarding_dino_gym.shaping.pbrs import NS
@@ -53,8 +54,6 @@ def rollout_statistics(potentials: np.ndarray, env_rewards: np.ndarray, shaping:
 
 def spearman(potentials: np.ndarray, env_rewards: np.ndarray) -> float:
     """Spearman's rho over the states with a finite analytic reward; NaN with < 3 of them or a constant side."""
-    from scipy.stats import spearmanr
-
     finite = np.isfinite(env_rewards)
     if finite.sum() > 2 and np.ptp(potentials[finite]) > 0 and np.ptp(env_rewards[finite]) > 0:
         return float(spearmanr(potentials[finite], env_rewards[finite]).statistic)

@@ -32,7 +32,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 from gymnasium.core import ActType, ObsType
-from gymnasium.vector import AutoresetMode, VectorEnv, VectorWrapper
+from gymnasium.vector import AsyncVectorEnv, AutoresetMode, SyncVectorEnv, VectorEnv, VectorWrapper
 
 from rewarding_dino_gym._deprecated import renamed
 from rewarding_dino_gym.shaping.pbrs import (
@@ -204,8 +204,6 @@ def vector_env(env_fns: Sequence[Callable[[], gym.Env]], vectorization: str = "s
                autoreset_mode: AutoresetMode = AutoresetMode.NEXT_STEP, context: str | None = "spawn") -> VectorEnv:
     """gymnasium's ``SyncVectorEnv`` (``"sync"``) or ``AsyncVectorEnv`` (``"async"``, workers started with
     ``context``) of ``env_fns``."""
-    from gymnasium.vector import AsyncVectorEnv, SyncVectorEnv
-
     if vectorization not in ("sync", "async"):
         raise ValueError(f"vectorization must be 'sync' or 'async', got {vectorization!r}")
     if vectorization == "sync":

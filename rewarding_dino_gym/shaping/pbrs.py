@@ -17,16 +17,19 @@ Potentials:
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
+import torch
 from gymnasium.core import ActType, ObsType
 
 # The one set of shaping defaults (gamma, scale, base reward) lives in .defaults; re-exported here.
 from rewarding_dino_gym.common.defaults import DEFAULT_BASE_REWARD, DEFAULT_GAMMA, DEFAULT_SCALE, BaseReward  # noqa: F401
-from rewarding_dino_gym.rendering.renderer import MultiViewRenderer, RenderSpec, mujoco_handles
+from rewarding_dino_gym.rendering.renderer import MultiViewRenderer, mujoco_handles
+from rewarding_dino_gym.rendering.spec import RenderSpec
 
 NS = "rdino"  # info keys live under this namespace: rdino/potential, rdino/shaping, ...
 
@@ -46,8 +49,6 @@ def warn_outside_training(model: Any, task: str | None = None, prompt: str | Non
     ``note``: a sentence appended to the warning (the registered ids say whether any shipped head covers the task).
     Returns whether it warned.
     """
-    import warnings
-
     rec = model.config.training
     tasks = list(rec.tasks)
     key = str(model.config.encoder_fingerprint) + ":" + ",".join(tasks)
@@ -103,8 +104,6 @@ class ModelPotential:
         return self._head(self._tokens)
 
     def _head(self, tokens: Any) -> np.ndarray:
-        import torch
-
         with torch.inference_mode():
             s = self.model.head(tokens, self._goal).float().cpu().numpy()
         return (s - self.offset) / self.span

@@ -13,11 +13,14 @@ import gymnasium as gym
 import numpy as np
 
 from rewarding_dino_gym.rendering.headless_gl import use_headless_gl
-from rewarding_dino_gym.tasks.catalogue import catalogue, get_task, registered_tasks
+from rewarding_dino_gym.tasks.catalogue import get_task
 from rewarding_dino_gym.tasks.pick_cube import PICK_CUBE_ENV_ID  # importing it registers the plain pick-cube env
 from rewarding_dino_gym.tasks.spec import TaskSpec
 
 use_headless_gl()
+
+import metaworld  # noqa: E402  (after use_headless_gl: MuJoCo reads MUJOCO_GL at import)
+from metaworld.policies import ENV_POLICY_MAP  # noqa: E402  (after use_headless_gl: MuJoCo reads MUJOCO_GL at import)
 
 
 def make_metaworld_env(task: str, seed: int | None = 0, max_episode_steps: int | None = None,
@@ -31,8 +34,6 @@ def make_metaworld_env(task: str, seed: int | None = 0, max_episode_steps: int |
     return and makes a user's own ``RecordEpisodeStatistics`` (CleanRL's stack) assert at the first episode end,
     so it is taken out unless ``record_episode_statistics``.
     """
-    import metaworld  # noqa: F401  (registers Meta-World/MT1)
-
     names = metaworld_task_names()
     if task not in names:
         raise ValueError(f"unknown Meta-World task {task!r}; v3 tasks are e.g. {names[:5]} ... ({len(names)} in all)")
@@ -79,29 +80,20 @@ class MetaWorldSeeding(gym.Wrapper, gym.utils.RecordConstructorArgs):
 
 def without_episode_statistics(env: Any) -> Any:
     """``env`` with every ``RecordEpisodeStatistics`` unlinked from its wrapper chain (for envs made here)."""
+    return without_wrappers(env, (gym.wrappers.RecordEpisodeStatistics,))
+
+
+def without_wrappers(env: Any, kinds: tuple[type[gym.Wrapper], ...]) -> Any:
+    """``env`` with every wrapper of one of ``kinds`` unlinked from its wrapper chain (for envs made here)."""
     outer = env
     while isinstance(outer, gym.Wrapper):
         inner = outer.env
-        if isinstance(inner, gym.wrappers.RecordEpisodeStatistics):
+        if isinstance(inner, kinds):
             outer.env = inner.env
             continue
         outer = inner
-    if isinstance(env, gym.wrappers.RecordEpisodeStatistics):
-        return env.env
-    return env
-
-
-
-def suite_of(task: str | TaskSpec) -> str:
-    """The task's family: ``"metaworld"``, ``"pick_cube"``, or ``"custom"`` for a user's registered task."""
-    return get_task(task).suite
-
-
-def task_names() -> list[str]:
-    """Every task an env can be made for: Meta-World v3's, the catalogue's own (pick-cube) and registered ones."""
-
-    return metaworld_task_names() + sorted({t for t, i in catalogue().items() if i.suite != "metaworld"}
-                                           | set(registered_tasks()))
+    # the chain below ``env`` is clean now, so at most the outermost wrapper itself is left to drop
+    return env.env if isinstance(env, kinds) else env
 
 
 def make_task_env(task: str | TaskSpec, seed: int | None = 0, max_episode_steps: int | None = None,
@@ -126,8 +118,6 @@ def make_pick_cube_env(seed: int | None = 0, max_episode_steps: int | None = Non
 
 
 def metaworld_task_names() -> list[str]:
-    import metaworld
-
     return sorted(metaworld.MT1.ENV_NAMES) if hasattr(metaworld.MT1, "ENV_NAMES") else sorted(
         metaworld.ALL_V3_ENVIRONMENTS)
 
@@ -149,8 +139,6 @@ def expert_policy(task: str | TaskSpec) -> Any:
 
 def metaworld_expert(task: str) -> Any:
     """Meta-World's scripted policy of ``task``."""
-    from metaworld.policies import ENV_POLICY_MAP
-
     if task not in ENV_POLICY_MAP:
         raise ValueError(f"no scripted expert for {task!r}")
     return ENV_POLICY_MAP[task]()

@@ -314,7 +314,7 @@ class TaskSpec:
 def _mujoco_position(env: Any, kind: str, name: str) -> np.ndarray:
     import mujoco  # MuJoCo only where a TCP is read from the model: importing a spec (the ids) stays light
 
-    from rewarding_dino_gym.rendering.renderer import mujoco_handles
+    from rewarding_dino_gym.rendering.renderer import mujoco_handles  # MuJoCo, as above
 
     model, data = mujoco_handles(env)
     obj = mujoco.mjtObj.mjOBJ_SITE if kind == "site" else mujoco.mjtObj.mjOBJ_BODY

@@ -13,6 +13,9 @@ import logging
 from dataclasses import fields
 from typing import Any
 
+import torch
+from safetensors.torch import load_file
+
 from rewarding_dino_gym.model.reward_model import HEAD_NAME, RewardModel
 
 log = logging.getLogger("rewarding_dino_gym.training.loop")
@@ -49,9 +52,6 @@ def check_same_recipe(config: Any, s: Any) -> None:
 
 
 def restore(config: Any, s: Any, optimizer: Any) -> list[dict[str, Any]]:
-    import torch
-    from safetensors.torch import load_file
-
     state_path = config.out / "trainer_state.pt"
     if not (config.resume and state_path.is_file()):
         return []
@@ -72,8 +72,6 @@ def restore(config: Any, s: Any, optimizer: Any) -> list[dict[str, Any]]:
 
 
 def save_checkpoint(config: Any, s: Any, optimizer: Any, history: list[dict[str, Any]], best: bool) -> None:
-    import torch
-
     # per-batch losses live in trainer_state.pt, not in the config.json that ships with a head
     s.model.config.metadata["history_tail"] = {k: v for k, v in history[-1].items() if k != "losses"}
     deployable = (RewardModel(s.model.config, s.model.image_encoder, s.trained.deployable())

@@ -18,6 +18,9 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import torch
+import torch.distributed as dist
+from torch.nn.parallel import DistributedDataParallel
 
 
 @dataclass(frozen=True)
@@ -42,16 +45,12 @@ def launched_by_torchrun() -> DistInfo:
 
 
 def init_process_group(info: DistInfo, device: Any) -> None:
-    import torch.distributed as dist
-
     if info.enabled and not dist.is_initialized():
         dist.init_process_group("nccl" if device.type == "cuda" else "gloo")
 
 
 def device_for(info: DistInfo, device: Any) -> Any:
     """Each rank's own GPU (``cuda:LOCAL_RANK``) when training on CUDA; the CPU otherwise."""
-    import torch
-
     if info.enabled and device.type == "cuda":
         torch.cuda.set_device(info.local_rank)
         return torch.device("cuda", info.local_rank)
@@ -77,7 +76,6 @@ def wrap(module: Any, info: DistInfo, device: Any) -> Any:
     """``module`` in DistributedDataParallel when distributed (its parameters are broadcast from rank 0)."""
     if not info.enabled:
         return module
-    from torch.nn.parallel import DistributedDataParallel
 
     return DistributedDataParallel(module, device_ids=[device.index] if device.type == "cuda" else None)
 
@@ -85,8 +83,6 @@ def wrap(module: Any, info: DistInfo, device: Any) -> Any:
 def mean_across_ranks(value: float, info: DistInfo, device: Any) -> float:
     if not info.enabled:
         return value
-    import torch
-    import torch.distributed as dist
 
     t = torch.tensor([value], dtype=torch.float64, device=device)
     dist.all_reduce(t)
@@ -95,14 +91,10 @@ def mean_across_ranks(value: float, info: DistInfo, device: Any) -> float:
 
 def barrier(info: DistInfo) -> None:
     if info.enabled:
-        import torch.distributed as dist
-
         dist.barrier()
 
 
 def shutdown(info: DistInfo) -> None:
     if info.enabled:
-        import torch.distributed as dist
-
         if dist.is_initialized():
             dist.destroy_process_group()

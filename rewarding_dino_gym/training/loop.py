@@ -22,6 +22,7 @@ from typing import Any, Literal, get_args
 
 import numpy as np
 import torch
+from tqdm import tqdm
 
 from rewarding_dino_gym.collect.dataset import Dataset, run_relative
 from rewarding_dino_gym.common.defaults import DEFAULT_MIN_DELTA, DEFAULT_TAU
@@ -32,7 +33,7 @@ from rewarding_dino_gym.model.head import HeadConfig, RewardHead
 from rewarding_dino_gym.model.precision import Precision
 from rewarding_dino_gym.model.provenance import Recipe, TrainingRecord
 from rewarding_dino_gym.model.reward_model import RewardModel, RewardModelConfig
-from rewarding_dino_gym.rendering.renderer import RenderSpec
+from rewarding_dino_gym.rendering.spec import RenderSpec
 from rewarding_dino_gym.tasks.catalogue import held_out_tasks, is_builtin
 from rewarding_dino_gym.training import ddp
 from rewarding_dino_gym.training.batches import TokenBatcher, compute_dtype, prefetch
@@ -305,8 +306,6 @@ def _samplers(config: TrainConfig, ds: Dataset, cache: FeatureCache, tasks: list
 def _provenance(config: TrainConfig, ds: Any, cache: Any, tasks: list[str], second: list[str],
                 n_val: int) -> tuple[Any, dict[str, Any]]:
     """The typed training record later stages read, and free-form notes for people."""
-    from dataclasses import fields
-
     specs = {t: ds.task_spec(t) for t in tasks}
     record = TrainingRecord(
         tasks=list(tasks), prompts={t: list(specs[t].prompts) for t in tasks},
@@ -360,8 +359,6 @@ def learning_rate(config: TrainConfig, step: int, total: int) -> float:
 
 
 def train_epoch(s: Setup, config: TrainConfig, optimizer: Any, epoch: int) -> list[float]:
-    from tqdm import tqdm
-
     rngs = partition_rngs(config.seed, epoch, config.task_partitions)  # per epoch: exact resume at epoch boundaries
     steps = config.pairs_per_epoch // config.batch_size
     mine = [s.dist.rank] if s.dist is not None and s.dist.enabled else range(config.task_partitions)
@@ -432,7 +429,7 @@ def train(config: TrainConfig, progress: bool = True) -> TrainResult:
 
 
 def _run_epochs(config: TrainConfig, s: Setup, progress: bool) -> TrainResult:
-    from torch.utils.tensorboard import SummaryWriter
+    from torch.utils.tensorboard import SummaryWriter  # heavy (~1 s): only when training runs, not on import
 
     main = s.dist.is_main
     if s.model.surrogate and main:

@@ -10,7 +10,7 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 from rewarding_dino_gym.common.defaults import DEFAULT_MAX_STEPS
-from rewarding_dino_gym.rendering.renderer import DEFAULT_CAMERAS, PAPER_CAMERAS
+from rewarding_dino_gym.rendering.spec import DEFAULT_CAMERAS, PAPER_CAMERAS
 from rewarding_dino_gym.tasks.catalogue import training_tasks
 
 

@@ -22,11 +22,11 @@ __all__ = ["PICK_CUBE_ENV_ID", "PickCubeEnv", "PickCubeExpert"]
 def __getattr__(name: str) -> Any:
     # the env and expert import MuJoCo; loaded on first use, so registering the id imports neither
     if name == "PickCubeEnv":
-        from rewarding_dino_gym.tasks.pick_cube.env import PickCubeEnv
+        from rewarding_dino_gym.tasks.pick_cube.env import PickCubeEnv  # MuJoCo; registering the id imports none
 
         return PickCubeEnv
     if name == "PickCubeExpert":
-        from rewarding_dino_gym.tasks.pick_cube.expert import PickCubeExpert
+        from rewarding_dino_gym.tasks.pick_cube.expert import PickCubeExpert  # on first use, like PickCubeEnv
 
         return PickCubeExpert
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

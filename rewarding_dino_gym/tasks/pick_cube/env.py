@@ -14,9 +14,13 @@ from gymnasium import spaces
 
 from rewarding_dino_gym.common.defaults import DEFAULT_IMAGE_SIZE
 from rewarding_dino_gym.rendering.headless_gl import use_headless_gl
+from rewarding_dino_gym.rendering.renderer import MultiViewRenderer
+from rewarding_dino_gym.rendering.spec import RenderSpec
 from rewarding_dino_gym.tasks.pick_cube.scene import CUBE_HALF, TABLE_TOP, TCP_IN_HAND, scene_xml
 
 use_headless_gl()
+
+import mujoco  # noqa: E402  (after use_headless_gl: MuJoCo reads MUJOCO_GL at import)
 
 ARM_JOINTS = tuple(f"robot:panda0_joint{i}" for i in range(1, 8))
 FINGER_JOINTS = ("robot:panda0_finger_joint1", "robot:panda0_finger_joint2")
@@ -65,8 +69,6 @@ class PickCubeEnv(gym.Env[np.ndarray, np.ndarray]):
 
     def __init__(self, render_mode: str | None = None, action_scale: float = 0.015, frame_skip: int = 20,
                  width: int = DEFAULT_IMAGE_SIZE, height: int = DEFAULT_IMAGE_SIZE, camera_name: str = "corner2") -> None:
-        import mujoco
-
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode {render_mode!r} is not supported; use one of "
                              f"{self.metadata['render_modes']} (or None)")
@@ -90,8 +92,6 @@ class PickCubeEnv(gym.Env[np.ndarray, np.ndarray]):
 
     # ------------------------------------------------------------------------------------------ set-up
     def _ids(self) -> None:
-        import mujoco
-
         m = self.model
         name2id = lambda kind, name: mujoco.mj_name2id(m, kind, name)
         self._arm_qpos = np.array([m.jnt_qposadr[name2id(mujoco.mjtObj.mjOBJ_JOINT, j)] for j in ARM_JOINTS])
@@ -122,8 +122,6 @@ class PickCubeEnv(gym.Env[np.ndarray, np.ndarray]):
 
     def _settle_home(self) -> np.ndarray:
         """The arm configuration holding the hand at the home TCP, pointing down (weld pulled, then kept)."""
-        import mujoco
-
         d = self.data
         mujoco.mj_resetData(self.model, d)
         d.qpos[self._arm_qpos] = READY_QPOS
@@ -198,8 +196,6 @@ class PickCubeEnv(gym.Env[np.ndarray, np.ndarray]):
 
     # ------------------------------------------------------------------------------------------ gym API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
-        import mujoco
-
         super().reset(seed=seed)
         d, rng = self.data, self.np_random
         mujoco.mj_resetData(self.model, d)
@@ -222,8 +218,6 @@ class PickCubeEnv(gym.Env[np.ndarray, np.ndarray]):
         return self._obs(), self.evaluate_state()[1]
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        import mujoco
-
         a = np.asarray(action, dtype=np.float64)
         if a.shape != (4,):
             raise ValueError(f"action must have shape (4,), got {a.shape}")
@@ -244,7 +238,6 @@ class PickCubeEnv(gym.Env[np.ndarray, np.ndarray]):
         if self.render_mode is None:
             gym.logger.warn("PickCubeEnv.render() called without a render_mode; make it with render_mode='rgb_array'")
             return None
-        from rewarding_dino_gym.rendering.renderer import MultiViewRenderer, RenderSpec
 
         if self._renderer is None:
             self._renderer = MultiViewRenderer(RenderSpec(cameras=(self.camera_name,), width=self.width,
