@@ -8,12 +8,17 @@ Each shaped id's entry point carries a docstring saying which shipped head cover
 
 ``import rewarding_dino_gym`` registers them (cheaply: no Meta-World or torch import until ``gym.make``);
 ``gym.make("rewarding_dino_gym:RewardingDINO/drawer-open-v3")`` works without the import.
+
+As with gymnasium's own ids, ``env.spec`` is the id's (with the make kwargs), ``gym.make(env.spec)`` and
+``env.spec.make()`` remake the same wrapper stack, and the episode limit is gymnasium's one ``TimeLimit`` around the
+id (``gym.make(id, max_episode_steps=N)`` replaces it; :func:`as_registered`).
 """
 
 from __future__ import annotations
 
 import json
 import os
+import warnings
 from collections.abc import Callable, Sequence
 from functools import lru_cache, partial
 from typing import Any
@@ -22,7 +27,13 @@ import gymnasium as gym
 from gymnasium.vector import AutoresetMode
 
 from rewarding_dino_gym._deprecated import renamed
-from rewarding_dino_gym.common.defaults import DEFAULT_BASE_REWARD, DEFAULT_GAMMA, DEFAULT_SCALE, BaseReward
+from rewarding_dino_gym.common.defaults import (
+    DEFAULT_BASE_REWARD,
+    DEFAULT_GAMMA,
+    DEFAULT_MAX_STEPS,
+    DEFAULT_SCALE,
+    BaseReward,
+)
 from rewarding_dino_gym.hub.registry import (  # noqa: F401  (re-exported: their 0.1 home)
     HEAD_WEIGHTS_ENV_VAR,
     PACKAGE_WEIGHTS,
@@ -34,9 +45,16 @@ from rewarding_dino_gym.hub.registry import (  # noqa: F401  (re-exported: their
     shipped_weights,
 )
 from rewarding_dino_gym.model.precision import uses_bf16
-from rewarding_dino_gym.tasks.catalogue import add_task, get_task, is_builtin, metaworld_v3_tasks
+from rewarding_dino_gym.tasks.catalogue import (
+    METAWORLD_ENV,
+    PICK_CUBE_ENV,
+    add_task,
+    get_task,
+    is_builtin,
+    metaworld_v3_tasks,
+)
 from rewarding_dino_gym.tasks.pick_cube import PICK_CUBE_ENV_ID
-from rewarding_dino_gym.tasks.spec import TaskSpec
+from rewarding_dino_gym.tasks.spec import TaskSpec, _is_import_path
 
 NAMESPACE = "RewardingDINO"
 def load_model(weights: str | os.PathLike, device: str = "cpu", precision: str = "auto",
@@ -55,20 +73,18 @@ def load_model(weights: str | os.PathLike, device: str = "cpu", precision: str =
 
 @lru_cache(maxsize=4)
 def _load_model(weights: str, device: str, precision: str, encoder_weights: str | None) -> Any:
-    import warnings
-
-    from rewarding_dino_gym.hub.resolve import resolve_head
-    from rewarding_dino_gym.model.encoders import SurrogateEncoderWarning, resolve_device
-    from rewarding_dino_gym.model.reward_model import RewardModel
+    from rewarding_dino_gym.hub.resolve import resolve_head  # heavy: huggingface_hub; import registers ids only
+    from rewarding_dino_gym.model import encoders  # heavy: torch; import registers ids only
+    from rewarding_dino_gym.model.reward_model import RewardModel  # heavy: torch; import registers ids only
 
     path = resolve_head(weights)
     if not (path / "config.json").is_file():
         raise FileNotFoundError(f"weights={weights!r} is not a model directory (no config.json); pass a directory "
                                 "written by rdino train / save_pretrained, or a hub repo pushed by rdino weights push")
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore", SurrogateEncoderWarning)  # the model's config records surrogate=True
+        warnings.simplefilter("ignore", encoders.SurrogateEncoderWarning)  # the model's config records surrogate=True
         return RewardModel.from_pretrained(path, device=device, encoder_weights=encoder_weights,
-                                           bf16=uses_bf16(precision, resolve_device(device)))
+                                           bf16=uses_bf16(precision, encoders.resolve_device(device)))
 
 
 @lru_cache(maxsize=1)
@@ -127,7 +143,7 @@ def model_for_task(task: str | TaskSpec, weights: str | os.PathLike | None = Non
     whether any shipped head covers the task (:func:`coverage_note`). The single-env ids, the vector examples and
     any user script that picks a head for a task share this.
     """
-    from rewarding_dino_gym.shaping.pbrs import warn_outside_training
+    from rewarding_dino_gym.shaping.pbrs import warn_outside_training  # heavy: torch, MuJoCo; import registers ids only
 
     task = get_task(task).name
     model = load_model(str(weights or default_weights()), device, precision, encoder_weights)
@@ -152,8 +168,8 @@ def make_shaped(task: str | TaskSpec, weights: str | os.PathLike | None = None, 
     ``encoder_weights``: this machine's copy of the head's image encoder weights (default: what the head
     recorded; the fingerprint check refuses any other weights).
     """
-    from rewarding_dino_gym.shaping.pbrs import PBRSRewardWrapper
-    from rewarding_dino_gym.tasks.factory import make_task_env
+    from rewarding_dino_gym.shaping.pbrs import PBRSRewardWrapper  # heavy: torch, MuJoCo; import registers ids only
+    from rewarding_dino_gym.tasks.factory import make_task_env  # heavy: Meta-World/MuJoCo; import registers ids only
 
     env = make_task_env(task, seed=seed, **env_kwargs)
     if potential == "analytic":
@@ -190,7 +206,7 @@ def make_shaped_vec(task: str | TaskSpec, num_envs: int = 1, weights: str | os.P
     "sync"/"async"``, which vectorise single shaped envs: one encoder pass per sub-env). ``potential="analytic"``
     has no encoder to batch; its sub-envs are single analytic wrappers.
     """
-    from rewarding_dino_gym.shaping.gym_vector import PBRSVectorWrapper, vector_env
+    from rewarding_dino_gym.shaping import gym_vector  # heavy: torch, MuJoCo; import registers ids only
 
     check_potential(potential)
     if int(num_envs) < 1:
@@ -205,13 +221,14 @@ def make_shaped_vec(task: str | TaskSpec, num_envs: int = 1, weights: str | os.P
         fns = [partial(_sub_env, make_shaped, task, s, tuple(env_wrappers), {**env_kwargs, **shaping,
                                                                               "potential": "analytic"})
                for s in seeds]
-        return vector_env(fns, vector_strategy, mode, context)
-    from rewarding_dino_gym.tasks.factory import make_task_env
+        return gym_vector.vector_env(fns, vector_strategy, mode, context)
+    from rewarding_dino_gym.tasks.factory import make_task_env  # heavy: Meta-World/MuJoCo; import registers ids only
 
     model = model_for_task(task, weights, device, precision, encoder_weights)
     fns = [partial(_sub_env, make_task_env, task, s, tuple(env_wrappers), env_kwargs) for s in seeds]
-    return PBRSVectorWrapper.from_env_fns(fns, model, prompt or default_prompt(task), vectorization=vector_strategy,
-                                          autoreset_mode=mode, context=context, **shaping)
+    return gym_vector.PBRSVectorWrapper.from_env_fns(fns, model, prompt or default_prompt(task),
+                                                     vectorization=vector_strategy, autoreset_mode=mode,
+                                                     context=context, **shaping)
 
 
 def _sub_env(make: Callable[..., gym.Env], task: str | TaskSpec, seed: int | None,
@@ -224,7 +241,7 @@ def _sub_env(make: Callable[..., gym.Env], task: str | TaskSpec, seed: int | Non
 
 def make_sparse(task: str | TaskSpec, seed: int | None = None, **env_kwargs: Any) -> gym.Env:
     """``task`` with the binary success as its reward (the sparse baseline); seeded as :func:`make_shaped`."""
-    from rewarding_dino_gym.tasks.factory import make_task_env
+    from rewarding_dino_gym.tasks.factory import make_task_env  # heavy: Meta-World/MuJoCo; import registers ids only
 
     return SparseSuccessReward(make_task_env(task, seed=seed, **env_kwargs))
 
@@ -236,13 +253,74 @@ def make_dense(task: str | TaskSpec, seed: int | None = None, **env_kwargs: Any)
     Unlike a raw ``gym.make("Meta-World/MT1")``, ``reset(seed=s)`` reseeds the layout and no inner
     ``RecordEpisodeStatistics`` is left (a user's own one records this env's return).
     """
-    from rewarding_dino_gym.tasks.factory import make_task_env
+    from rewarding_dino_gym.tasks.factory import make_task_env  # heavy: Meta-World/MuJoCo; import registers ids only
 
     return make_task_env(task, seed=seed, label_reward=True, **env_kwargs)
 
 
+def episode_steps(task: str | TaskSpec) -> int | None:
+    """The ``max_episode_steps`` the ids of ``task`` are registered with: the episode length of the gymnasium
+    ``TimeLimit`` its env would carry inside (Meta-World's 500, the plain pick-cube id's, a user's gymnasium id's,
+    or ``env_kwargs["max_episode_steps"]``). None: no such inner limit is known (a user's own factory, whose env
+    ends its episodes itself); those ids keep whatever the factory returns.
+
+    Known without building the env (registering an id must not import Meta-World).
+    """
+    spec = get_task(task)
+    if "max_episode_steps" in spec.env_kwargs:
+        return spec.env_kwargs["max_episode_steps"]
+    if spec.env == METAWORLD_ENV:
+        return DEFAULT_MAX_STEPS  # Meta-World v3's max_path_length, the limit of its own TimeLimit
+    if spec.env == PICK_CUBE_ENV:
+        return gym.spec(PICK_CUBE_ENV_ID).max_episode_steps
+    if not _is_import_path(spec.env):  # a gymnasium id: its registered limit, if its module is loaded yet
+        registered = gym.registry.get(spec.env.partition(":")[2] or spec.env)
+        return None if registered is None else registered.max_episode_steps
+    return None
+
+
+# Wrappers that gymnasium's make puts around an env, found inside an entry point's env whenever it was built by
+# an inner gym.make (Meta-World's MT1, the plain pick-cube id, a user's gymnasium id). The outer make adds its own
+# (from the id's spec: OrderEnforcing, TimeLimit, PassiveEnvChecker if asked); inner ones would both double them
+# and, through their env.spec overrides, write max_episode_steps / disable_env_checker into the id's spec, so
+# gym.make(env.spec) would add a second set.
+_MAKE_WRAPPERS: tuple[type[gym.Wrapper], ...] = (gym.wrappers.OrderEnforcing, gym.wrappers.PassiveEnvChecker)
+
+
+def as_registered(env: gym.Env, task: str | TaskSpec) -> gym.Env:
+    """An entry point's ``env`` as gymnasium's make expects it: without the wrappers of an inner ``gym.make``
+    (:data:`_MAKE_WRAPPERS`; the inner ``TimeLimit`` too where the id is registered with its limit,
+    :func:`episode_steps`), and with no spec cached, so ``env.spec`` derives from the registered spec that make
+    sets on ``env.unwrapped``.
+
+    Why: an inner ``gym.make`` (Meta-World's) computes and caches ``env.spec`` in every wrapper it passes, so
+    ``gym.make(id).spec`` was Meta-World's ``Meta-World/MT1`` spec, and ``gym.make(env.spec)`` rebuilt its
+    wrappers (``RecordEpisodeStatistics``, a second ``TimeLimit``) around a raw MT1 env.
+    """
+    from rewarding_dino_gym.tasks.factory import without_wrappers  # heavy: Meta-World/MuJoCo; import registers ids only
+
+    inner_limit = (gym.wrappers.TimeLimit,) if episode_steps(task) is not None else ()
+    env = without_wrappers(env, _MAKE_WRAPPERS + inner_limit)
+    wrapper = env
+    while isinstance(wrapper, gym.Wrapper):
+        wrapper._cached_spec = None  # the inner make's spec; recomputed from env.unwrapped.spec on first use
+        wrapper = wrapper.env
+    return env
+
+
+def sparse_entry_point(task: str, **kwargs: Any) -> gym.Env:
+    """``gym.make`` entry point of the sparse ids: :func:`make_sparse`, :func:`as_registered`."""
+    return as_registered(make_sparse(task, **kwargs), task)
+
+
+def dense_entry_point(task: str, **kwargs: Any) -> gym.Env:
+    """``gym.make`` entry point of the dense ids: :func:`make_dense`, :func:`as_registered`."""
+    return as_registered(make_dense(task, **kwargs), task)
+
+
 class ShapedEntryPoint:
-    """``gym.make`` entry point of one shaped id: :func:`make_shaped`, documented with the task's head coverage.
+    """``gym.make`` entry point of one shaped id: :func:`make_shaped` (:func:`as_registered`), documented with the
+    task's head coverage.
 
     Example:
         >>> import gymnasium as gym, rewarding_dino_gym
@@ -258,10 +336,18 @@ class ShapedEntryPoint:
                         + (make_shaped.__doc__ or ""))
 
     def __call__(self, **kwargs: Any) -> gym.Env:
-        return make_shaped(**{"task": self.task, **kwargs})
+        return as_registered(make_shaped(**{"task": self.task, **kwargs}), self.task)
 
     def __repr__(self) -> str:
         return f"ShapedEntryPoint({self.task!r})"
+
+    # env.spec is a deep copy (gymnasium copies it at every wrapper): equal by task, as string entry points are,
+    # so an env's spec equals the spec of its remake
+    def __eq__(self, other: object) -> bool:
+        return type(other) is type(self) and isinstance(other, ShapedEntryPoint) and other.task == self.task
+
+    def __hash__(self) -> int:
+        return hash((type(self).__name__, self.task))
 
 
 class ShapedVectorEntryPoint(ShapedEntryPoint):
@@ -311,13 +397,16 @@ def env_id(task: str, sparse: bool = False, reward: str | None = None) -> str:
 
 
 def _register_ids(task: str, dense: bool = True) -> None:
+    # the episode limit is gymnasium's TimeLimit around the id (as for its own ids), so that
+    # gym.make(id, max_episode_steps=N) and gym.make(env.spec) give one limit; the entry points drop the inner one
+    common = {"max_episode_steps": episode_steps(task), "disable_env_checker": True}
     gym.register(env_id(task), entry_point=ShapedEntryPoint(task), vector_entry_point=ShapedVectorEntryPoint(task),
-                 disable_env_checker=True)
-    gym.register(env_id(task, sparse=True), entry_point="rewarding_dino_gym.registration:make_sparse",
-                 kwargs={"task": task}, disable_env_checker=True)
+                 **common)
+    gym.register(env_id(task, sparse=True), entry_point="rewarding_dino_gym.registration:sparse_entry_point",
+                 kwargs={"task": task}, **common)
     if dense:
-        gym.register(env_id(task, reward="dense"), entry_point="rewarding_dino_gym.registration:make_dense",
-                     kwargs={"task": task}, disable_env_checker=True)
+        gym.register(env_id(task, reward="dense"), entry_point="rewarding_dino_gym.registration:dense_entry_point",
+                     kwargs={"task": task}, **common)
 
 
 def register_envs() -> None:
@@ -357,7 +446,7 @@ def register_head_tasks(weights: str | os.PathLike, trust_remote_code: bool = Fa
     package's own task modules and registered gymnasium ids are accepted: a spec naming anything else is refused
     (:class:`~.trust.UntrustedCodeError`) before anything is imported or registered.
     """
-    from rewarding_dino_gym.hub.resolve import resolve_head
+    from rewarding_dino_gym.hub.resolve import resolve_head  # heavy: huggingface_hub; import registers ids only
 
     path = resolve_head(str(weights)) / "config.json"
     if not path.is_file():

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+import warnings
 
 import gymnasium as gym
 import numpy as np
@@ -163,16 +164,130 @@ def test_encoder_weights_point_a_head_at_this_machines_copy(tmp_path, text_encod
                  encoder_weights=str(tmp_path / "other.safetensors"), seed=0)
 
 
-@pytest.mark.parametrize("env_id_, kwargs", [
+# a user's own task (the point mass of tests/tasks/test_task_spec.py), registered by register_task; its own name,
+# so that it cannot clash with another test's spec in this process
+USER_TASK = {
+    "name": "point-reach-respec", "env": "tests.fake_envs:PointMassEnv", "env_kwargs": {"max_steps": 40},
+    "seed_kwarg": None, "prompts": ["reach the green ball"], "label": "tests.fake_envs:point_progress",
+    "success": "tests.fake_envs:point_near_goal", "tcp": "body:hand", "cameras": ["gripperPOV", "corner"],
+}
+
+
+# a user's task whose env is a registered gymnasium id (CartPole's make wraps it in TimeLimit, OrderEnforcing and
+# PassiveEnvChecker): only its dense id, as CartPole has no success for the sparse one
+GYM_ID_TASK = {"name": "cart-respec", "env": "CartPole-v1", "prompts": ["balance the pole"]}
+
+
+def _id(name):
+    """``name``, or for ``"user:<reward>"`` / ``"gym-id:<reward>"`` that id of USER_TASK / GYM_ID_TASK (registered
+    on first use; again: a no-op)."""
+    from rewarding_dino_gym.registration import env_id, register_task
+    from rewarding_dino_gym.tasks.spec import TaskSpec
+
+    kind, _, reward = name.partition(":")
+    task = {"user": USER_TASK, "gym-id": GYM_ID_TASK}.get(kind)
+    if task is None:
+        return name
+    register_task(TaskSpec.from_dict(task))
+    return env_id(task["name"], reward=reward)
+
+
+def _chain(env):
+    """The wrapper classes from the outside in, down to the unwrapped env's."""
+    names = []
+    while True:
+        names.append(type(env).__name__)
+        if not isinstance(env, gym.Wrapper):
+            return names
+        env = env.env
+
+
+def _rollout(env, steps, seed=1):
+    obs, _ = env.reset(seed=seed)
+    out = [obs]
+    for t in range(steps):
+        discrete = isinstance(env.action_space, gym.spaces.Discrete)
+        action = t % 2 if discrete else np.full(env.action_space.shape, 0.5 if t % 2 else -0.5, np.float32)
+        obs, reward, terminated, truncated, _ = env.step(action)
+        out += [obs, reward, terminated, truncated]
+    return out
+
+
+SPEC_CASES = [
     ("RewardingDINO/window-close-v3", {"potential": "analytic"}), ("RewardingDINO/window-close-sparse-v3", {}),
     ("RewardingDINO/window-close-dense-v3", {}), ("RewardingDINO/pick-cube-sparse-v0", {}),
-])
-def test_env_spec_make_remakes_the_env(env_id_, kwargs):
-    """``env.spec.make()`` (gymnasium's way to remake an env, used by its checker) rebuilds the same env: every
-    wrapper an entry point adds records its arguments."""
+    ("user:sparse", {}), ("user:dense", {}),  # its shaped id has no analytic potential: the learned test's
+    ("gym-id:dense", {}),
+]
+
+
+@pytest.mark.parametrize("env_id_, kwargs", SPEC_CASES)
+def test_spec_is_the_registered_id_and_remakes_the_same_env(env_id_, kwargs):
+    """``env.spec`` is the id's (not the inner Meta-World env's), with the make kwargs, as for gymnasium's ids; and
+    ``gym.make(env.spec)`` / ``env.spec.make()`` give the same wrapper stack and the same steps as the id."""
+    env_id_ = _id(env_id_)
     env = gym.make(env_id_, seed=3, **kwargs)
+    assert env.spec.id == env_id_ and env.unwrapped.spec.id == env_id_
+    assert env.spec.kwargs == {**gym.spec(env_id_).kwargs, "seed": 3, **kwargs}
+    assert env.spec.max_episode_steps == gym.spec(env_id_).max_episode_steps
+    assert _chain(env).count("TimeLimit") == (env.spec.max_episode_steps is not None)  # at most gymnasium's one
+    assert "RecordEpisodeStatistics" not in _chain(env) and _chain(env).count("OrderEnforcing") == 1
+    expected = _rollout(env, 3)
+    for again in (gym.make(env.spec), env.spec.make()):
+        assert str(again) == str(env) and _chain(again) == _chain(env) and again.spec == env.spec
+        for a, b in zip(_rollout(again, 3), expected, strict=True):
+            assert np.array_equal(a, b)
+        again.close()
+    env.close()
+
+
+@pytest.mark.parametrize("env_id_", ["RewardingDINO/window-close-v3", "user:shaped"])
+def test_spec_of_the_learned_default_head_remakes_the_same_env(env_id_):
+    """The shaped id with its default (learned) potential: the spec records the head by reference and remakes the
+    same stack and rewards (the user's task is outside the head's training tasks: it warns, and works)."""
+    from rewarding_dino_gym.shaping.pbrs import OutsideTrainingWarning
+
+    env_id_ = _id(env_id_)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", OutsideTrainingWarning)
+        env = gym.make(env_id_, seed=3)
+    assert env.spec.id == env_id_ and env.spec.kwargs == {"seed": 3}
     again = env.spec.make()
-    assert type(again.unwrapped) is type(env.unwrapped)
-    assert np.array_equal(env.reset(seed=1)[0], again.reset(seed=1)[0])
-    a = env.action_space.sample()
-    assert env.step(a)[1] == again.step(a)[1]
+    assert str(again) == str(env) and _chain(again) == _chain(env)
+    for a, b in zip(_rollout(again, 1), _rollout(env, 1), strict=True):
+        assert np.array_equal(a, b)
+    again.close()
+    env.close()
+
+
+@pytest.mark.parametrize("env_id_", ["RewardingDINO/window-close-sparse-v3", "user:sparse", "gym-id:dense"])
+def test_max_episode_steps_gives_one_time_limit(env_id_):
+    """``gym.make(id, max_episode_steps=N)``: gymnasium's one TimeLimit with N (no inner Meta-World/CartPole one
+    left to end episodes first), kept by ``env.spec.make()``."""
+    env_id_ = _id(env_id_)
+    env = gym.make(env_id_, seed=0, max_episode_steps=3)
+    limits = []
+    e = env
+    while isinstance(e, gym.Wrapper):
+        limits += [e._max_episode_steps] if isinstance(e, gym.wrappers.TimeLimit) else []
+        e = e.env
+    assert limits == [3] and env.spec.max_episode_steps == 3
+    truncated = _rollout(env, 3)[4::4]  # each step adds obs, reward, terminated, truncated
+    assert truncated == [False, False, True]
+    again = env.spec.make()
+    assert _chain(again).count("TimeLimit") == 1 and again.spec.max_episode_steps == 3
+    again.close()
+    env.close()
+
+
+def test_ids_are_registered_with_their_envs_own_limit():
+    """The ids' registered limit (gymnasium's TimeLimit around the id) is the limit their env had inside:
+    Meta-World's own episode length, the plain pick-cube id's, a user's gymnasium id's."""
+    from metaworld.sawyer_xyz_env import SawyerXYZEnv
+
+    assert gym.spec("RewardingDINO/window-close-v3").max_episode_steps == SawyerXYZEnv.max_path_length == 500
+    assert gym.spec("RewardingDINO/window-close-sparse-v3").max_episode_steps == 500
+    assert gym.spec("RewardingDINO/pick-cube-v0").max_episode_steps == gym.spec(
+        "RewardingDINO/FrankaPickCube-v0").max_episode_steps
+    assert gym.spec(_id("user:shaped")).max_episode_steps is None  # the point mass ends its episodes itself
+    assert gym.spec(_id("gym-id:dense")).max_episode_steps == gym.spec("CartPole-v1").max_episode_steps

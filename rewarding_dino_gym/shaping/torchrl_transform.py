@@ -11,8 +11,8 @@ the env's own reward as ``original_reward``, ``rdino_potential`` and ``rdino_sha
 Every key is declared where TorchRL expects it, so the env passes ``torchrl.envs.utils.check_env_specs`` and a
 ``torchrl.collectors.Collector`` (which preallocates its batch from the specs) can fill it:
 ``original_reward`` and ``rdino_shaping`` are per-step rewards in the reward spec (like ``reward``, they live
-only under ``"next"`` and ``step_mdp`` never carries them to the root), so ``env.reward_keys`` lists three keys
-and anything that needs one (``env.reward_key``, a bare ``RewardSum()``) should name ``"reward"``.
+only under ``"next"`` and ``step_mdp`` never carries them to the root). So ``env.reward_keys`` lists three keys:
+``env.reward_key`` raises, name ``"reward"`` where one key is needed, and a bare ``RewardSum()`` sums all three.
 ``rdino_potential`` is phi of the current state: an observation, set by ``reset`` and by every step, and carried to
 the root by ``step_mdp``, which is where the next step reads phi(s) from.
 
@@ -39,7 +39,8 @@ from torchrl.envs.gym_like import default_info_dict_reader
 
 from rewarding_dino_gym._deprecated import renamed
 from rewarding_dino_gym.common.defaults import DEFAULT_BASE_REWARD, DEFAULT_GAMMA, DEFAULT_SCALE
-from rewarding_dino_gym.rendering.renderer import MultiViewRenderer, RenderSpec
+from rewarding_dino_gym.rendering.renderer import MultiViewRenderer
+from rewarding_dino_gym.rendering.spec import RenderSpec
 from rewarding_dino_gym.shaping.pbrs import ModelPotential, check_gamma, pbrs
 
 FRAMES, SUCCESS, POTENTIAL, SHAPING, ORIGINAL = ("rdino_frames", "rdino_success", "rdino_potential", "rdino_shaping",

@@ -22,7 +22,7 @@ from rewarding_dino_gym.evaluation.score import ScoreConfig
 from rewarding_dino_gym.features.compress import CompressConfig
 from rewarding_dino_gym.features.embed import EmbedConfig
 from rewarding_dino_gym.quickstart import QuickstartConfig
-from rewarding_dino_gym.rendering.renderer import RenderSpec
+from rewarding_dino_gym.rendering.spec import RenderSpec
 from rewarding_dino_gym.training.loop import TrainConfig
 
 GENERATED = {"embed": (EmbedConfig, ["data"]), "compress": (CompressConfig, ["feats"]),
@@ -101,8 +101,8 @@ def test_types_choices_and_help():
 def test_one_default_recipe_for_library_and_cli():
     """TrainConfig without a recipe and rdino train without flags both get cpu-small's; a preset fills only what
     is left None, and the fields it fills are those Preset and TrainConfig share."""
-    from rewarding_dino_gym.training.checkpoint import resume_keys
     from rewarding_dino_gym.cli.train import config_from_args
+    from rewarding_dino_gym.training.checkpoint import resume_keys
     from rewarding_dino_gym.training.loop import DEFAULT_PRESET, PRESET_RECIPE, preset
 
     lib = TrainConfig(features="f", out="o")
@@ -124,3 +124,13 @@ def test_every_subcommand_is_generated_from_a_config_and_every_option_has_help()
         for action in subs[command]._actions:
             if action.dest != "help":
                 assert (action.help or "").strip(), f"rdino {command} {action.option_strings or action.dest}: no help"
+
+
+def test_a_shipped_heads_registry_name_works_in_the_cli(capsys):
+    """rdino smoke --weights NAME (the RL grid's head by its registry name) loads it, as evaluate/score do: every
+    CLI that takes a head loads it through RewardModel.from_pretrained, which resolves registry names."""
+    from rewarding_dino_gym.cli.main import main
+
+    assert main(["smoke", "--weights", "rdino-surrogate-v2-s16d4-64m02-24task", "--task", "window-close-v3"]) == 0
+    out = capsys.readouterr().out
+    assert "SURROGATE" in out.upper() and "gripperPOV 64x64" in out and "score=" in out

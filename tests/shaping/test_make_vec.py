@@ -140,22 +140,24 @@ def test_make_vec_kwargs_are_honoured_or_refused_clearly():
 
 def test_one_set_of_shaping_defaults():
     from rewarding_dino_gym import registration
-    from rewarding_dino_gym.shaping import gym_vector as vector
-    from rewarding_dino_gym.shaping.pbrs import sb3 as vec_shaping
+    from rewarding_dino_gym.shaping import sb3
+    from rewarding_dino_gym.shaping.torchrl_transform import PBRSTransform
 
     def default(fn, name):
         return inspect.signature(fn).parameters[name].default
 
-    owners = [PBRSRewardWrapper.__init__, PBRSVectorWrapper.__init__, vec_shaping.PBRSVecEnvWrapper.__init__,
-              vec_shaping.make_shaped_vec_env, vector.make_shaped_vector_env, registration.make_shaped,
-              registration.make_shaped_vector]
+    owners = [PBRSRewardWrapper.__init__, PBRSVectorWrapper.__init__, PBRSVectorWrapper.from_env_fns,
+              sb3.PBRSVecEnvWrapper.__init__, sb3.PBRSVecEnvWrapper.from_env_fns, PBRSTransform.__init__,
+              PBRSTransform.from_env_fns, registration.make_shaped, registration.make_shaped_vec]
     for fn in owners:
         assert default(fn, "gamma") == defaults.DEFAULT_GAMMA, fn
         assert default(fn, "scale") == defaults.DEFAULT_SCALE == 10.0, fn
         assert default(fn, "base_reward") == defaults.DEFAULT_BASE_REWARD, fn
     from tests.test_examples import load_example
 
-    assert load_example("train_ppo").Args().scale == defaults.DEFAULT_SCALE
+    from research import ppo
+
+    assert ppo.Args().scale == defaults.DEFAULT_SCALE
     cleanrl = load_example("cleanrl_ppo").Args()
     assert (cleanrl.scale, cleanrl.gamma) == (defaults.DEFAULT_SCALE, defaults.DEFAULT_GAMMA)
 

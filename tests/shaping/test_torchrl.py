@@ -1,7 +1,10 @@
 """TorchRL: the shaping Transform equals the gymnasium wrapper on the same episodes and scores a batched env in
-one encoder pass per step (SerialEnv and ParallelEnv)."""
+one encoder pass per step (SerialEnv and ParallelEnv); its env passes TorchRL's own spec check and fills a
+``Collector``'s batches with the shaped reward."""
 
 from __future__ import annotations
+
+from functools import partial
 
 import numpy as np
 import pytest
@@ -51,7 +54,8 @@ def test_transform_equals_the_gymnasium_wrapper_in_one_encoder_pass(noisy_model,
     from rewarding_dino_gym.shaping.torchrl_transform import make_shaped_torchrl_env
 
     actions = np.random.default_rng(0).uniform(-1, 1, (2 * MAX + 2, 2, 2)).astype(np.float32)
-    env = make_shaped_torchrl_env([fixed_start] * 2, noisy_model, PROMPT, batch=batch, base_reward="env")
+    with pytest.warns(DeprecationWarning, match=r"PBRSTransform\.from_env_fns"):  # the old name still works
+        env = make_shaped_torchrl_env([fixed_start] * 2, noisy_model, PROMPT, batch=batch, base_reward="env")
     rewards, original, calls = run_torchrl(env, actions)
     env.close()
     assert calls == [1] * len(actions)  # both sub-envs' frames in one encoder pass per step
@@ -71,3 +75,53 @@ def test_transform_refuses_an_unknown_base_reward(noisy_model):
 
     with pytest.raises(ValueError, match="base_reward must be 'success' or 'env'"):
         PBRSTransform(noisy_model, PROMPT, base_reward="dense")
+
+
+@pytest.mark.parametrize("batch", ["serial", "parallel"])
+def test_shaped_env_passes_torchrl_check_env_specs(noisy_model, batch):
+    from torchrl.envs.utils import check_env_specs
+
+    from rewarding_dino_gym.shaping.torchrl_transform import PBRSTransform
+
+    n = 2 if batch == "serial" else 1  # one worker keeps the parallel case's start-up short; its specs are the same
+    env = PBRSTransform.from_env_fns([fixed_start] * n, noisy_model, PROMPT, batch=batch, base_reward="env")
+    try:
+        # per-step rewards only under "next" (reward spec); phi(s) an observation, set by reset and by each step
+        assert {"original_reward", "rdino_shaping"} <= set(env.full_reward_spec.keys())
+        assert "rdino_potential" in env.full_observation_spec.keys()
+        check_env_specs(env)  # a rollout across an episode end, stacked and compared with the specs
+    finally:
+        env.close(raise_if_closed=False)
+
+
+# torchrl.collectors' own import warns about its deprecated weight updaters: not this package's concern
+@pytest.mark.filterwarnings("ignore:Creating .*WeightUpdater:DeprecationWarning")
+def test_collector_batches_carry_the_shaped_reward_and_carried_potentials(noisy_model):
+    from torchrl.collectors import Collector
+
+    from rewarding_dino_gym.shaping.torchrl_transform import PBRSTransform
+
+    # episodes of 3 and 4 steps: over 8 steps the sub-envs reset apart from each other (partial resets)
+    fns = [partial(FixedStart, max_steps=3), partial(FixedStart, max_steps=4)]
+    env = PBRSTransform.from_env_fns(fns, noisy_model, PROMPT, batch="serial", base_reward="env")
+    transform = env.transform
+    collector = Collector(env, None, frames_per_batch=8, total_frames=16)  # no policy: random actions
+    try:
+        batches = [b.clone() for b in collector]
+    finally:
+        collector.shutdown()
+    assert len(batches) == 2 and all(b.shape == (2, 4) for b in batches)
+    data = torch.cat(batches, dim=1)
+    assert data["next", "done"].sum() >= 3  # both episode lengths ended at least once
+    nxt = data["next"]
+    phi, phi_next = data["rdino_potential"], nxt["rdino_potential"]
+    # phi of the batch's states, scored again here: the reset's phi too, and 0 after a true terminal state
+    assert torch.allclose(phi, transform._phi(data["rdino_frames"]), atol=1e-5)
+    scored_next = transform._phi(nxt["rdino_frames"])
+    assert torch.allclose(phi_next, torch.where(nxt["terminated"], 0.0, scored_next), atol=1e-5)
+    shaping = transform.scale * (transform.gamma * phi_next - phi)
+    assert torch.allclose(nxt["rdino_shaping"], shaping, atol=1e-5)
+    assert torch.allclose(nxt["reward"], nxt["original_reward"] + shaping, atol=1e-5)
+    assert not torch.equal(nxt["reward"], nxt["original_reward"])
+    done = nxt["done"][:, :-1]  # phi(s') is the next step's phi(s) unless the sub-env was reset in between
+    assert torch.equal(phi[:, 1:][~done], phi_next[:, :-1][~done])
