@@ -18,7 +18,8 @@ sys.path.insert(0, str(Path(__file__).parent))
 from common import best_time, machine, table
 
 from rewarding_dino_gym.collect.collector import CollectConfig, RandomRepeatPolicy, collect, run_episode
-from rewarding_dino_gym.rendering.renderer import MultiViewRenderer, RenderSpec
+from rewarding_dino_gym.rendering.renderer import MultiViewRenderer
+from rewarding_dino_gym.rendering.spec import RenderSpec
 from rewarding_dino_gym.tasks.factory import make_metaworld_env, tcp_position
 
 CAMS = ("gripperPOV", "corner")

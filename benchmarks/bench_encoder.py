@@ -20,7 +20,7 @@ from common import best_time, machine, table
 
 from rewarding_dino_gym.model.encoders import ImageEncoder
 from rewarding_dino_gym.model.reward_model import RewardModel, RewardModelConfig
-from rewarding_dino_gym.rendering.renderer import RenderSpec
+from rewarding_dino_gym.rendering.spec import RenderSpec
 
 
 def sync(device: torch.device) -> None:

@@ -82,7 +82,7 @@ def tiny_encoder():
 
 def tiny_config(**kw):
     from rewarding_dino_gym.model.reward_model import RewardModelConfig
-    from rewarding_dino_gym.rendering.renderer import RenderSpec
+    from rewarding_dino_gym.rendering.spec import RenderSpec
 
     size = kw.pop("image_size", 32)
     cams = kw.pop("cameras", ("gripperPOV", "corner"))

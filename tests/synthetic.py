@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from rewarding_dino_gym.collect.dataset import build_index, write_shard
-from rewarding_dino_gym.rendering.renderer import RenderSpec
+from rewarding_dino_gym.rendering.spec import RenderSpec
 
 CAMS = ("gripperPOV", "corner", "corner2")
 TASKS = ("drawer-open-v3", "door-open-v3")

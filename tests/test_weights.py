@@ -22,13 +22,14 @@ def test_shipped_registry_checksums_and_default_loads(text_encoder):
     assert verify(REPO_WEIGHTS) == []
     reg = json.loads((REPO_WEIGHTS / "registry.json").read_text())
     entry = reg["models"][reg["default"]]
-    assert entry["surrogate"] is True and entry["image_size"] in GOLDEN_S16 and len(entry["tasks"]) >= 3
+    assert entry["surrogate"] is True and len(entry["tasks"]) >= 3
     assert (REPO_WEIGHTS / entry["path"] / "head.safetensors").stat().st_size < 21e6
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         # rebuilding the seeded surrogate must give the fingerprint the head was trained on
         model = RewardModel.from_pretrained(default_weights(), text_encoder=text_encoder)
-    assert model.config.encoder_fingerprint == entry["encoder_fingerprint"] == GOLDEN_S16[entry["image_size"]]
+    golden = GOLDEN_S16[(entry["image_size"], model.config.encoder_kwargs.get("depth", 12))]
+    assert model.config.encoder_fingerprint == entry["encoder_fingerprint"] == golden
     assert entry["surrogate_recipe"] == model.config.surrogate_recipe == SURROGATE_RECIPE
     assert model.calibrator is not None
     assert model.config.training.score_percentiles[0] < model.config.training.score_percentiles[1]
@@ -162,18 +163,20 @@ def test_shipped_head_loads_and_scores_under_other_cpu_kernels():
         "v = [np.random.default_rng(0).integers(0, 256, (2, n, n, 3), dtype=np.uint8)] * 2\n"
         "s = m.score(v, 'open the drawer')\n"
         "assert s.shape == (2,) and np.isfinite(s).all(), s\n"
-        "print('OK', m.config.encoder_fingerprint)\n"
+        "print('OK', m.config.image_size, m.config.encoder_kwargs.get('depth', 12), m.config.encoder_fingerprint)\n"
     )
     env = {**os.environ, "ATEN_CPU_CAPABILITY": "default", "OMP_NUM_THREADS": "1"}
     res = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stderr[-3000:]
     reg = json.loads((REPO_WEIGHTS / "registry.json").read_text())
-    assert f"OK {GOLDEN_S16[reg['models'][reg['default']]['image_size']]}" in res.stdout
+    _, size, depth, fingerprint = res.stdout.strip().splitlines()[-1].split()
+    assert fingerprint == reg["models"][reg["default"]]["encoder_fingerprint"] == GOLDEN_S16[(int(size), int(depth))]
 
 
 def test_publish_cli_registers_a_head_in_a_root(tmp_path, tiny_encoder, text_encoder, capsys):
     from rewarding_dino_gym.cli.main import build_parser
-    from rewarding_dino_gym.publish import read_registry, run
+    from rewarding_dino_gym.cli.weights import run
+    from rewarding_dino_gym.hub.registry import read_registry
 
     model = RewardModel.from_config(tiny_config(), image_encoder=tiny_encoder, text_encoder=text_encoder)
     model.save_pretrained(tmp_path / "m")
@@ -183,5 +186,5 @@ def test_publish_cli_registers_a_head_in_a_root(tmp_path, tiny_encoder, text_enc
     assert run(args) == 0 and read_registry(root)["default"] == "tiny"
     assert run(build_parser().parse_args(["weights", "verify", "--root", str(root)])) == 0
     assert "all checksums match" in capsys.readouterr().out
-    with pytest.raises(SystemExit, match="--model are required"):
+    with pytest.raises(ValueError, match="--model are required"):
         run(build_parser().parse_args(["weights", "publish", "tiny", "--root", str(root)]))

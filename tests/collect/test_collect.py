@@ -7,6 +7,7 @@ import json
 import numpy as np
 import pytest
 
+from rewarding_dino_gym.collect import collector as collect_mod
 from rewarding_dino_gym.collect.collector import (
     CollectConfig,
     ExpertSwitchPolicy,
@@ -14,9 +15,9 @@ from rewarding_dino_gym.collect.collector import (
     collect,
     run_episode,
 )
-from rewarding_dino_gym.collect import collector as collect_mod
 from rewarding_dino_gym.collect.dataset import Dataset, complete_shards
-from rewarding_dino_gym.rendering.renderer import MultiViewRenderer, RenderSpec
+from rewarding_dino_gym.rendering.renderer import MultiViewRenderer
+from rewarding_dino_gym.rendering.spec import RenderSpec
 from tests.fake_envs import PointMassEnv, ScriptedSuccessEnv
 
 TASK = "drawer-open-v3"

@@ -14,7 +14,7 @@ from rewarding_dino_gym.collect.dataset import (
     summary_text,
     write_shard,
 )
-from rewarding_dino_gym.rendering.renderer import RenderSpec
+from rewarding_dino_gym.rendering.spec import RenderSpec
 
 
 def test_dedup_known_answer():

@@ -13,7 +13,7 @@ from rewarding_dino_gym.collect.collector import CollectConfig, collect
 from rewarding_dino_gym.collect.dataset import Dataset
 from rewarding_dino_gym.collect.policies import PolicySource, parse_policies
 from rewarding_dino_gym.common.checksums import sha256
-from rewarding_dino_gym.rendering.renderer import RenderSpec
+from rewarding_dino_gym.rendering.spec import RenderSpec
 from rewarding_dino_gym.tasks.spec import TaskSpec
 from tests.fake_envs import PointMassEnv
 from tests.tasks.test_task_spec import POINT

@@ -7,7 +7,7 @@ import pytest
 
 from rewarding_dino_gym.collect.collector import CollectConfig, collect
 from rewarding_dino_gym.features.embed import EmbedConfig, embed
-from rewarding_dino_gym.rendering.renderer import RenderSpec
+from rewarding_dino_gym.rendering.spec import RenderSpec
 from tests.conftest import TINY
 
 ray = pytest.importorskip("ray", reason="the [distributed] extra (CI installs it)")

@@ -25,7 +25,9 @@ from rewarding_dino_gym.model.surrogate import (
 # bump SURROGATE_RECIPE, retrain and re-ship instead of editing these.
 GOLDEN_S16_224 = "ff4bbce6d8c3c5b4"
 GOLDEN_S16_64 = "f6ea72623a53e605"  # the cpu-24task (default) head's encoder: full depth at 64 px
-GOLDEN_S16 = {224: GOLDEN_S16_224, 64: GOLDEN_S16_64}
+GOLDEN_S16D4_64 = "6344ebee40ddf4f3"  # the RL grid's (default) head's encoder: 4 blocks at 64 px
+# (image size, encoder depth) -> fingerprint of every shipped head's encoder
+GOLDEN_S16 = {(224, 12): GOLDEN_S16_224, (64, 12): GOLDEN_S16_64, (64, 4): GOLDEN_S16D4_64}
 GOLDEN_TINY_32 = "c5730efff5ca4fe5"  # depth 1, 32 px: the test suite's encoder
 GOLDEN_UNIFORM_SHA = "e73653e95f58fa42"
 
@@ -39,6 +41,7 @@ for threads in (1, 2):
     torch.set_num_threads(threads)
     out[f"s16_224_t{threads}"] = ImageEncoder(weights="random", image_size=224).fingerprint
     out[f"s16_64_t{threads}"] = ImageEncoder(weights="random", image_size=64).fingerprint
+    out[f"s16d4_64_t{threads}"] = ImageEncoder(weights="random", image_size=64, model_kwargs={"depth": 4}).fingerprint
     out[f"tiny_32_t{threads}"] = ImageEncoder(weights="random", image_size=32, model_kwargs={"depth": 1}).fingerprint
 print("RESULT " + json.dumps(out))
 """
@@ -62,6 +65,7 @@ def test_fingerprint_is_identical_across_cpu_capabilities_and_threads(capability
     for threads in (1, 2):
         assert out[f"s16_224_t{threads}"] == GOLDEN_S16_224, out
         assert out[f"s16_64_t{threads}"] == GOLDEN_S16_64, out
+        assert out[f"s16d4_64_t{threads}"] == GOLDEN_S16D4_64, out
         assert out[f"tiny_32_t{threads}"] == GOLDEN_TINY_32, out
 
 

@@ -13,7 +13,8 @@ os.environ["MUJOCO_GL"] = "egl"
 warnings.simplefilter("ignore")
 import numpy as np
 from tests.fake_envs import PointMassEnv
-from rewarding_dino_gym.rendering.renderer import MultiViewRenderer, RenderSpec
+from rewarding_dino_gym.rendering.renderer import MultiViewRenderer
+from rewarding_dino_gym.rendering.spec import RenderSpec
 from rewarding_dino_gym.model.encoders import ImageEncoder
 env = PointMassEnv(); env.reset(seed=0)
 r = MultiViewRenderer(RenderSpec(cameras=("corner",), width=32, height=32))
@@ -42,7 +43,8 @@ import rewarding_dino_gym  # registration only: neither MUJOCO_GL nor the triton
 assert "MUJOCO_GL" not in os.environ and "triton" not in sys.modules and "mujoco" not in sys.modules
 from rewarding_dino_gym.model.encoders import ImageEncoder
 enc = ImageEncoder(weights="random", image_size=32, model_kwargs={"depth": 1})  # torch, timm, torchvision
-from rewarding_dino_gym.rendering.renderer import MultiViewRenderer, RenderSpec
+from rewarding_dino_gym.rendering.renderer import MultiViewRenderer
+from rewarding_dino_gym.rendering.spec import RenderSpec
 from tests.fake_envs import PointMassEnv
 env = PointMassEnv(); env.reset(seed=0)
 f = MultiViewRenderer(RenderSpec(cameras=("corner",), width=32, height=32)).render(env)[0]

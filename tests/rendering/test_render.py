@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rewarding_dino_gym.rendering.renderer import BlankFrameError, MultiViewRenderer, RenderSpec
+from rewarding_dino_gym.rendering.renderer import BlankFrameError, MultiViewRenderer
+from rewarding_dino_gym.rendering.spec import RenderSpec
 from tests.fake_envs import PointMassEnv
 
 
@@ -62,7 +63,7 @@ def test_unknown_camera_and_non_mujoco_env():
 
 
 def test_mesh_keep_is_recorded_checked_and_back_compatible():
-    from rewarding_dino_gym.rendering.renderer import RenderSpec
+    from rewarding_dino_gym.rendering.spec import RenderSpec
 
     assert "mesh_keep" not in RenderSpec().to_dict()  # records from before the field stay byte-equal
     spec = RenderSpec(mesh_keep=0.2)
@@ -83,7 +84,8 @@ def test_simplified_meshes_render_close_to_full_and_are_deterministic():
     import sys
 
     from rewarding_dino_gym.rendering.meshes import mesh_digest, simplified_model, triangle_count
-    from rewarding_dino_gym.rendering.renderer import MultiViewRenderer, RenderSpec
+    from rewarding_dino_gym.rendering.renderer import MultiViewRenderer
+    from rewarding_dino_gym.rendering.spec import RenderSpec
     from rewarding_dino_gym.tasks.factory import make_metaworld_env
 
     env = make_metaworld_env("window-close-v3", seed=0)
@@ -112,7 +114,7 @@ def test_simplified_meshes_render_close_to_full_and_are_deterministic():
 
 
 def test_virtual_cameras_render_envs_without_named_ones_and_are_recorded():
-    from rewarding_dino_gym.rendering.renderer import VirtualCamera
+    from rewarding_dino_gym.rendering.spec import VirtualCamera
 
     env = PointMassEnv()
     env.reset(seed=0)
@@ -149,7 +151,7 @@ def test_virtual_cameras_render_envs_without_named_ones_and_are_recorded():
 def test_a_body_fixed_virtual_camera_equals_the_named_camera_it_copies():
     """The fake env's gripperPOV is a camera at (0, 0, 0.3) in the hand's frame looking down its -z: a virtual
     camera fixed to "hand" at that pose renders the same pixels, before and after the hand moves."""
-    from rewarding_dino_gym.rendering.renderer import VirtualCamera
+    from rewarding_dino_gym.rendering.spec import VirtualCamera
 
     env = PointMassEnv()
     env.reset(seed=0)

@@ -11,7 +11,8 @@ import pytest
 from scipy.stats import kendalltau
 
 import rewarding_dino_gym  # noqa: F401  (registers the ids)
-from rewarding_dino_gym.rendering.renderer import METAWORLD_CAMERAS, MultiViewRenderer, RenderSpec
+from rewarding_dino_gym.rendering.renderer import MultiViewRenderer
+from rewarding_dino_gym.rendering.spec import METAWORLD_CAMERAS, RenderSpec
 from rewarding_dino_gym.tasks.pick_cube import PickCubeEnv, PickCubeExpert
 
 SEEDS = range(12)
