@@ -1,7 +1,8 @@
 """Every DINOv3 weights format against an implementation that is not ours, at the real ViT-S/16 size (issue 23).
 
 For each format, random weights are made *by the other implementation*, saved in its own format, loaded through
-the project (:class:`rewarding_dino_gym.model.encoders.ImageEncoder`, i.e. :mod:`rewarding_dino_gym.model.dinov3_formats`),
+the project (:class:`rewarding_dino_gym.model.encoders.ImageEncoder`, i.e.
+:mod:`rewarding_dino_gym.model.dinov3_formats`),
 and the patch tokens compared with that implementation's own forward (fp32, CPU, 2 x 224 x 224 images and one
 non-square 2 x 160 x 224 batch):
 

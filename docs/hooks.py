@@ -1,7 +1,7 @@
 """mkdocs hooks (mkdocs.yml ``hooks:``): the parts of the site that are generated at build time, so they cannot drift.
 
-* figures: every PNG of the results folders (``research/results``, or ``examples/results`` while the move to
-  ``research/`` has not landed), of the shipped heads (``weights/``) and of ``benchmarks/results`` is served
+* figures: every PNG of the results folders (``research/results``),
+  of the shipped heads (``weights/``) and of ``benchmarks/results`` is served
   under ``figures/...``; pages link ``figures/results/rl-grid/rl.png`` and never hold a copy.
 * ``<!-- rdino-cli -->`` (reference/cli.md): every ``rdino`` subcommand's ``--help``, from
   :func:`rewarding_dino_gym.cli.main.build_parser`, the same parser the command runs.
@@ -33,9 +33,8 @@ HELP_WIDTH = "100"  # argparse wraps --help at $COLUMNS: fixed, so the page does
 
 
 def results_dir() -> Path:
-    """Where the committed results live: ``research/results`` (after the move), else ``examples/results``."""
-    moved = ROOT / "research" / "results"
-    return moved if moved.is_dir() else ROOT / "examples" / "results"
+    """Where the committed results live."""
+    return ROOT / "research" / "results"
 
 
 def figure_sources() -> dict[str, Path]:

@@ -6,7 +6,7 @@ trajectory whose label spans less than that is ranked on noise. The paper tunes 
 task, the random policy's action repeat; this script measures what each choice gives, with no rendering (env
 steps only), so the choice is made on the data, not on a head's score.
 
-    MUJOCO_GL=egl python examples/action_repeat_probe.py --task-file examples/robosuite/lift.json \
+    MUJOCO_GL=egl python -m research.action_repeat_probe --task-file examples/robosuite/lift.json \
         --repeats 1 5 10 20 --episodes 8 --max-steps 150
 
 The reward range is the min..max over these random episodes and ``--expert-episodes`` expert ones (as collection

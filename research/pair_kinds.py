@@ -7,11 +7,14 @@ random episodes, and one expert with one random frame. This script splits the he
 kind and by |dr|, on the evaluation set and on the training set (the head saw those frames: a gap between the two
 is overfitting to the training layouts, not a ranking the head cannot express).
 
-  python examples/pair_kinds.py weights/rdino-surrogate-v2-s16d4-64m02-24task \
+  python -m research.pair_kinds weights/rdino-surrogate-v2-s16d4-64m02-24task \
       --eval runs/cpu-rl-24task/data/eval --train runs/cpu-rl-24task/data/train \
       --train-features runs/cpu-rl-24task/data/train/features \
       --tasks door-lock-v3 handle-press-side-v3 window-close-v3 \
-      --out examples/results/rl-grid/head-candidates/pair_kinds
+      --out research/results/rl-grid/head-candidates/pair_kinds
+  # the committed table again, from its JSON alone
+  python -m research.pair_kinds --from-json research/results/rl-grid/head-candidates/pair_kinds.json \
+      --out research/results/rl-grid/head-candidates/pair_kinds
 """
 
 from __future__ import annotations
@@ -95,30 +98,43 @@ def run(model: RewardModel, splits: dict[str, tuple[Path, Path | None]], tasks: 
     return out
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("model", help="a head directory (config.json + model.safetensors)")
-    p.add_argument("--eval", required=True, help="evaluation dataset")
+    p.add_argument("model", nargs="?", help="a head directory (config.json + model.safetensors)")
+    p.add_argument("--eval", help="evaluation dataset")
     p.add_argument("--eval-features", help="its feature cache (default: features_<fingerprint> inside it)")
     p.add_argument("--train", help="training dataset, to see the same split on frames the head was trained on")
     p.add_argument("--train-features", help="its feature cache")
-    p.add_argument("--tasks", nargs="+", required=True)
+    p.add_argument("--tasks", nargs="+")
     p.add_argument("--pairs", type=int, default=20000, help="pairs per task, as rdino evaluate's pairs_per_task")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--from-json", type=Path, help="only rewrite <out>.md from an earlier run's <out>.json (the "
+                   "committed tables regenerate without the datasets)")
     p.add_argument("--out", required=True, help="output stem: writes <out>.json and <out>.md")
-    args = p.parse_args()
+    args = p.parse_args(argv)
+    out = Path(args.out)
+    if args.from_json:
+        results = json.loads(args.from_json.read_text())["results"]
+    else:
+        if not (args.model and args.eval and args.tasks):
+            p.error("pass MODEL --eval DATASET --tasks TASK ... (or --from-json an earlier <out>.json)")
+        results = measure(args, out)
+    out.with_suffix(".md").write_text(markdown(results))
+    print(markdown(results))
+
+
+def measure(args: argparse.Namespace, out: Path) -> dict[str, list[dict[str, Any]]]:
+    """Split the head's pairs by kind on the datasets ``args`` names; writes ``<out>.json``."""
     splits = {"eval": (Path(args.eval), args.eval_features and Path(args.eval_features))}
     if args.train:
         splits["train"] = (Path(args.train), args.train_features and Path(args.train_features))
     results = run(RewardModel.from_pretrained(args.model), splits, args.tasks, args.pairs, args.seed)
-    out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     meta = {"about": __doc__.split("\n\n")[0], "model": Path(args.model).name,
             "datasets": {k: Path(v[0]).name for k, v in splits.items()}, "pairs_per_task": args.pairs,
             "seed": args.seed, "results": results}
     out.with_suffix(".json").write_text(json.dumps(meta, indent=1) + "\n")
-    out.with_suffix(".md").write_text(markdown(results))
-    print(markdown(results))
+    return results
 
 
 if __name__ == "__main__":

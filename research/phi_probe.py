@@ -12,9 +12,9 @@ deterministically (as it is evaluated), and breaks that number down per episode:
   scores' 5th/95th percentiles are 0 and 1: φ ≥ 0.9 is the head's "nearly done") and the analytic reward there.
   A policy that sits at φ ≈ 1 where the reward is low has found states the head overrates.
 
-    MUJOCO_GL=egl python examples/phi_probe.py --results examples/results/rl-grid \
+    MUJOCO_GL=egl python -m research.phi_probe --results research/results/rl-grid \
         --runs window-close-v3_shaped_s0_x10 faucet-close-v3_shaped_s0_x10 --episodes 3 \
-        --out examples/results/rl-grid/phi_probe
+        --out research/results/rl-grid/phi_probe
 
 Writes ``<out>/traces.csv.gz`` (the raw record: one row per step of every episode, appended after each run, so a
 crash loses no finished run), and from it ``<out>/phi_probe.md`` (a table per run and policy) and
@@ -45,6 +45,8 @@ SIGNALS = ("phi", "reward", "in_place", "obj_to_target", "tcp_to_obj", "grasp", 
 TRACE_FIELDS = ("run", "task", "checkpoint_steps", "policy", "seed", "step", *SIGNALS)
 PHI_HIGH = 0.9  # within 0.1 of the head's validation 95th percentile
 REWARD_MAX = 10.0  # Meta-World v3 rewards lie in [0, 10]
+# the grid's results by default, found from this file so that the probe runs from any working directory
+RESULTS = Path(__file__).resolve().parent / "results" / "rl-grid"
 
 
 def rollouts(model: Any, envs: gym.vector.VectorEnv, seed: int, deterministic: bool,
@@ -111,7 +113,7 @@ def probe_run(run: str, results: Path, episodes: int, max_steps: int | None = No
     ckpt = results / "checkpoints" / f"{run}.zip"
     if not ckpt.is_file():
         raise FileNotFoundError(f"no checkpoint {ckpt}: save the run's checkpoint first "
-                                "(examples/rl_grid.py --save-partial RUN)")
+                                "(python -m research.rl_grid --save-partial RUN)")
     with open(results / f"{run}.csv", newline="") as f:
         steps = int(list(csv.DictReader(f))[-1]["steps"])  # the checkpoint is written with the last row
     model = PPO.load(ckpt, device="cpu")
@@ -247,7 +249,7 @@ def probed_runs(traces: Path, episodes: int, seed: int) -> set[str]:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--results", type=Path, default=Path("examples/results/rl-grid"),
+    ap.add_argument("--results", type=Path, default=RESULTS,
                     help="the grid's results: <run>.json settings, <run>.csv, checkpoints/<run>.zip")
     ap.add_argument("--runs", nargs="+", help="shaped runs, e.g. window-close-v3_shaped_s0_x10")
     ap.add_argument("--episodes", type=int, default=3, help="episodes per policy kind (stochastic, deterministic)")

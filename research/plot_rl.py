@@ -1,9 +1,9 @@
 """Fraction of runs solved vs training steps per reward mode, with 95% bootstrapped confidence intervals.
 
-Reads the CSVs written by train_ppo.py. A run counts as solved from the first evaluation at which all its
+Reads the CSVs written by :mod:`research.ppo`. A run counts as solved from the first evaluation at which all its
 rollouts succeeded (training stops there). Confidence intervals: scipy.stats.bootstrap over runs.
 
-  python examples/plot_rl.py runs/rl --out rl.png [--diagnostics runs/rl/RUN_diagnostics.csv] [--per-task]
+  python -m research.plot_rl runs/rl --out rl.png [--diagnostics runs/rl/RUN_diagnostics.csv] [--per-task]
       [--learned-diagnostics diagnostics.png]
 """
 
@@ -31,7 +31,7 @@ def load_runs(folder: Path) -> dict[str, list[list[dict]]]:
                 mode += f" x{float(rows[0]['scale']):g}" + encoder_note(path.with_suffix(".json"))
             runs[mode].append(rows)
     if not runs:
-        raise ValueError(f"no train_ppo.py CSVs in {folder}")
+        raise ValueError(f"no research.ppo run CSVs in {folder}")
     return runs
 
 

@@ -1,4 +1,5 @@
-"""Train SB3 PPO (default hyperparameters) on a Meta-World task (or pick-cube) with one of four reward modes.
+"""The RL grids' PPO runner: SB3 PPO (default hyperparameters) on a Meta-World task (or pick-cube, or a task file)
+with one of four reward modes. (The short version a user copies is ``examples/sb3_ppo.py``.)
 
 Reward modes (ids for Meta-World tasks; pick-cube's are RewardingDINO/pick-cube-sparse-v0, FrankaPickCube-v0, ...):
   sparse           the binary success                               RewardingDINO/<task>-sparse-v3
@@ -17,7 +18,7 @@ same number of samples as the single-env run. --vec-env make_vec (default) is th
 `gym.make_vec` of the registered id (the learned potential scores all N sub-envs in one encoder pass;
 --vector-strategy async steps and renders them in worker processes), seen by SB3 through
 `rewarding_dino_gym.shaping.sb3.SB3VecEnv`; sub-env i of seed s follows seed s + i. --vec-env dummy|subproc build SB3's
-own VecEnvs of single envs (the earlier runs in examples/results used them).
+own VecEnvs of single envs (the earlier runs in research/results used them).
 
 Runs resume: a checkpoint (SB3 zip) is written at every evaluation; the same command continues from the last
 one, appending to the CSVs (the rollout in progress when it stopped is redone; env seeds restart).
@@ -28,11 +29,11 @@ given beside it override it): the same settings on the same machine give the sam
 ``seconds``. PPO's float sums differ across CPU kinds, so a run repeated on another CPU may diverge: compare seeds,
 not single runs.
 
-  python examples/train_ppo.py --task window-close-v3 --mode dense --seed 0 --steps 1000000
+  python -m research.ppo --task window-close-v3 --mode dense --seed 0 --steps 1000000
   # learned-potential PPO on a 2-core CPU (the cpu-rl preset's head, 8 parallel envs):
-  python examples/train_ppo.py --mode shaped --weights runs/cpu-rl/run/best --n-envs 8 --vector-strategy async
-  # re-run a committed grid run from its settings (150k steps as its grid file fixes; the head by registry name)
-  python examples/train_ppo.py --settings examples/results/rl-grid/window-close-v3_shaped_s2_x10.json --steps 150000
+  python -m research.ppo --mode shaped --weights runs/cpu-rl/run/best --n-envs 8 --vector-strategy async
+  # re-run a committed grid run from its settings alone (the step cap of its grid file; the head by registry name)
+  python -m research.ppo --settings research/results/rl-grid/window-close-v3_shaped_s2_x10.json
 """
 
 from __future__ import annotations
@@ -270,6 +271,16 @@ def _train(a: Args) -> list[dict]:
     return rows
 
 
+def read_settings(path: Path) -> dict[str, Any]:
+    """A run's settings file as flag defaults (the recorded CPU left out). Runs committed before settings recorded
+    ``steps`` take the step cap of the grid file beside them (``grid.json``: ``ppo.steps``), which fixed it."""
+    saved = {k: v for k, v in json.loads(path.read_text()).items() if k not in RECORDED}
+    grid = path.parent / "grid.json"
+    if "steps" not in saved and grid.is_file():
+        saved["steps"] = json.loads(grid.read_text())["ppo"]["steps"]
+    return saved
+
+
 def parse(argv: list[str] | None = None) -> Args:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--settings", type=Path, default=None,
@@ -283,7 +294,7 @@ def parse(argv: list[str] | None = None) -> Args:
             p.add_argument(f"--{name.replace('_', '-')}", type=kind, default=default)
     ns = p.parse_args(argv)
     if ns.settings is not None:
-        saved = {k: v for k, v in json.loads(ns.settings.read_text()).items() if k not in RECORDED}
+        saved = read_settings(ns.settings)
         unknown = sorted(set(saved) - set(asdict(Args())))
         if unknown:
             p.error(f"{ns.settings}: unknown settings {unknown}")

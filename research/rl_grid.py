@@ -1,41 +1,30 @@
 """The paper's RL figure at CPU scale: a fixed grid of PPO runs (tasks x rewards x seeds) from a grid file.
 
-The grid file (``examples/results/rl-grid/grid.json``) fixes every setting before any result is seen: tasks,
+The grid file (``research/results/rl-grid/grid.json``) fixes every setting before any result is seen: tasks,
 seeds, reward modes, step cap, evaluation protocol, envs, the head of the learned runs. Each run is
-``examples/train_ppo.py`` through the drop-in path (``gym.make_vec`` of the registered id). Runs go one after the
+:func:`research.ppo.train` through the drop-in path (``gym.make_vec`` of the registered id). Runs go one after the
 other; a finished run's CSVs and settings are copied into the results folder (commit them: ``runs/`` does not
 travel), and a run found finished there is skipped, so the grid can be run in parts, on other machines, and
 interrupted runs resume from their checkpoint in ``--out``.
 
-  python examples/rl_grid.py --modes sparse dense          # the baselines
-  python examples/rl_grid.py --modes shaped                 # the learned potential (the grid's head)
-  python examples/plot_rl.py examples/results/rl-grid --out examples/results/rl-grid/rl.png
-  python examples/rl_grid.py --check-head weights/NAME   # the head's table on the grid's tasks, and the criteria
+  python -m research.rl_grid --modes sparse dense          # the baselines
+  python -m research.rl_grid --modes shaped                 # the learned potential (the grid's head)
+  python -m research.plot_rl research/results/rl-grid --out research/results/rl-grid/rl.png
+  python -m research.rl_grid --check-head weights/NAME   # the head's table on the grid's tasks, and the criteria
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
-import functools
-import importlib.util
 import json
 import shutil
 import sys
 from pathlib import Path
-from typing import Any
 
-ROOT = Path(__file__).resolve().parent
-GRID = ROOT / "results" / "rl-grid" / "grid.json"
+from research import ppo
 
-
-@functools.cache
-def load_train_ppo() -> Any:
-    spec = importlib.util.spec_from_file_location("train_ppo", ROOT / "train_ppo.py")
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules["train_ppo"] = mod  # dataclasses look their module up there
-    spec.loader.exec_module(mod)
-    return mod
+GRID = Path(__file__).resolve().parent / "results" / "rl-grid" / "grid.json"
 
 
 def runs(grid: dict, modes: list[str]) -> list[dict]:
@@ -69,7 +58,6 @@ def run_grid(grid_path: Path, modes: list[str], out: Path, results: Path) -> Non
     if unfixed:
         raise ValueError(f"the grid fixes no head for modes {unfixed} yet ({grid_path}: heads): fix it there, "
                          "before the first such run, by the criteria in heads_note")
-    ppo = load_train_ppo()
     todo = runs(grid, modes)
     for k, r in enumerate(todo):
         a = ppo.Args(**r, **grid["ppo"], weights=head_path(grid["heads"].get(r["mode"])), out=out)
@@ -109,7 +97,8 @@ def save_partial(run: str, out: Path, results: Path) -> list[Path]:
 
 
 def restore_partial(run: str, results: Path, out: Path) -> None:
-    """On a fresh machine (nothing in ``out``), put a committed partial run back so that train_ppo resumes it."""
+    """On a fresh machine (nothing in ``out``), put a committed partial run back so that research.ppo resumes
+    it."""
     if (out / "checkpoints" / f"{run}.zip").is_file() or not (results / "checkpoints" / f"{run}.zip").is_file():
         return
     for name in run_files(run):
@@ -128,7 +117,7 @@ def head_table(report_path: Path, tasks: list[str], tau_exempt: dict[str, str] |
     """Markdown rows of a head's evaluation report on ``tasks`` and whether it meets the grid's criteria.
 
     ``tau_exempt`` (the grid file's ``tau_exempt``: task -> why) lists tasks whose random-trajectory tau is reported
-    but not required, because a state potential barely reaches it (``examples/tau_ceiling.py`` measures what a
+    but not required, because a state potential barely reaches it (:mod:`research.tau_ceiling` measures what a
     regressor on the exact state reaches)."""
     tau_exempt = tau_exempt or {}
     report = json.loads(report_path.read_text())

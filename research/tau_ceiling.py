@@ -11,8 +11,11 @@ trajectories, grouped by trajectory). The same regressor given the action too sh
 action carries. Where the reward is a function of the state alone, this is a reference for what the data teach, not
 a bound: the reward itself would rank perfectly; where it reads the action, state-only and state+action differ.
 
-  python examples/tau_ceiling.py --train runs/cpu-rl-24task/data/train --eval runs/cpu-rl-24task/data/eval \
-      --out examples/results/rl-grid/head-candidates/tau_ceiling
+  python -m research.tau_ceiling --train runs/cpu-rl-24task/data/train --eval runs/cpu-rl-24task/data/eval \
+      --out research/results/rl-grid/head-candidates/tau_ceiling
+  # the committed table again, from its JSON alone
+  python -m research.tau_ceiling --from-json research/results/rl-grid/head-candidates/tau_ceiling.json \
+      --out research/results/rl-grid/head-candidates/tau_ceiling
 """
 
 from __future__ import annotations
@@ -83,14 +86,21 @@ def ceiling(train: dict[str, np.ndarray], ev: dict[str, np.ndarray], with_action
     return {"eval": held_out, "eval_mean": float(np.mean(held_out)), "cv": cv, "cv_mean": float(np.mean(cv))}
 
 
-def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--train", required=True, help="training dataset (rdino collect)")
-    p.add_argument("--eval", required=True, help="evaluation dataset (its random trajectories are scored)")
-    p.add_argument("--tasks", nargs="+", default=list(GRID_TASKS))
-    p.add_argument("--report", help="an rdino evaluate report.json, for the head's own tau beside the ceiling")
-    p.add_argument("--out", required=True, help="output stem: writes <out>.json and <out>.md")
-    args = p.parse_args()
+def markdown(results: dict[str, dict]) -> str:
+    """The table of ``<out>.json``'s ``tasks``: mean taus per task, the trajectories they are over in brackets."""
+    lines = ["| task | state-only tau, eval | state-only tau, 5-fold CV | state+action tau, eval | "
+             "state+action, CV | head tau random |", "|---|---|---|---|---|---|"]
+    for task, r in results.items():
+        h = "" if r["head_tau_random"] is None else f"{r['head_tau_random']:.3f}"
+        lines.append(f"| {task} | {r['state']['eval_mean']:.3f} ({len(r['state']['eval'])} traj.) | "
+                     f"{r['state']['cv_mean']:.3f} "
+                     f"({len(r['state']['cv'])} traj.) | {r['state_action']['eval_mean']:.3f} | "
+                     f"{r['state_action']['cv_mean']:.3f} | {h} |")
+    return "\n".join(lines) + "\n"
+
+
+def measure(args: argparse.Namespace) -> dict[str, dict]:
+    """Fit and score the regressors per task on the datasets ``args`` names."""
     train_ds, eval_ds = Dataset(args.train), Dataset(args.eval)
     head = {}
     if args.report:
@@ -103,21 +113,33 @@ def main() -> None:
         r = results[task]
         print(f"{task}: state {r['state']['eval_mean']:.3f} (cv {r['state']['cv_mean']:.3f}), "
               f"state+action {r['state_action']['eval_mean']:.3f}, head {r['head_tau_random']}")
+    return results
+
+
+def main(argv: list[str] | None = None) -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--train", help="training dataset (rdino collect)")
+    p.add_argument("--eval", help="evaluation dataset (its random trajectories are scored)")
+    p.add_argument("--tasks", nargs="+", default=list(GRID_TASKS))
+    p.add_argument("--report", help="an rdino evaluate report.json, for the head's own tau beside the ceiling")
+    p.add_argument("--from-json", type=Path, help="only rewrite <out>.md from an earlier run's <out>.json (the "
+                   "committed tables regenerate without the datasets)")
+    p.add_argument("--out", required=True, help="output stem: writes <out>.json and <out>.md")
+    args = p.parse_args(argv)
     out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    meta = {"about": __doc__.split("\n\n")[0], "train": Path(args.train).name, "eval": Path(args.eval).name,
-            "regressor": "sklearn HistGradientBoostingRegressor(max_iter=300, random_state=0)", "tasks": results}
-    out.with_suffix(".json").write_text(json.dumps(meta, indent=1))
-    lines = ["| task | state-only tau, eval | state-only tau, 5-fold CV | state+action tau, eval | "
-             "state+action, CV | head tau random |", "|---|---|---|---|---|---|"]
-    for task, r in results.items():
-        h = "" if r["head_tau_random"] is None else f"{r['head_tau_random']:.3f}"
-        lines.append(f"| {task} | {r['state']['eval_mean']:.3f} ({len(r['state']['eval'])} traj.) | "
-                     f"{r['state']['cv_mean']:.3f} "
-                     f"({len(r['state']['cv'])} traj.) | {r['state_action']['eval_mean']:.3f} | "
-                     f"{r['state_action']['cv_mean']:.3f} | {h} |")
-    out.with_suffix(".md").write_text("\n".join(lines) + "\n")
-    print("\n".join(lines))
+    if args.from_json:
+        results = json.loads(args.from_json.read_text())["tasks"]
+    elif args.train and args.eval:
+        results = measure(args)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        meta = {"about": __doc__.split("\n\n")[0], "train": Path(args.train).name, "eval": Path(args.eval).name,
+                "regressor": "sklearn HistGradientBoostingRegressor(max_iter=300, random_state=0)",
+                "tasks": results}
+        out.with_suffix(".json").write_text(json.dumps(meta, indent=1))
+    else:
+        p.error("pass --train DATASET --eval DATASET (or --from-json an earlier <out>.json)")
+    out.with_suffix(".md").write_text(markdown(results))
+    print(markdown(results), end="")
 
 
 if __name__ == "__main__":

@@ -3,7 +3,8 @@
 0.2 moved the flat package into one subpackage per pipeline stage (``CHANGELOG.md`` lists every move). An old
 module path (``rewarding_dino_gym.vec_shaping``) imports as an alias of its new home: the import warns, naming the
 new path, and every attribute is the new module's. Where an old module's name is now a subpackage's
-(``collect``, ``tasks``, ``model``, ``shaping``, ``cli``, ``hub``), the subpackage forwards the old module's names the same way
+(``collect``, ``tasks``, ``model``, ``shaping``, ``cli``, ``hub``), the subpackage forwards the old module's
+names the same way
 (:func:`forward_names`). Renamed functions warn when called (:func:`renamed`).
 """
 

@@ -95,7 +95,8 @@ def run_quickstart(out: Path = QuickstartConfig.out, preset_name: str = Quicksta
                    custom: Any = None, precision: Precision = QuickstartConfig.precision) -> Path:
     """Collect, embed, train and evaluate at the preset's scale; returns the best model's directory.
 
-    ``custom``: a :class:`~rewarding_dino_gym.training.presets.Preset` to run instead of the named one (benchmarks compare
+    ``custom``: a :class:`~rewarding_dino_gym.training.presets.Preset` to run instead of the named one
+    (benchmarks compare
     resolutions this way); ``preset_name`` then only labels the run. ``precision``: every stage's
     (:mod:`.precision`; ``auto``: bf16 autocast where the device runs it natively, fp32 elsewhere).
     """
@@ -184,7 +185,7 @@ Use it:
   import gymnasium as gym, rewarding_dino_gym
   env = gym.make("RewardingDINO/{task}", weights="{model_dir}")
   # train SB3 PPO on it
-  python examples/train_ppo.py --task {task} --mode shaped --weights {model_dir}
+  python examples/sb3_ppo.py --task {task} --weights {model_dir}
   # score recorded frames offline
   rdino score {model_dir} frames_gripper/ frames_corner/ --prompt "{prompt}"
 """

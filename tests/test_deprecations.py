@@ -39,7 +39,7 @@ def test_old_same_named_modules_names_forward_from_their_subpackage(package):
     with pytest.warns(DeprecationWarning, match=rf"{PKG}\.{package}\.{name} is deprecated.*{home.__name__}\.{name}"):
         assert getattr(sub, name) is getattr(home, name)
     with pytest.raises(AttributeError):
-        getattr(sub, "no_such_name")
+        getattr(sub, "no_such_name")  # noqa: B009
 
 
 def test_old_example_import_lines_still_work():

@@ -1,4 +1,4 @@
-"""``rdino weights``: the shipped heads (list, verify, path, card) and publishing (:mod:`~rewarding_dino_gym.publish`)."""
+"""``rdino weights``: the shipped heads (list, verify, path, card), publishing (:mod:`~rewarding_dino_gym.publish`)."""
 
 from __future__ import annotations
 

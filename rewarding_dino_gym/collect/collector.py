@@ -239,7 +239,7 @@ def run_episode(env: Any, policy: Callable, renderer: MultiViewRenderer | None, 
                 tcp_fn: Callable[[Any], np.ndarray]) -> dict[str, list]:
     """Roll one episode; record the state after every step (reward, success, TCP, action, state, images).
 
-    ``renderer`` None: no images (``examples/action_repeat_probe.py`` reads the labels alone)."""
+    ``renderer`` None: no images (``research/action_repeat_probe.py`` reads the labels alone)."""
     rec: dict[str, list] = {k: [] for k in ("reward", "success", "tcp", "action", "state", "acting", "images")}
     obs, info = env.reset()
     policy.reset()

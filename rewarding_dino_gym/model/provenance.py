@@ -65,7 +65,7 @@ class TrainingRecord:
     task_specs: dict[str, TaskSpec] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        # read back from a head's config.json: data, whose code resolves only with trust (rewarding_dino_gym.common.trust)
+        # read back from a head's config.json: data, whose code resolves only with trust (common.trust)
         self.task_specs = {k: v if isinstance(v, TaskSpec) else TaskSpec.from_record(
             v, "a head's config.json (training.task_specs)") for k, v in dict(self.task_specs).items()}
         if isinstance(self.recipe, dict):

@@ -94,7 +94,8 @@ class RewardModelConfig:
         encoder_fingerprint: set when the head is bound to an encoder; checked on load.
         surrogate: True when the encoder is the random-init surrogate, not pretrained DINOv3.
         surrogate_recipe: version of the surrogate weight recipe the head was trained on (see
-            :mod:`rewarding_dino_gym.model.surrogate`); ``None`` in configs written before versions existed, i.e. recipe 1.
+            :mod:`rewarding_dino_gym.model.surrogate`); ``None`` in configs written before versions existed, i.e.
+            recipe 1.
         training: what the head was trained on, as later stages read it (tasks, prompts, second-view choices,
             score percentiles, recipe); see :class:`~rewarding_dino_gym.model.provenance.TrainingRecord`.
         metadata: free-form notes no code reads (dataset, history, compression).

@@ -64,7 +64,8 @@ class PBRSVecEnvWrapper(VecEnvWrapper):
         shaped in batch.
 
         ``seed``: sub-env i's first reset gets ``seed + i`` (SB3's ``VecEnv.seed``; Meta-World envs from
-        :func:`~rewarding_dino_gym.tasks.factory.make_task_env` follow it). ``monitor``: wrap the result in SB3's ``VecMonitor``, so the episode
+        :func:`~rewarding_dino_gym.tasks.factory.make_task_env` follow it). ``monitor``: wrap the result in SB3's
+        ``VecMonitor``, so the episode
         returns SB3 logs (``ep_rew_mean``) are of the shaped reward the agent learns from, as ``make_vec_env``'s
         ``Monitor`` would; attribute access (``set_prompt``, ``potential``) reaches the :class:`PBRSVecEnvWrapper`.
         """

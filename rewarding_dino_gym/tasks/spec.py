@@ -29,7 +29,7 @@ import numpy as np
 from rewarding_dino_gym.common.trust import check_code_reference
 
 SPLITS = ("train", "held_out")
-# not recorded: where a spec was read from, and whether the user trusts that artefact's code (rewarding_dino_gym.common.trust)
+# not recorded: where a spec was read from, and whether the user trusts that artefact's code (common.trust)
 UNRECORDED = ("origin", "trusted")
 
 
@@ -234,9 +234,10 @@ class TaskSpec:
             resolve(self.expert, "expert")
         elif self.expert is not None and not Path(sb3_parts(self.expert)[1]).is_file():
             raise FileNotFoundError(f"task {self.name!r}: expert={self.expert!r}: no saved model at that path")
-        for what in ("cameras", "rotate180"):
+        for what in ("cameras", "rotate180"):  # no camera rotated (rotate180=()) is fine; no camera at all is not
             views = getattr(self, what)
-            if views is not None and (not views or not all(isinstance(v, str) and v for v in views)):
+            if views is not None and ((what == "cameras" and not views) or
+                                      not all(isinstance(v, str) and v for v in views)):
                 raise ValueError(f"task {self.name!r}: {what}={list(views)!r} must be camera names, e.g. "
                                  "['gripperPOV', 'corner']")
 

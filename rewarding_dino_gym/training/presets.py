@@ -27,7 +27,7 @@ class Preset:
         note: one line on what the preset is for.
         encoder_kwargs: timm build arguments of the encoder (``{"depth": 4}``: a reduced-depth surrogate for CPU RL;
             empty: the full ViT-S/16).
-        rl_envs: vector envs the preset's PPO runs use (``examples/train_ppo.py --preset``).
+        rl_envs: vector envs the preset's PPO runs use (``python -m research.ppo --n-envs``).
         mesh_keep: fraction of each visual mesh's triangles rendered (``RenderSpec.mesh_keep``; 1: full meshes).
     """
 
@@ -69,7 +69,8 @@ PRESETS: dict[str, Preset] = {
     # The paper's recipe: 25 tasks (24 Meta-World + pick-cube), 512 px, second view drawn from several scene
     # cameras, constant lr 3e-4.
     "paper": Preset(image_size=512, tasks=(), epochs=3000, pairs_per_epoch=100_000, batch_size=512,
-                    random_episodes=16, expert_episodes=16, max_steps=DEFAULT_MAX_STEPS, eval_episodes=10, lr_schedule="constant",
+                    random_episodes=16, expert_episodes=16, max_steps=DEFAULT_MAX_STEPS, eval_episodes=10,
+                    lr_schedule="constant",
                     note="paper scale: 25 tasks at 512 px, 3000 epochs of 100k pairs; for a GPU machine"),
     # ~23 minutes on 2 CPU cores with native bf16 (the embedding alone ~40 without). Embedding is the costly stage,
     # so one scene camera (not two) and the time goes to more, more varied episodes (16 + 16 per task: more object

@@ -74,7 +74,8 @@ def test_mesh_keep_is_recorded_checked_and_back_compatible():
             RenderSpec(mesh_keep=bad)
 
 
-DIGEST = ("from rewarding_dino_gym.tasks.factory import make_metaworld_env; from rewarding_dino_gym.rendering.meshes import "
+DIGEST = ("from rewarding_dino_gym.tasks.factory import make_metaworld_env; "
+          "from rewarding_dino_gym.rendering.meshes import "
           "mesh_digest, simplified_model; print(mesh_digest(simplified_model(make_metaworld_env('window-close-v3')"
           ".unwrapped.model, 0.2)))")
 

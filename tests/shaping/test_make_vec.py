@@ -153,9 +153,8 @@ def test_one_set_of_shaping_defaults():
         assert default(fn, "gamma") == defaults.DEFAULT_GAMMA, fn
         assert default(fn, "scale") == defaults.DEFAULT_SCALE == 10.0, fn
         assert default(fn, "base_reward") == defaults.DEFAULT_BASE_REWARD, fn
-    from tests.test_examples import load_example
-
     from research import ppo
+    from tests.test_examples import load_example
 
     assert ppo.Args().scale == defaults.DEFAULT_SCALE
     cleanrl = load_example("cleanrl_ppo").Args()

@@ -148,3 +148,14 @@ def test_own_env_through_collect_embed_train_and_shape(tmp_path):
     _, sr, *_ = single.step(action[1])
     assert_float32_close(vr[1], sr, terms=2)  # batch 2 vs 1 in float32 (tests/tolerances.py); two potentials
     envs.close()
+
+
+def test_a_spec_may_rotate_no_camera_but_must_name_one():
+    """rotate180=() (robosuite's task files record it) means no view is flipped; cameras=() names no view."""
+    spec = TaskSpec.from_dict({**POINT, "rotate180": []})
+    spec.check_names()  # what rdino collect --task-files runs (TaskSpec.from_file)
+    assert spec.rotate180 == ()
+    with pytest.raises(ValueError, match=r"cameras=\[\] must be camera names"):
+        TaskSpec.from_dict({**POINT, "cameras": []}).check_names()
+    with pytest.raises(ValueError, match=r"rotate180=\[''\] must be camera names"):
+        TaskSpec.from_dict({**POINT, "rotate180": [""]}).check_names()

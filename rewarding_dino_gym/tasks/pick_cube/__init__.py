@@ -13,7 +13,7 @@ from rewarding_dino_gym.common.defaults import DEFAULT_MAX_STEPS
 PICK_CUBE_ENV_ID = "RewardingDINO/FrankaPickCube-v0"
 
 if PICK_CUBE_ENV_ID not in gym.registry:
-    gym.register(PICK_CUBE_ENV_ID, entry_point="rewarding_dino_gym.tasks.pick_cube.env:PickCubeEnv", 
+    gym.register(PICK_CUBE_ENV_ID, entry_point="rewarding_dino_gym.tasks.pick_cube.env:PickCubeEnv",
                 max_episode_steps=DEFAULT_MAX_STEPS)
 
 __all__ = ["PICK_CUBE_ENV_ID", "PickCubeEnv", "PickCubeExpert"]

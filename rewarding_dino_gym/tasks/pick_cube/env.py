@@ -68,7 +68,8 @@ class PickCubeEnv(gym.Env[np.ndarray, np.ndarray]):
     reward_max = 1.0  # the analytic potential divides by this (Meta-World's is 10)
 
     def __init__(self, render_mode: str | None = None, action_scale: float = 0.015, frame_skip: int = 20,
-                 width: int = DEFAULT_IMAGE_SIZE, height: int = DEFAULT_IMAGE_SIZE, camera_name: str = "corner2") -> None:
+                 width: int = DEFAULT_IMAGE_SIZE, height: int = DEFAULT_IMAGE_SIZE,
+                 camera_name: str = "corner2") -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode {render_mode!r} is not supported; use one of "
                              f"{self.metadata['render_modes']} (or None)")

@@ -1,36 +1,34 @@
-"""One-off cross-check (issue 20): the grid's training-time diagnostics and phi_probe.py compute the same per-episode
-Spearman on the same episodes. faucet-close-v3_shaped_s0_x10's 150k checkpoint, PPO's own training path
-(train_ppo.make_vec_env: gym.make_vec of the id, SB3VecEnv, async workers, SB3 seeds 0-7) with ShapingDiagnostics,
-learning frozen (learning rate 0) and not; then phi_probe.rollouts on layouts 0-7. PPO.load seeds torch with the
-saved seed, so the frozen run and the probe draw the same stochastic actions. Output: crosscheck.txt.
+"""One-off cross-check (issue 20): the grid's training-time diagnostics and research.phi_probe compute the same
+per-episode Spearman on the same episodes. faucet-close-v3_shaped_s0_x10's 150k checkpoint, PPO's own training path
+(research.ppo.make_vec_env: gym.make_vec of the id, SB3VecEnv, async workers, SB3 seeds 0-7) with
+ShapingDiagnostics, learning frozen (learning rate 0) and not; then phi_probe.rollouts on layouts 0-7. PPO.load seeds
+torch with the saved seed, so the frozen run and the probe draw the same stochastic actions. Output: crosscheck.txt.
 
-    MUJOCO_GL=egl python examples/results/rl-grid/phi_probe_faucet_training_seeds/crosscheck.py
+Run from the repository root, which holds the ``research`` package (imported as modules, never by file path):
+
+    PYTHONPATH=. MUJOCO_GL=egl python research/results/rl-grid/phi_probe_faucet_training_seeds/crosscheck.py
 """
 import json
-import sys
 from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
+from stable_baselines3 import PPO
+
+from research import phi_probe, ppo
+from rewarding_dino_gym.registration import env_id, shipped_or_path
+from rewarding_dino_gym.shaping.diagnostics import ShapingDiagnostics, spearman
 
 RESULTS = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(RESULTS.parents[1]))  # examples/
-
-import phi_probe  # noqa: E402
-import train_ppo  # noqa: E402
-from rewarding_dino_gym.diagnostics import ShapingDiagnostics, spearman  # noqa: E402
-from stable_baselines3 import PPO  # noqa: E402
-
-from rewarding_dino_gym.registration import env_id, shipped_or_path  # noqa: E402
 
 if __name__ == "__main__":
     run = "faucet-close-v3_shaped_s0_x10"
     s = json.loads((RESULTS / f"{run}.json").read_text())
-    a = train_ppo.Args(task=s["task"], mode="shaped", seed=0, scale=s["scale"],
-                       weights=str(shipped_or_path(s["weights"])), n_envs=8, vector_strategy="async",
-                       out=Path("runs/crosscheck"))
+    a = ppo.Args(task=s["task"], mode="shaped", seed=0, scale=s["scale"],
+                 weights=str(shipped_or_path(s["weights"])), n_envs=8, vector_strategy="async",
+                 out=Path("runs/crosscheck"))
     for label, frozen in (("training callback, learning frozen", True), ("training callback, learning", False)):
-        env = train_ppo.make_vec_env(a)
+        env = ppo.make_vec_env(a)
         model = PPO.load(RESULTS / "checkpoints" / f"{run}.zip", env=env, device="cpu")
         if frozen:
             model.learning_rate = 0.0
