@@ -3,7 +3,7 @@
 ``PBRSRewardWrapper`` returns ``base + scale * (gamma * phi(s') - phi(s))``. The base reward is Meta-World's
 binary success by default (as in the paper). With phi a function of state this keeps the optimal policy; a
 learned phi sees only images, a partial observation, so the guarantee holds only as far as the cameras show
-the task-relevant state (see README, Limitations).
+the task-relevant state (docs/concepts/pbrs.md).
 
 Potentials:
 

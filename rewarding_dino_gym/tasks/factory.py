@@ -37,7 +37,7 @@ def make_metaworld_env(task: str, seed: int | None = 0, max_episode_steps: int |
     names = metaworld_task_names()
     if task not in names:
         raise ValueError(f"unknown Meta-World task {task!r}; v3 tasks are e.g. {names[:5]} ... ({len(names)} in all)")
-    # Meta-World's goal dims violate its own observation space (see README); the passive checker would repeat
+    # Meta-World's goal dims violate its own observation space (docs/guides/metaworld.md); the checker would repeat
     # that warning from every env and worker without telling anything new.
     kwargs.setdefault("disable_env_checker", True)
     env = gym.make("Meta-World/MT1", env_name=task, seed=CANONICAL_VARIANTS_SEED if seed is None else int(seed),

@@ -75,7 +75,7 @@ PRESETS: dict[str, Preset] = {
     # ~23 minutes on 2 CPU cores with native bf16 (the embedding alone ~40 without). Embedding is the costly stage,
     # so one scene camera (not two) and the time goes to more, more varied episodes (16 + 16 per task: more object
     # placements); with 2000x fewer pairs than the paper, lr 1e-3 with a cosine decay converges where 3e-4 does not
-    # (see README, "What the quickstart trades").
+    # (docs/results/quality.md, "What the quickstart trades").
     "cpu-small": Preset(image_size=224, tasks=("drawer-open-v3", "door-open-v3", "button-press-topdown-v3"),
                         epochs=16, pairs_per_epoch=32768, batch_size=512, random_episodes=16, expert_episodes=16,
                         max_steps=150, eval_episodes=3, lr_schedule="cosine", cameras=DEFAULT_CAMERAS,
@@ -83,8 +83,8 @@ PRESETS: dict[str, Preset] = {
     # What `rdino quickstart` runs (issue 22): cpu-small's tasks, data and recipe at 64 px. At 224 px the embedding
     # alone takes ~40 min on a 2-core CPU without native bf16 (fp32, ~8 img/s); at 64 px the full-depth ViT-S/16
     # embeds ~14x faster and the head trains on 16 tokens per view: the whole run took 6.6 min natively (bf16)
-    # and 9.2 min emulating a CPU without native bf16 (fp32), same verdict. The trade is resolution (README, "What
-    # the quickstart trades"); cpu-small stays for the 224 px look.
+    # and 9.2 min emulating a CPU without native bf16 (fp32), same verdict. The trade is resolution
+    # (docs/results/quality.md, "What the quickstart trades"); cpu-small stays for the 224 px look.
     "cpu-quick": Preset(image_size=64, tasks=("drawer-open-v3", "door-open-v3", "button-press-topdown-v3"),
                         epochs=16, pairs_per_epoch=32768, batch_size=512, random_episodes=16, expert_episodes=16,
                         max_steps=150, eval_episodes=3, lr_schedule="cosine", cameras=DEFAULT_CAMERAS,
