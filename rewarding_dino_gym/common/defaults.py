@@ -13,8 +13,8 @@ from typing import Any
 #: SB3 PPO's default discount: shaping is potential-based only with the learner's own gamma.
 DEFAULT_GAMMA = 0.99
 #: Multiplies ``gamma * phi(s') - phi(s)``. Measured with SB3 default PPO on window-close-v3
-#: (docs/results/rl-grid.md, "A CPU result"): with phi in ~[0, 1] and a success reward of 1, scale 1 solved 0/3 seeds in 250k steps (analytic phi)
-#: while scale 10 solved 3/3 (analytic) and 3/3 with the learned phi.
+#: (docs/results/rl-grid.md, "A CPU result"): with phi in ~[0, 1] and a success reward of 1, scale 1 solved 0/3
+#: seeds in 250k steps (analytic phi) while scale 10 solved 3/3 (analytic) and 3/3 with the learned phi.
 DEFAULT_SCALE = 10.0
 #: The sparse base reward the shaping is added to: the env's binary ``info["success"]`` (the paper's setting).
 DEFAULT_BASE_REWARD = "success"
