@@ -378,7 +378,8 @@ def test_readme_is_short_and_its_links_exist():
 def test_the_docs_name_scripts_that_exist():
     """Every example, research script and benchmark the pages name is in the repository."""
     text = "\n".join(f.read_text() for f in doc_files())
-    missing = sorted({p for p in re.findall(r"\b((?:examples|benchmarks|research)/[\w/.-]+\.(?:py|json))", text)
+    named = re.findall(r"(?<![\w/.])((?:examples|benchmarks|research)/[\w/.-]+\.(?:py|json))", text)
+    missing = sorted({p for p in named
                       if "NAME" not in p and not (ROOT / p).is_file()}
                      | {m for m in re.findall(r"python -m (research\.\w+)", text)
                         if "NAME" not in m and not (ROOT / (m.replace(".", "/") + ".py")).is_file()})
@@ -386,9 +387,8 @@ def test_the_docs_name_scripts_that_exist():
 
 
 def test_the_rl_grid_tables_in_the_docs_are_the_committed_csvs():
-    spec = importlib.util.spec_from_file_location("plot_rl", ROOT / "research" / "plot_rl.py")
-    plot = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(plot)
+    from research import plot_rl as plot
+
     runs = plot.load_runs(ROOT / "research" / "results" / "rl-grid")
     page = (DOCS / "results" / "rl-grid.md").read_text()
     stale = [line for line in plot.summary(runs) + plot.per_task_table(runs) if line not in page]
