@@ -76,19 +76,21 @@ def test_model_weights_and_stages_import_neither_registration_nor_cli():
 def test_no_import_circle():
     graph = {m: {d for d in imports(p, top_level_only=True) if d in MODULES and d != m} for m, p in MODULES.items()}
     state: dict[str, int] = {}
+    circles: list[str] = []
 
     def visit(m: str, stack: list[str]) -> None:
         state[m] = 1
         for d in graph[m]:
             if state.get(d) == 1:
-                raise AssertionError("import circle: " + " -> ".join([*stack[stack.index(d):], d]))
-            if d not in state:
+                circles.append(" -> ".join([*stack[stack.index(d):], d]))
+            elif d not in state:
                 visit(d, [*stack, d])
         state[m] = 2
 
     for m in graph:
         if m not in state:
             visit(m, [m])
+    assert circles == [], circles
 
 
 @pytest.mark.parametrize("module", sorted(MODULES))
