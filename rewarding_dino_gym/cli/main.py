@@ -20,11 +20,9 @@ from rewarding_dino_gym.rendering.headless_gl import use_headless_gl
 
 use_headless_gl()
 
-# subcommand -> its module under rewarding_dino_gym.cli, in pipeline order. Each module defines
-# add_arguments(parser) (generated from the stage's config dataclass) and run(args) -> int.
-SUBCOMMANDS: tuple[str, ...] = ("quickstart", "smoke", "collect", "data", "embed", "compress", "train", "evaluate",
-                                "score", "weights")
-# one-line help per subcommand, written here so that `rdino --help` imports no stage module (and no torch)
+# subcommand -> its one-line help, in pipeline order; the subcommand's module is rewarding_dino_gym.cli.<name>, which
+# defines add_arguments(parser) (generated from the stage's config dataclass) and run(args) -> int. The help is
+# written here so that `rdino --help` imports no stage module (and no torch).
 HELP: dict[str, str] = {
     "quickstart": "the whole pipeline at small scale (collect..evaluate)",
     "smoke": "render one task state from a model's views and score it",
@@ -37,6 +35,7 @@ HELP: dict[str, str] = {
     "score": "score recorded frames/videos offline: CSV + reward-curve PNG",
     "weights": "the shipped reward heads: list, verify checksums, path, model card; publish or push a head",
 }
+SUBCOMMANDS: tuple[str, ...] = tuple(HELP)
 
 
 def _module(name: str) -> ModuleType:
