@@ -8,6 +8,8 @@ MuJoCo pitfalls handled here (measured on MuJoCo 3.3 with Mesa llvmpipe):
   :class:`BlankFrameError` instead of being stored or scored.
 * Meta-World's corner cameras render upside down; ``rotate180`` turns them upright.
 * shadows, reflections and MSAA off ("fast") renders a 224 px frame ~10x faster.
+* llvmpipe pays each geom's vertex work whether or not the camera sees it: fast renders skip the geoms outside the
+  view frustum (:mod:`.culling`; the same frame bytes, tested), e.g. the gripper view 0.30x of 0.1's render.
 
 Cameras are the model's named cameras, or :class:`VirtualCamera` s the spec defines (``virtual_cameras``) for envs
 without suitable named ones: a free camera (lookat, distance, azimuth, elevation) or one tracking a body.
@@ -17,6 +19,8 @@ from __future__ import annotations
 
 import atexit
 import gc
+import os
+import warnings
 from dataclasses import dataclass
 from typing import Any
 
@@ -29,6 +33,12 @@ use_headless_gl()  # before MuJoCo is imported: it reads MUJOCO_GL once
 
 import mujoco  # noqa: E402
 
+from rewarding_dino_gym.rendering.culling import (  # noqa: E402
+    CULL_ENV,
+    SceneGeoms,
+    bounding_radii,
+    cull_outside_frustum,
+)
 from rewarding_dino_gym.rendering.spec import (  # noqa: E402, F401  (re-exported: their 0.1 home)
     DEFAULT_CAMERAS,
     GRIPPER_CAMERA,
@@ -86,6 +96,8 @@ class _PoolEntry:
     renderer: Any
     model: Any
     render_model: Any = None  # a simplified-mesh copy of ``model`` the renderer draws with (mesh_keep < 1)
+    radii: tuple[np.ndarray, np.ndarray] | None = None  # bounding spheres of the drawn geoms/sites (culling)
+    geoms: SceneGeoms | None = None  # numpy views of the renderer's scene geoms (culling)
 
     def sync(self) -> None:
         """Copy what envs change in their model at run time (goal markers' colours, object poses, sizes) into
@@ -130,8 +142,19 @@ def _get_renderer(model: Any, width: int, height: int, fast: bool, mesh_keep: fl
         atexit.register(release_renderers)
         _ATEXIT_REGISTERED = True
     # The pool keeps a reference to the model so its id cannot be reused by another model while we live.
-    _POOL[key] = _PoolEntry(renderer, model, None if render_model is model else render_model)
+    _POOL[key] = _PoolEntry(renderer, model, None if render_model is model else render_model,
+                            bounding_radii(render_model), _scene_geoms(renderer.scene))
     return _POOL[key]
+
+
+def _scene_geoms(scene: Any) -> SceneGeoms | None:
+    """The scene's geom views for culling, or None (render everything) where this MuJoCo lays mjvGeom out
+    otherwise: culling is a speed-up, never a reason to fail."""
+    try:
+        return SceneGeoms(scene)
+    except RuntimeError as e:
+        warnings.warn(f"frustum culling is off: {e}", RuntimeWarning, stacklevel=3)
+        return None
 
 
 def release_renderers() -> None:
@@ -177,8 +200,11 @@ class MultiViewRenderer:
         [(32, 32, 3)]
     """
 
-    def __init__(self, spec: RenderSpec) -> None:
+    def __init__(self, spec: RenderSpec, cull: bool | None = None) -> None:
         self.spec = spec
+        # Frustum culling (fast specs only) leaves the frame's bytes as they are: cull=False is the reference path;
+        # None: on unless the environment sets RDINO_FRUSTUM_CULL=0 (spawned vector-env workers inherit it)
+        self.cull = os.environ.get(CULL_ENV, "1") != "0" if cull is None else cull
         self._nominal: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 
     def check_cameras(self, env: Any) -> None:
@@ -209,6 +235,8 @@ class MultiViewRenderer:
             if s.fast:
                 renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
                 renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
+                if self.cull and entry.geoms is not None:
+                    cull_outside_frustum(entry.geoms, entry.radii, s.width / s.height)
             img = renderer.render()
             if cam in s.rotate180:
                 img = img[::-1, ::-1]
