@@ -15,9 +15,10 @@ Floors: 1 env = physics + its views + an encoder pass over its 2 frames + head +
 cores = (N x (physics + views + pipe) + one-thread encoder over 2N frames + head + PBRS) / C / N per env step:
 every core busy all the time, no overlap lost. Measured beside them: PBRSRewardWrapper (1 env), SB3 SubprocVecEnv
 + PBRSVecEnvWrapper and gymnasium AsyncVectorEnv + PBRSVectorWrapper (8 envs each), and the 8-env async step
-with full meshes and no culling (the goal's reference).
+with full meshes and no culling (the goal's reference), and the async step overlapped in groups
+(``PBRSVectorWrapper(overlap_groups=)``, :mod:`rewarding_dino_gym.shaping.overlap`).
 
-Usage: python benchmarks/bench_roofline.py [--configs 64:4:0.2 224:12:1] [--steps 30] [--envs 8]
+Usage: python benchmarks/bench_roofline.py [--configs 64:4:0.2 224:12:1] [--steps 30] [--envs 8] [--overlap 2 4]
 Run it under ``ATEN_CPU_CAPABILITY=avx2 DNNL_MAX_CPU_ISA=AVX2 MKL_ENABLE_INSTRUCTIONS=AVX2`` for the AVX2-only kind.
 """
 
@@ -129,6 +130,23 @@ def measured(model: RewardModel, n: int, steps: int) -> dict[str, float]:
             f"{n} async": batched(model, n, "async", steps, rng)}
 
 
+def overlapped_async(model: RewardModel, n: int, steps: int, groups: int) -> float:
+    """8 async envs whose frames are encoded group by group while later groups step (``overlap_groups``)."""
+    from bench_wrapper import per_step
+    from gymnasium.vector import AutoresetMode
+
+    from rewarding_dino_gym.shaping.gym_vector import PBRSVectorWrapper
+
+    envs = PBRSVectorWrapper.from_env_fns([partial(make_metaworld_env, TASK, seed=20 + i) for i in range(n)], model,
+                                          PROMPT, vectorization="async", autoreset_mode=AutoresetMode.SAME_STEP,
+                                          overlap_groups=groups)
+    envs.reset(seed=0)
+    actions = np.random.default_rng(0).uniform(-1, 1, (n, 4)).astype(np.float32)
+    t = per_step(lambda: envs.step(actions), steps)
+    envs.close()
+    return t / n
+
+
 def reference_async(cfg: RewardModelConfig, n: int, steps: int) -> float:
     """0.1's path: full meshes, no culling (workers inherit the switch), 8 async envs."""
     from bench_wrapper import batched
@@ -171,8 +189,12 @@ def rows_for(size: int, depth: int, keep: float, args: argparse.Namespace) -> li
     for what, t in measured(model, n, args.steps).items():
         floor = floor1 if what == "1 env" else floor_n
         rows.append([label, f"measured step, {what} (per env step)", ms(t), f"floor {ms(floor)}: {t / floor:.2f}x"])
-    ref = reference_async(cfg, n, args.steps)
     t_async = float(rows[-1][2]) / 1e3
+    for groups in args.overlap:
+        t = overlapped_async(model, n, args.steps, groups)
+        rows.append([label, f"measured step, {n} async overlapped in {groups} groups", ms(t),
+                     f"floor {ms(floor_n)}: {t / floor_n:.2f}x; {t / t_async:.2f}x of one pass"])
+    ref = reference_async(cfg, n, args.steps)
     rows.append([label, f"{n} async, full meshes unculled (0.1's path)", ms(ref),
                  f"now {t_async / ref:.2f}x of it; goal <= 0.5 and <= 1.3x floor at the RL configuration"])
     return rows
@@ -190,6 +212,8 @@ def main() -> None:
     ap.add_argument("--configs", nargs="+", default=["64:4:0.2", "224:12:1"], help="SIZE:DEPTH:MESH_KEEP")
     ap.add_argument("--steps", type=int, default=30)
     ap.add_argument("--envs", type=int, default=8)
+    ap.add_argument("--overlap", type=int, nargs="*", default=[2, 4],
+                    help="also measure the async step overlapped in these numbers of groups (overlap_groups)")
     args = ap.parse_args()
     warnings.simplefilter("ignore")
     rows = []

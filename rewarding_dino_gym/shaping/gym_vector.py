@@ -31,10 +31,12 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+import torch
 from gymnasium.core import ActType, ObsType
 from gymnasium.vector import AsyncVectorEnv, AutoresetMode, SyncVectorEnv, VectorEnv, VectorWrapper
 
 from rewarding_dino_gym._deprecated import renamed
+from rewarding_dino_gym.shaping.overlap import default_overlap, overlapped_step
 from rewarding_dino_gym.shaping.pbrs import (
     DEFAULT_BASE_REWARD,
     DEFAULT_GAMMA,
@@ -62,6 +64,9 @@ class PBRSVectorWrapper(VectorWrapper[ObsType, ActType, ObsType, ActType], gym.u
         model: the ``RewardModel``; ``prompt``: the goal text.
         gamma: the learner's discount. ``scale``: multiplies the shaping term (defaults: :mod:`.shaping`'s).
         base_reward: ``"success"`` (``info["success"]``), ``"env"`` or ``f(obs, reward, info)`` per sub-env.
+        overlap_groups: on a gymnasium ``AsyncVectorEnv``, step the sub-envs in this many groups and encode each
+            group's frames while the next one steps (:mod:`.overlap`: same transitions and rewards; slower on a
+            2-core CPU, so 1 by default: one encoder pass after every sub-env stepped).
 
     Example:
         >>> from gymnasium.vector import AsyncVectorEnv  # doctest: +SKIP
@@ -77,7 +82,7 @@ class PBRSVectorWrapper(VectorWrapper[ObsType, ActType, ObsType, ActType], gym.u
                      gamma: float = DEFAULT_GAMMA, scale: float = DEFAULT_SCALE,
                      base_reward: BaseReward = DEFAULT_BASE_REWARD, vectorization: str = "sync",
                      autoreset_mode: AutoresetMode = AutoresetMode.NEXT_STEP,
-                     context: str | None = "spawn") -> PBRSVectorWrapper:
+                     context: str | None = "spawn", overlap_groups: int | None = None) -> PBRSVectorWrapper:
         """A gymnasium ``SyncVectorEnv``/``AsyncVectorEnv`` of your own ``env_fns``, each rendering the model's
         views, shaped in one encoder pass per step (``gym.make_vec`` of a registered id builds the same).
 
@@ -87,11 +92,13 @@ class PBRSVectorWrapper(VectorWrapper[ObsType, ActType, ObsType, ActType], gym.u
         spec = model.config.render.nominal()
         venv = vector_env([lambda f=f: RenderViews(f(), spec) for f in env_fns], vectorization, autoreset_mode,
                           context)
-        return cls(venv, model, prompt, gamma, scale, base_reward)
+        return cls(venv, model, prompt, gamma, scale, base_reward, overlap_groups)
+
     def __init__(self, env: VectorEnv, model: Any, prompt: str, gamma: float = DEFAULT_GAMMA,
-                 scale: float = DEFAULT_SCALE, base_reward: BaseReward = DEFAULT_BASE_REWARD) -> None:
+                 scale: float = DEFAULT_SCALE, base_reward: BaseReward = DEFAULT_BASE_REWARD,
+                 overlap_groups: int | None = None) -> None:
         gym.utils.RecordConstructorArgs.__init__(self, model=model, prompt=prompt, gamma=gamma, scale=scale,
-                                                 base_reward=base_reward)
+                                                 base_reward=base_reward, overlap_groups=overlap_groups)
         VectorWrapper.__init__(self, env)
         self.potential = ModelPotential(model, prompt)
         self.gamma, self.scale, self.base_reward = check_gamma(gamma), float(scale), base_reward
@@ -101,6 +108,7 @@ class PBRSVectorWrapper(VectorWrapper[ObsType, ActType, ObsType, ActType], gym.u
                              "(with DISABLED the wrapper cannot see where episodes restart)")
         self._phi = np.zeros(self.num_envs, np.float64)
         self._autoreset = np.zeros(self.num_envs, bool)  # NEXT_STEP: sub-envs whose next step is a reset
+        self.overlap_groups = default_overlap(self.env, overlap_groups)
 
     @property
     def prompt(self) -> str:
@@ -114,18 +122,17 @@ class PBRSVectorWrapper(VectorWrapper[ObsType, ActType, ObsType, ActType], gym.u
         return obs, info
 
     def step(self, actions: ActType) -> tuple[ObsType, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
-        obs, env_rewards, terminated, truncated, info = self.env.step(actions)
+        (obs, env_rewards, terminated, truncated, info), tokens = self._step_and_encode(actions)
         n, done = self.num_envs, np.logical_or(terminated, truncated)
         everyone = range(n)
+        phis = check_finite(self.potential.score(tokens), "step")
         if self.autoreset_mode == AutoresetMode.SAME_STEP:
-            ended = np.flatnonzero(done)  # reached states in final_info; info holds the new episodes' first frames
-            frames = _frames(info.get("final_info", {}), ended, "final") + _frames(info, everyone, "step")
-            phis = check_finite(self.potential.from_frames(frames), "step")
+            ended = np.flatnonzero(done)  # tokens: the reached states of the ended sub-envs, then every sub-env's
             reached = phis[len(ended):].copy()
             reached[ended] = phis[: len(ended)]
             restart = phis[len(ended):][ended]
         else:
-            reached = check_finite(self.potential.from_frames(_frames(info, everyone, "step")), "step")
+            reached = phis
             ended = np.flatnonzero(self._autoreset)  # these steps were resets: their frame starts an episode
         real = ~self._autoreset if self.autoreset_mode == AutoresetMode.NEXT_STEP else np.ones(n, bool)
         base = np.array([base_reward_value(self.base_reward, *self._reached(obs, env_rewards, info, i, done[i]))
@@ -140,6 +147,27 @@ class PBRSVectorWrapper(VectorWrapper[ObsType, ActType, ObsType, ActType], gym.u
             self._phi[ended] = reached[ended]  # phi(s0) of the new episode
             self._autoreset = done.copy()
         return obs, rewards.astype(np.float64), terminated, truncated, info
+
+    def _step_and_encode(self, actions: ActType) -> tuple[tuple[Any, np.ndarray, np.ndarray, np.ndarray, dict],
+                                                          torch.Tensor]:
+        """The vector step and the tokens of the states it reached (SAME_STEP: ended sub-envs' reached states
+        first, then every sub-env's current one), overlapped with the workers where the env allows it."""
+        same_step = self.autoreset_mode == AutoresetMode.SAME_STEP
+        if self.overlap_groups > 1:
+            step, current, final = overlapped_step(self.env, actions, self.potential.encode, self.overlap_groups)
+            ended = np.flatnonzero(np.logical_or(step[2], step[3])) if same_step else []
+            missing = [int(i) for i in ended if int(i) not in final]
+            if missing:
+                raise RuntimeError(f"no rendered frames in the final info of sub-env(s) {missing}: wrap each "
+                                   "sub-env in RenderViews(env, model.config.render.nominal())")
+            return step, torch.cat([final[int(i)] for i in ended] + [current], dim=0)
+        step = self.env.step(actions)
+        info, everyone = step[4], range(self.num_envs)
+        frames = _frames(info, everyone, "step")
+        if same_step:
+            frames = _frames(info.get("final_info", {}), np.flatnonzero(np.logical_or(step[2], step[3])),
+                             "final") + frames
+        return step, self.potential.encode(frames)
 
     def set_prompt(self, prompt: str) -> None:
         """New goal for all sub-envs; the current potentials are recomputed from cached tokens (head pass)."""

@@ -99,9 +99,16 @@ class ModelPotential:
 
     def from_frames(self, frames: list[list[np.ndarray]]) -> np.ndarray:
         """phi for several states' frames in one encoder pass; caches the tokens of every state given."""
-        views = [np.stack([f[v] for f in frames]) for v in range(len(self.spec.cameras))]
-        self._tokens = self.model.encode_views(views)
-        return self._head(self._tokens)
+        return self.score(self.encode(frames))
+
+    def encode(self, frames: list[list[np.ndarray]]) -> torch.Tensor:
+        """Tokens ``(N, V, T, D)`` of N states' frames (each a list of the spec's views), one encoder pass."""
+        return self.model.encode_views([np.stack([f[v] for f in frames]) for v in range(len(self.spec.cameras))])
+
+    def score(self, tokens: torch.Tensor) -> np.ndarray:
+        """phi ``(N,)`` of tokens from :meth:`encode` (one head pass); caches them for :meth:`rescore_cached`."""
+        self._tokens = tokens
+        return self._head(tokens)
 
     def _head(self, tokens: Any) -> np.ndarray:
         with torch.inference_mode():

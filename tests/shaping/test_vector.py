@@ -7,6 +7,7 @@ import pytest
 from gymnasium.vector import AutoresetMode
 
 from rewarding_dino_gym.shaping.gym_vector import PBRSVectorWrapper, make_shaped_vector_env
+from rewarding_dino_gym.shaping.overlap import DEFAULT_OVERLAP_GROUPS, groups_of
 from rewarding_dino_gym.shaping.pbrs import PBRSRewardWrapper
 from tests.fake_envs import PointMassEnv
 from tests.tolerances import assert_float32_close
@@ -23,16 +24,20 @@ def model(noisy_model):
     return noisy_model
 
 
-def vector_and_single_runs(model, mode, vectorization, steps: int = STEPS) -> dict[str, np.ndarray]:
+def vector_and_single_runs(model, mode, vectorization, steps: int = STEPS,
+                           overlap_groups: int | None = None) -> dict[str, np.ndarray]:
     """The same actions through the vector wrapper and through N single-env wrappers, step by step.
 
     Returns ``(steps, N)`` arrays: ``vec_*`` and ``single_*`` for ``reward``, ``phi`` (the potential of the state
     reached, or of the new episode's reset state where the vector env reset) and ``shaping``. Asserts on the way
-    what must be exact: one encoder pass per vector step, the episode boundaries, the env's own reward.
+    what must be exact: one encoder pass per vector step (per sub-env group where the async step overlaps), the
+    episode boundaries, the env's own reward.
     """
     actions = np.random.default_rng(0).uniform(-1, 1, (steps, N, 2)).astype(np.float32)
     envs = make_shaped_vector_env([point_mass] * N, model, PROMPT, gamma=0.9, base_reward="env",
-                                  vectorization=vectorization, autoreset_mode=mode)
+                                  vectorization=vectorization, autoreset_mode=mode, overlap_groups=overlap_groups)
+    passes = len(groups_of(N, envs.overlap_groups))
+    assert passes == min(N, overlap_groups or DEFAULT_OVERLAP_GROUPS)
     calls = model.image_encoder.calls
     envs.reset(seed=10)
     singles = [PBRSRewardWrapper(point_mass(), model, prompt=PROMPT, gamma=0.9, base_reward="env") for _ in range(N)]
@@ -46,7 +51,7 @@ def vector_and_single_runs(model, mode, vectorization, steps: int = STEPS) -> di
     for t in range(steps):
         before = model.image_encoder.calls
         _, rewards, term, trunc, info = envs.step(actions[t])
-        assert model.image_encoder.calls == before + 1  # one encoder pass for every sub-env (and final frames)
+        assert model.image_encoder.calls == before + passes  # one pass per group: every sub-env (and final frames)
         assert "rdino/frames" not in info and "rdino/frames" not in info.get("final_info", {})
         out["vec_reward"][t], out["vec_phi"][t] = rewards, info["rdino/potential"]
         out["vec_shaping"][t] = info["rdino/shaping"]
@@ -74,10 +79,12 @@ def vector_and_single_runs(model, mode, vectorization, steps: int = STEPS) -> di
     return out
 
 
-@pytest.mark.parametrize("vectorization", ["sync", "async"])
+@pytest.mark.parametrize("vectorization", ["sync", "async", "async-overlap"])
 @pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP])
 def test_vector_wrapper_equals_single_env_wrappers(model, mode, vectorization):
-    run = vector_and_single_runs(model, mode, vectorization)
+    # async-overlap: sub-envs step in 2 groups, the first group's frames encoded while the second steps
+    run = vector_and_single_runs(model, mode, vectorization.split("-")[0],
+                                 overlap_groups=2 if vectorization.endswith("overlap") else None)
     # float32 potentials of batch N vs batch 1: equal up to float32 reordering (tests/tolerances.py); a reward and
     # a shaping term carry two potentials (gamma * phi' - phi), so 1 + gamma of that
     assert_float32_close(run["vec_phi"], run["single_phi"], msg="potential")
