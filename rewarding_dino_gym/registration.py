@@ -192,7 +192,7 @@ def make_shaped_vec(task: str | TaskSpec, num_envs: int = 1, weights: str | os.P
                     encoder_weights: str | None = None, vector_strategy: str = "sync",
                     autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
                     env_wrappers: Sequence[Callable[[gym.Env], gym.Env]] = (), context: str | None = "spawn",
-                    **env_kwargs: Any) -> gym.vector.VectorEnv:
+                    overlap_groups: int | None = None, **env_kwargs: Any) -> gym.vector.VectorEnv:
     """``gym.make_vec`` of a shaped id: ``num_envs`` sub-envs shaped in **one** encoder pass per vector step.
 
     Sub-env i is the env ``gym.make(id, seed=seed + i)`` would wrap (``seed`` None: fresh entropy for each), and
@@ -204,7 +204,8 @@ def make_shaped_vec(task: str | TaskSpec, num_envs: int = 1, weights: str | os.P
     gymnasium's ``NEXT_STEP`` (default) or ``SAME_STEP``. ``env_wrappers``: applied to each sub-env, innermost
     first (gymnasium's ``make_vec(wrappers=...)`` and ``vector_kwargs`` only exist for ``vectorization_mode=
     "sync"/"async"``, which vectorise single shaped envs: one encoder pass per sub-env). ``potential="analytic"``
-    has no encoder to batch; its sub-envs are single analytic wrappers.
+    has no encoder to batch; its sub-envs are single analytic wrappers. ``overlap_groups`` (async only): encode
+    groups of sub-envs while later ones step (``PBRSVectorWrapper``; off by default, slower on 2 cores).
     """
     from rewarding_dino_gym.shaping import gym_vector  # heavy: torch, MuJoCo; import registers ids only
 
@@ -228,7 +229,7 @@ def make_shaped_vec(task: str | TaskSpec, num_envs: int = 1, weights: str | os.P
     fns = [partial(_sub_env, make_task_env, task, s, tuple(env_wrappers), env_kwargs) for s in seeds]
     return gym_vector.PBRSVectorWrapper.from_env_fns(fns, model, prompt or default_prompt(task),
                                                      vectorization=vector_strategy, autoreset_mode=mode,
-                                                     context=context, **shaping)
+                                                     context=context, overlap_groups=overlap_groups, **shaping)
 
 
 def _sub_env(make: Callable[..., gym.Env], task: str | TaskSpec, seed: int | None,
