@@ -41,7 +41,8 @@ def stacked(frames) -> np.ndarray:
     return np.stack([np.stack(f) for f in frames]).astype(np.float32)
 
 
-@pytest.mark.parametrize(("mode", "groups"), [(AutoresetMode.NEXT_STEP, 2), (AutoresetMode.SAME_STEP, N)])
+# SAME_STEP: the reached states' frames too; NEXT_STEP is covered through the wrapper (tests/shaping/test_vector.py)
+@pytest.mark.parametrize(("mode", "groups"), [(AutoresetMode.SAME_STEP, 2)])
 def test_overlapped_step_equals_async_vector_env_step(mode, groups):
     plain = AsyncVectorEnv([point_mass] * N, autoreset_mode=mode, context="spawn")
     grouped = AsyncVectorEnv([point_mass] * N, autoreset_mode=mode, context="spawn")
