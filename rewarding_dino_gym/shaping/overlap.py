@@ -40,8 +40,8 @@ from rewarding_dino_gym.shaping.pbrs import FRAMES_KEY
 #: sub-env groups per vector step by default: 1, one encoder pass after every sub-env stepped (see above)
 DEFAULT_OVERLAP_GROUPS = 1
 
-#: torch threads for the encoder while workers step beside it: more spin at OpenMP barriers on the cores the
-#: workers need (measured: 2 threads there made the overlapped step slower than none)
+#: torch threads for the encoder while workers step beside it: more would spin at OpenMP barriers on the cores
+#: the workers need (measured on 2 cores: with 1 or 2 threads the overlapped step was slower than one pass)
 _SHARED_THREADS = 1
 
 Frames = list[np.ndarray]
@@ -92,19 +92,29 @@ def overlapped_step(env: AsyncVectorEnv, actions: Any, encode: Encode, groups: i
     successes = [True] * env.num_envs  # sub-envs never sent a step (after a failure) count as fine
     current: list[torch.Tensor | None] = [None] * env.num_envs
     final: dict[int, torch.Tensor] = {}
+    sent = list(parts[0])
     _send(env, parts[0], acts)
     env._state = AsyncState.WAITING_STEP
-    for k, part in enumerate(parts):
-        for i in part:
-            results[i], successes[i] = env.parent_pipes[i].recv()
-        if not all(successes[i] for i in part):
-            break  # raised below, once the failed workers' errors are read
-        if k + 1 < len(parts):
-            _send(env, parts[k + 1], acts)  # the next group steps while this one is encoded
-            with _threads(_SHARED_THREADS):  # leave the other cores to the stepping workers
-                _encode_group(part, results, encode, current, final)
-        else:
-            _encode_group(part, results, encode, current, final)  # nothing else runs: every thread
+    try:
+        for k, part in enumerate(parts):
+            for i in part:
+                results[i], successes[i] = env.parent_pipes[i].recv()
+            if not all(successes[i] for i in part):
+                break  # raised below, once the failed workers' errors are read
+            if k + 1 < len(parts):
+                _send(env, parts[k + 1], acts)  # the next group steps while this one is encoded
+                sent += list(parts[k + 1])
+                with _threads(_SHARED_THREADS):  # leave the other cores to the stepping workers
+                    _encode_group(part, results, encode, current, final)
+            else:
+                _encode_group(part, results, encode, current, final)  # nothing else runs: every thread
+    except BaseException:
+        # the encoder failed (or an interrupt): collect what the workers still owe, so the env stays usable
+        for i in sent:
+            if results[i] is None:
+                results[i], successes[i] = env.parent_pipes[i].recv()
+        env._state = AsyncState.DEFAULT
+        raise
     env._raise_if_errors(successes)
     return _assemble(env, results), torch.cat(current, dim=0), final  # type: ignore[arg-type]
 

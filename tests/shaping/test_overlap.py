@@ -103,3 +103,18 @@ def test_overlap_groups_are_checked_and_only_gymnasium_async_is_driven():
     assert [g.tolist() for g in groups_of(5, 2)] == [[0, 1, 2], [3, 4]]
     assert [g.tolist() for g in groups_of(3, 3)] == [[0], [1], [2]]
     assert [g.tolist() for g in groups_of(2, 4)] == [[0], [1]]
+
+
+def test_an_encoder_failure_leaves_the_env_usable():
+    envs = AsyncVectorEnv([point_mass] * 3, context="spawn")
+    envs.reset(seed=0)
+    zero = np.zeros((3, 2), np.float32)
+
+    def broken(sets):
+        raise MemoryError("encoder out of memory")
+
+    with pytest.raises(MemoryError):
+        overlapped_step(envs, zero, broken, 3)
+    obs, *_ = envs.step(zero)  # every worker answered: the env steps on
+    assert obs.shape == (3, 4)
+    envs.close()
