@@ -49,6 +49,7 @@ from rewarding_dino_gym.shaping.pbrs import (
     base_reward_value,
     check_finite,
     check_gamma,
+    no_frames_error,
     pbrs,
 )
 
@@ -158,8 +159,7 @@ class PBRSVectorWrapper(VectorWrapper[ObsType, ActType, ObsType, ActType], gym.u
             ended = np.flatnonzero(np.logical_or(step[2], step[3])) if same_step else []
             missing = [int(i) for i in ended if int(i) not in final]
             if missing:
-                raise RuntimeError(f"no rendered frames in the final info of sub-env(s) {missing}: wrap each "
-                                   "sub-env in RenderViews(env, model.config.render.nominal())")
+                raise no_frames_error("final", missing)
             return step, torch.cat([final[int(i)] for i in ended] + [current], dim=0)
         step = self.env.step(actions)
         info, everyone = step[4], range(self.num_envs)
@@ -187,8 +187,7 @@ def _frames(info: dict, envs: Sequence[int] | np.ndarray, where: str) -> list[li
     arr, mask = info.get(FRAMES_KEY), info.get(f"_{FRAMES_KEY}")
     missing = [int(i) for i in envs if arr is None or mask is None or not mask[i]]
     if missing:
-        raise RuntimeError(f"no rendered frames in the {where} info of sub-env(s) {missing}: wrap each sub-env in "
-                           "RenderViews(env, model.config.render.nominal()) (make_shaped_vector_env does)")
+        raise no_frames_error(where, missing)
     return [arr[i] for i in envs]
 
 

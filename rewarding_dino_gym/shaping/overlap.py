@@ -35,7 +35,7 @@ from gymnasium.vector import AsyncVectorEnv
 from gymnasium.vector.async_vector_env import AsyncState
 from gymnasium.vector.utils import concatenate, iterate
 
-from rewarding_dino_gym.shaping.pbrs import FRAMES_KEY
+from rewarding_dino_gym.shaping.pbrs import FRAMES_KEY, no_frames_error
 
 #: sub-env groups per vector step by default: 1, one encoder pass after every sub-env stepped (see above)
 DEFAULT_OVERLAP_GROUPS = 1
@@ -57,8 +57,7 @@ def default_overlap(env: Any, groups: int | None) -> int:
     """The overlap groups a wrapper uses: ``groups`` as given (checked), else the default."""
     if groups is None:
         return DEFAULT_OVERLAP_GROUPS if can_overlap(env) else 1
-    if groups < 1:
-        raise ValueError(f"overlap_groups must be >= 1 (1: no overlap), got {groups}")
+    groups_of(1, groups)  # checks groups >= 1
     if groups > 1 and not can_overlap(env):
         raise ValueError(f"overlap_groups={groups} needs a gymnasium AsyncVectorEnv, got {type(env).__name__}: "
                          "pass overlap_groups=1 (or None) for other vector envs")
@@ -68,7 +67,7 @@ def default_overlap(env: Any, groups: int | None) -> int:
 def groups_of(n: int, groups: int) -> list[np.ndarray]:
     """``n`` sub-env indices in ``groups`` contiguous, near-equal groups (fewer when ``n < groups``)."""
     if groups < 1:
-        raise ValueError(f"overlap groups must be >= 1, got {groups}")
+        raise ValueError(f"overlap_groups must be >= 1 (1: no overlap), got {groups}")
     return [g for g in np.array_split(np.arange(n), min(groups, n)) if len(g)]
 
 
@@ -145,8 +144,7 @@ def _encode_group(part: Sequence[int], results: list[Any], encode: Encode, curre
             sets.append(reached.pop(FRAMES_KEY))
             owners.append(("final", i))
         if FRAMES_KEY not in info:
-            raise RuntimeError(f"no rendered frames in the step info of sub-env {i}: wrap each sub-env in "
-                               "RenderViews(env, model.config.render.nominal()) (make_shaped_vec does)")
+            raise no_frames_error("step", [int(i)])
         sets.append(info.pop(FRAMES_KEY))
         owners.append(("current", i))
     tokens = encode(sets)

@@ -326,6 +326,13 @@ def make_potential(potential: Any, prompt: str | None) -> Any:
 FRAMES_KEY = f"{NS}/frames"
 
 
+def no_frames_error(where: str, envs: list[int] | None = None) -> RuntimeError:
+    """The one error every vector wrapper raises when a sub-env's info carries no rendered frames."""
+    who = "the sub-envs" if envs is None else f"sub-env(s) {envs}"
+    return RuntimeError(f"no rendered frames in the {where} info of {who}: wrap each sub-env in "
+                        "RenderViews(env, model.config.render.nominal()) (make_shaped_vec does)")
+
+
 class RenderViews(gym.Wrapper):
     """Puts the views of the state after every ``reset``/``step`` into ``info["rdino/frames"]``.
 

@@ -37,6 +37,7 @@ from rewarding_dino_gym.shaping.pbrs import (  # noqa: F401  (RenderViews, FRAME
     base_reward_value,
     check_finite,
     check_gamma,
+    no_frames_error,
     pbrs,
     record_shaping,
 )
@@ -95,8 +96,7 @@ class PBRSVecEnvWrapper(VecEnvWrapper):
         try:
             return [info.pop(FRAMES_KEY) for info in infos]
         except KeyError as e:
-            raise RuntimeError(f"no rendered frames in the sub-envs' {where} infos: wrap each sub-env in "
-                               "RenderViews(env, model.config.render) (make_shaped_vec_env does)") from e
+            raise no_frames_error(where) from e
 
     def reset(self) -> Any:
         obs = self.venv.reset()
