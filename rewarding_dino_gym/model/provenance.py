@@ -36,6 +36,7 @@ class Recipe:
     min_delta: float | None = None
     seed: int | None = None
     preset: str | None = None
+    policy_share: float | None = None  # None (uniform frames) is left out of to_dict: older records stay byte-equal
 
 
 @dataclass
@@ -80,6 +81,8 @@ class TrainingRecord:
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
         del d["task_specs"]
+        if self.recipe.policy_share is None:
+            del d["recipe"]["policy_share"]
         if self.task_specs:
             d["task_specs"] = {k: v.to_dict() for k, v in self.task_specs.items()}
         return d

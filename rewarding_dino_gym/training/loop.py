@@ -79,6 +79,9 @@ class TrainConfig:
         weight_decay: AdamW weight decay (paper 0.03).
         tau: RankNet temperature (paper 2).
         min_delta: analytic pairs need |reward difference| >= this (normalised reward).
+        policy_share: analytic pairs only: the share of each task's training frames drawn from its saved-policy
+            episodes (rdino collect --policies), in tasks that have them, e.g. 0.3; None: every kept frame is
+            equally likely (the paper's sampling). Validation pairs stay uniform.
         seed: seeds the head, the pairs and the validation split.
         val_fraction: share of trajectories held out for validation (by trajectory, per task and policy kind).
         val_pairs: validation pairs (fixed for the run).
@@ -113,6 +116,7 @@ class TrainConfig:
     weight_decay: float = field(default=0.03, metadata=_resume())
     tau: float = field(default=DEFAULT_TAU, metadata=_resume())
     min_delta: float = field(default=DEFAULT_MIN_DELTA, metadata=_resume())
+    policy_share: float | None = field(default=None, metadata=_resume())
     seed: int = field(default=0, metadata=_resume())
     val_fraction: float = field(default=0.2, metadata=_resume())
     val_pairs: int = 4096
@@ -149,6 +153,9 @@ class TrainConfig:
                              f"{self.pairs_per_epoch}, {self.batch_size}")
         if self.lr_schedule not in get_args(LrSchedule):
             raise ValueError(f"unknown lr_schedule {self.lr_schedule!r}; use one of {get_args(LrSchedule)}")
+        if self.policy_share is not None and (self.supervision != "analytic" or not 0 < self.policy_share < 1):
+            raise ValueError(f"policy_share={self.policy_share} needs supervision='analytic' and a value in (0, 1); "
+                             "leave it None to draw frames uniformly")
         if not 0 < self.val_fraction < 1:
             raise ValueError(f"val_fraction must be in (0, 1), got {self.val_fraction}")
 
@@ -168,7 +175,7 @@ PRESET_RECIPE: tuple[str, ...] = tuple(f.name for f in fields(TrainConfig)
 def make_source(config: TrainConfig, index: dict[str, np.ndarray]) -> PairSource:
     kind = config.supervision
     if kind == "analytic":
-        return AnalyticRewardSource(index["reward_norm"], config.min_delta)
+        return AnalyticRewardSource(index["reward_norm"], config.min_delta, index["policy"], config.policy_share)
     if kind == "sparse":
         return SparseSuccessSource(index["success"].astype(bool))
     if kind == "demo":

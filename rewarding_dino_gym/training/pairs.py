@@ -4,6 +4,7 @@ Every source answers one question: *within a task, which pairs of frames are str
 returns pairs already oriented (first element preferred), so all sources feed the same loss with y = +1:
 
 * :class:`AnalyticRewardSource` (default): normalised analytic rewards, pairs with |dr| >= min_delta (0.01);
+  optionally with a fixed share of each task's frames drawn from its saved-policy episodes (``policy_share``);
 * :class:`SparseSuccessSource`: success frames preferred over non-success frames;
 * :class:`DemoOrderSource`: a later frame of an expert trajectory preferred over an earlier one (by default only
   up to the first success, after which the collection's expert hands over to a random policy);
@@ -24,9 +25,13 @@ from typing import Protocol
 
 import numpy as np
 
+from rewarding_dino_gym.collect.dataset import POLICY_KINDS
 from rewarding_dino_gym.common.defaults import DEFAULT_MIN_DELTA
 from rewarding_dino_gym.tasks.catalogue import task_info
 from rewarding_dino_gym.tasks.spec import TaskSpec
+
+#: The dataset index's ``policy`` value of saved-policy episodes (``rdino collect --policies``).
+POLICY_KIND = POLICY_KINDS.index("policy")
 
 
 class PairSource(Protocol):
@@ -40,11 +45,16 @@ class PairSource(Protocol):
 
 
 def _rejection_pairs(rows: np.ndarray, n: int, rng: np.random.Generator, value: np.ndarray,
-                     min_delta: float) -> tuple[np.ndarray, np.ndarray]:
-    """Uniform pairs of ``rows`` whose ``value`` differs by >= min_delta, oriented higher first."""
+                     min_delta: float, p: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Pairs of ``rows`` whose ``value`` differs by >= min_delta, oriented higher first; each frame drawn
+    uniformly, or with probabilities ``p`` (one per row of ``rows``)."""
+    def draw() -> np.ndarray:
+        # the uniform path keeps its own RNG calls, so unweighted runs draw exactly the pairs they always did
+        return rows[rng.integers(0, len(rows), 2 * n) if p is None else rng.choice(len(rows), 2 * n, p=p)]
+
     better, worse, have = [], [], 0
     for _ in range(1000):
-        i, j = rows[rng.integers(0, len(rows), 2 * n)], rows[rng.integers(0, len(rows), 2 * n)]
+        i, j = draw(), draw()
         d = value[i] - value[j]
         ok = np.abs(d) >= min_delta
         i, j, d = i[ok], j[ok], d[ok]
@@ -56,18 +66,46 @@ def _rejection_pairs(rows: np.ndarray, n: int, rng: np.random.Generator, value: 
     raise ValueError(f"could not draw {n} pairs with |d| >= {min_delta} from {len(rows)} rows")
 
 
+def policy_share_weights(kinds: np.ndarray, share: float) -> np.ndarray | None:
+    """Draw probabilities over one task's rows that give its saved-policy rows (kind 2) ``share`` of the
+    draws and the other rows the rest, uniformly within each group; None (uniform) when the task has no
+    policy rows or only policy rows."""
+    is_policy = kinds == POLICY_KIND
+    n_policy = int(is_policy.sum())
+    if n_policy in (0, len(kinds)):
+        return None
+    return np.where(is_policy, share / n_policy, (1.0 - share) / (len(kinds) - n_policy))
+
+
 @dataclass
 class AnalyticRewardSource:
+    """Pairs ordered by normalised analytic reward, |dr| >= ``min_delta``.
+
+    With ``policy`` (each dataset row's policy kind) and ``policy_share``, every frame of a pair comes from the
+    task's saved-policy episodes with probability ``policy_share`` (where the task has them), so adding policy
+    episodes neither drowns the random and expert frames nor is drowned by them."""
+
     reward_norm: np.ndarray
     min_delta: float = DEFAULT_MIN_DELTA
+    policy: np.ndarray | None = None
+    policy_share: float | None = None
     name: str = "analytic"
+
+    def __post_init__(self) -> None:
+        if self.policy_share is not None:
+            if not 0.0 < self.policy_share < 1.0:
+                raise ValueError(f"policy_share must be in (0, 1), got {self.policy_share}; None draws every "
+                                 "frame uniformly")
+            if self.policy is None:
+                raise ValueError("policy_share needs policy: each row's policy kind (the dataset index's column)")
 
     def has_pairs(self, rows: np.ndarray) -> bool:
         v = self.reward_norm[rows]
         return len(rows) > 1 and float(v.max() - v.min()) >= self.min_delta
 
     def sample(self, rows: np.ndarray, n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-        return _rejection_pairs(rows, n, rng, self.reward_norm, self.min_delta)
+        p = (None if self.policy_share is None else policy_share_weights(self.policy[rows], self.policy_share))
+        return _rejection_pairs(rows, n, rng, self.reward_norm, self.min_delta, p)
 
 
 @dataclass

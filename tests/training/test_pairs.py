@@ -88,3 +88,26 @@ def test_no_pairs_for_a_task_is_a_clear_error(tmp_path):
         sampler_for(ds, AnalyticRewardSource(ds.index["reward_norm"]))
     with pytest.raises(ValueError, match="no second view"):
         sampler_for(ds, SparseSuccessSource(ds.index["step"] > 5), second=())
+
+
+def test_policy_share_fixes_the_share_of_saved_policy_frames(tmp_path):
+    ds = Dataset(write_fake_dataset(tmp_path, episodes=4, steps=30, saved_policy_episodes=1))
+    ix = ds.index
+    rows = ds.task_rows(TASKS[0])
+    kinds = ix["policy"][rows]
+    assert 0 < (kinds == 2).mean() < 0.3  # few policy rows: uniform draws would pick them rarely
+    weighted = AnalyticRewardSource(ix["reward_norm"], 0.0, ix["policy"], 0.5)  # min_delta 0: no rejection
+    drawn = np.concatenate(weighted.sample(rows, 20000, np.random.default_rng(0)))
+    assert abs((ix["policy"][drawn] == 2).mean() - 0.5) < 0.01  # 40,000 draws: 4 sigma of the share is 0.01
+    for group in (drawn[ix["policy"][drawn] == 2], drawn[ix["policy"][drawn] != 2]):  # uniform within a group
+        counts = np.unique(group, return_counts=True)[1]
+        assert counts.std() < 4 * np.sqrt(counts.mean())
+    # rows without policy frames draw exactly the pairs the uniform source draws
+    plain = rows[kinds != 2]
+    np.testing.assert_array_equal(weighted.sample(plain, 500, np.random.default_rng(1)),
+                                  AnalyticRewardSource(ix["reward_norm"], 0.0).sample(plain, 500,
+                                                                                      np.random.default_rng(1)))
+    with pytest.raises(ValueError, match=r"policy_share must be in \(0, 1\), got 1.0"):
+        AnalyticRewardSource(ix["reward_norm"], 0.0, ix["policy"], 1.0)
+    with pytest.raises(ValueError, match="policy_share needs policy"):
+        AnalyticRewardSource(ix["reward_norm"], 0.0, None, 0.5)

@@ -125,6 +125,10 @@ def test_bad_configs_fail_before_training(cache, tmp_path):
         train(cfg(cache, tmp_path / "x", second_views=("topview",)), progress=False)
     with pytest.raises(ValueError, match=r"task\(s\) \['window-open-v3'\] are not in the dataset"):
         train(cfg(cache, tmp_path / "x", tasks=("window-open-v3",)), progress=False)
+    with pytest.raises(ValueError, match=r"policy_share=0.3 needs supervision='analytic'"):
+        cfg(cache, tmp_path / "x", supervision="sparse", policy_share=0.3)
+    with pytest.raises(ValueError, match=r"policy_share=1.5 needs .* a value in \(0, 1\)"):
+        cfg(cache, tmp_path / "x", policy_share=1.5)
     with pytest.raises(ValueError, match="needs preference_file"):
         cfg(cache, tmp_path / "x", supervision="preferences")
     meta = json.loads((cache / "cache.json").read_text())
@@ -195,3 +199,13 @@ def test_resume_with_another_recipe_is_refused(cache, tmp_path):
     assert len(again.history) == 1
     fresh = train(cfg(cache, tmp_path / "r", epochs=1, pairs_per_epoch=256, lr=3e-4, resume=False), progress=False)
     assert len(fresh.history) == 1
+
+
+def test_policy_share_is_recorded_in_the_recipe(cache, tmp_path):
+    train(cfg(cache, tmp_path / "share", epochs=1, pairs_per_epoch=512, policy_share=0.3), progress=False)
+    recipe = json.loads((tmp_path / "share" / "best" / "config.json").read_text())["training"]["recipe"]
+    assert recipe["policy_share"] == 0.3
+    assert RewardModel.from_pretrained(tmp_path / "share" / "best").config.training.recipe.policy_share == 0.3
+    train(cfg(cache, tmp_path / "plain", epochs=1, pairs_per_epoch=512), progress=False)
+    plain = json.loads((tmp_path / "plain" / "best" / "config.json").read_text())["training"]["recipe"]
+    assert "policy_share" not in plain  # uniform runs write the records they always did

@@ -1,0 +1,94 @@
+"""Does a head candidate meet a grid file's ``heads_note``? The whole check, from committed reports.
+
+Issue 35's criteria for the learned runs' head (``research/results/rl-grid-s345/grid.json``, fixed before any
+learned run), each read from ``rdino evaluate`` reports:
+
+1. on the evaluation set (seed-1 layouts, every training task): accuracy above the best trivial baseline on each
+   task the head trained on;
+2. on the same set: random-trajectory Kendall tau >= ``rl_grid.MIN_TAU_RANDOM`` on each grid task, less the grid
+   file's ``tau_exempt`` tasks;
+3. on the held-out seed-2 PPO states (``rl-grid/policy-states-s2/steps150`` and ``steps500``): accuracy among
+   them higher, and overrating lower, than the reference head's reports on the same datasets.
+
+Usage (exit status 0 when every criterion is met)::
+
+  python -m research.head_criteria --grid research/results/rl-grid-s345/grid.json \\
+      --report HEAD/report/report.json --policy HEAD/report-policy-s2-150/report.json \\
+      HEAD/report-policy-s2-500/report.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from research.rl_grid import MIN_TAU_RANDOM
+
+RESULTS = Path(__file__).resolve().parent / "results"
+#: The grid head's reports on the held-out PPO states (the reference of criterion 3), per episode length.
+REFERENCE = tuple(RESULTS / "rl-grid" / "policy-states-s2" / f"steps{n}" / "report.json" for n in (150, 500))
+
+
+def _load(path: Path) -> dict:
+    return json.loads(Path(path).read_text())
+
+
+def task_rows(report: dict, grid_tasks: list[str], tau_exempt: dict[str, str]) -> tuple[list[str], bool]:
+    """Criteria 1 and 2: one markdown row per trained task, and whether all of them pass."""
+    lines = [f"| task | accuracy | best baseline | beats it | tau random | tau >= {MIN_TAU_RANDOM:.1f} |",
+             "|---|---|---|---|---|---|"]
+    ok_all = True
+    for t in report["tasks"]:
+        if t["task"] not in report["trained_tasks"]:
+            continue  # a held-out task (drawer-close) is reported by rdino evaluate, not judged here
+        best = max(t["baselines"].values())
+        beats = t["accuracy"] > best
+        tau = t["tau_mean"]["random"]
+        if t["task"] not in grid_tasks:
+            tau_cell = "(not a grid task)"
+            tau_ok = True
+        elif t["task"] in tau_exempt:
+            tau_cell, tau_ok = "exempt", True
+        else:
+            tau_ok = tau is not None and tau >= MIN_TAU_RANDOM
+            tau_cell = "yes" if tau_ok else "**no**"
+        ok_all &= beats and tau_ok
+        lines.append(f"| {t['task']} | {t['accuracy']:.3f} | {best:.3f} | {'yes' if beats else '**no**'} | "
+                     f"{tau:.3f} | {tau_cell} |")
+    return lines, ok_all
+
+
+def policy_rows(policy: list[Path], reference: tuple[Path, ...] = REFERENCE) -> tuple[list[str], bool]:
+    """Criterion 3: accuracy among the held-out PPO states (higher) and their overrating (lower), per length."""
+    lines = ["| held-out PPO states | accuracy among them (reference) | overrating (reference) | tau per rollout "
+             "(reference) | met |", "|---|---|---|---|---|"]
+    ok_all = True
+    for mine_path, ref_path in zip(policy, reference, strict=True):
+        mine, ref = (_load(p)["overall"]["policy_states"] for p in (mine_path, ref_path))
+        ok = mine["accuracy"] > ref["accuracy"] and mine["overrating"] < ref["overrating"]
+        ok_all &= ok
+        lines.append(f"| {ref_path.parent.name} | {mine['accuracy']:.3f} ({ref['accuracy']:.3f}) | "
+                     f"{mine['overrating']:+.3f} ({ref['overrating']:+.3f}) | {mine['tau_mean']:.3f} "
+                     f"({ref['tau_mean']:.3f}) | {'yes' if ok else '**no**'} |")
+    return lines, ok_all
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--grid", type=Path, required=True, help="the grid file whose heads_note is checked")
+    p.add_argument("--report", type=Path, required=True, help="the head's report.json on the evaluation set")
+    p.add_argument("--policy", type=Path, nargs=2, required=True, metavar=("STEPS150", "STEPS500"),
+                   help="the head's report.json on policy-eval-s2-150 and policy-eval-s2-500")
+    a = p.parse_args()
+    grid = _load(a.grid)
+    tasks, ok_tasks = task_rows(_load(a.report), grid["tasks"], grid.get("tau_exempt") or {})
+    pol, ok_pol = policy_rows(a.policy)
+    ok = ok_tasks and ok_pol
+    print("\n".join(tasks + [""] + pol) + f"\n\n{'meets' if ok else 'does NOT meet'} {a.grid}'s heads_note")
+    sys.exit(0 if ok else 1)
+
+
+if __name__ == "__main__":
+    main()

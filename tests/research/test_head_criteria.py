@@ -1,0 +1,59 @@
+"""research.head_criteria: the committed candidate v3 fails heads_note exactly where its README says, and a
+report that clears every bar passes."""
+
+from __future__ import annotations
+
+import copy
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+from research.head_criteria import REFERENCE, policy_rows, task_rows
+
+ROOT = Path(__file__).resolve().parents[2]
+GRID = ROOT / "research" / "results" / "rl-grid-s345" / "grid.json"
+V3 = GRID.parent / "head-candidate-v3"
+
+
+def _grid() -> dict:
+    return json.loads(GRID.read_text())
+
+
+def test_candidate_v3_fails_on_assembly_door_lock_and_the_policy_states():
+    grid = _grid()
+    lines, ok = task_rows(json.loads((V3 / "report" / "report.json").read_text()), grid["tasks"],
+                          grid["tau_exempt"])
+    failing = [row.split(" | ")[0].strip("| ") for row in lines[2:] if "**no**" in row]
+    assert not ok and failing == ["assembly-v3", "door-lock-v3"]
+    assert any(row.startswith("| door-open-v3 ") and "exempt" in row for row in lines)
+    assert not any("drawer-close" in row for row in lines)  # held out of training: not judged
+    rows, ok = policy_rows([V3 / f"report-policy-s2-{n}" / "report.json" for n in (150, 500)])
+    assert not ok and sum("**no**" in r for r in rows) == 2
+    assert "0.683 (0.697)" in rows[2] and "+0.019 (+0.036)" in rows[2]
+
+
+def test_the_reference_does_not_beat_itself():
+    assert not policy_rows(list(REFERENCE))[1]  # strictly higher accuracy and lower overrating are required
+
+
+def test_a_report_clearing_every_bar_passes(tmp_path):
+    report = json.loads((V3 / "report" / "report.json").read_text())
+    for t in report["tasks"]:
+        t["accuracy"] = max(t["baselines"].values()) + 0.01
+        t["tau_mean"]["random"] = max(t["tau_mean"]["random"], 0.31)
+    (tmp_path / "report.json").write_text(json.dumps(report))
+    policy = []
+    for ref in REFERENCE:
+        r = copy.deepcopy(json.loads(ref.read_text()))
+        r["overall"]["policy_states"]["accuracy"] += 0.001
+        r["overall"]["policy_states"]["overrating"] -= 0.001
+        policy.append(tmp_path / f"{ref.parent.name}.json")
+        policy[-1].write_text(json.dumps(r))
+    cmd = [sys.executable, "-m", "research.head_criteria", "--grid", str(GRID), "--report",
+           str(tmp_path / "report.json"), "--policy", *map(str, policy)]
+    done = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert "meets" in done.stdout and "**no**" not in done.stdout
+    policy[0].write_text(json.dumps(json.loads(REFERENCE[0].read_text())))  # back to the reference: not better
+    assert subprocess.run(cmd, cwd=ROOT, capture_output=True).returncode == 1
