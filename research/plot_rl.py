@@ -1,7 +1,8 @@
-"""Fraction of runs solved vs training steps per reward mode, with 95% bootstrapped confidence intervals.
+"""Fraction of runs solved vs training steps per reward mode, with 95% confidence intervals.
 
 Reads the CSVs written by :mod:`research.ppo`. A run counts as solved from the first evaluation at which all its
-rollouts succeeded (training stops there). Confidence intervals: scipy.stats.bootstrap over runs.
+rollouts succeeded (training stops there). Confidence intervals: Wilson score intervals of
+the fraction of runs solved (:func:`ci95`).
 
   python -m research.plot_rl runs/rl --out rl.png [--diagnostics runs/rl/RUN_diagnostics.csv] [--per-task]
       [--learned-diagnostics diagnostics.png]
@@ -17,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from scipy.stats import binomtest
 
 
 def load_runs(folder: Path) -> dict[str, list[list[dict]]]:
@@ -74,15 +76,17 @@ def solved_curve(run: list[dict], grid: np.ndarray) -> np.ndarray:
 
 
 def ci95(values: np.ndarray) -> tuple[float, float]:
-    from scipy.stats import bootstrap
+    """95% Wilson score interval of the fraction of runs solved (``values``: 1 solved, 0 not; NaN: no run there).
 
+    Wilson, not a bootstrap over runs: a bootstrap of 0 of 24 (or 3 of 3) solved is the single point 0 (or 1),
+    which claims a certainty 24 runs cannot give; Wilson's 0 of 24 is [0, 0.14]."""
     values = values[np.isfinite(values)]
-    if len(values) < 2 or np.all(values == values[0]):
-        v = float(values.mean()) if len(values) else np.nan
-        return v, v  # a constant sample has a degenerate bootstrap distribution
-    res = bootstrap((values,), np.mean, confidence_level=0.95, n_resamples=2000, method="percentile",
-                    random_state=np.random.default_rng(0))
-    return float(res.confidence_interval.low), float(res.confidence_interval.high)
+    if not len(values):
+        return np.nan, np.nan
+    if not np.isin(values, (0.0, 1.0)).all():
+        raise ValueError(f"ci95 takes runs solved (0 or 1), got {sorted(set(values.tolist()) - {0.0, 1.0})[:3]}")
+    ci = binomtest(int(values.sum()), len(values)).proportion_ci(confidence_level=0.95, method="wilson")
+    return float(ci.low), float(ci.high)
 
 
 def summary(runs: dict[str, list[list[dict]]]) -> list[str]:
@@ -164,7 +168,7 @@ def solved_by_task(runs: dict[str, list[list[dict]]]) -> dict[tuple[str, str], t
 
 
 def comparison_table(grids: dict[str, dict[str, list[list[dict]]]]) -> list[str]:
-    """Two (or more) grids side by side: runs solved per task x mode in each, and overall with a 95% bootstrap CI
+    """Two (or more) grids side by side: runs solved per task x mode in each, and overall with a 95% Wilson CI
     of the fraction solved (seeds, not single runs, are the unit: a single run does not repeat across CPUs)."""
     names = list(grids)
     by = {g: solved_by_task(r) for g, r in grids.items()}
@@ -294,7 +298,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("folder", type=Path)
     ap.add_argument("--out", type=Path, default=Path("rl.png"))
-    ap.add_argument("--title", default="PPO (SB3 defaults): fraction of runs solved (95% bootstrap CI)")
+    ap.add_argument("--title", default="PPO (SB3 defaults): fraction of runs solved (95% Wilson CI)")
     ap.add_argument("--diagnostics", type=Path, default=None, help="also plot this ShapingDiagnostics CSV")
     ap.add_argument("--diagnostics-out", type=Path, default=Path("diagnostics.png"))
     ap.add_argument("--per-task", action="store_true", help="also print steps to solve per task x mode x seed")

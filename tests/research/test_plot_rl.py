@@ -23,7 +23,8 @@ def test_plot_rl(tmp_path):
     other = {"dense": [runs["dense"][0]] * 3}  # another grid: 3 dense runs, all solved; no sparse run
     both = "\n".join(plot_rl.comparison_table({"here": runs, "there": other}))
     assert "| t | dense | 1/2 | 3/3 |" in both and "| t | sparse | 0/1 | not run |" in both
-    assert "| **all** | dense | **1/2** [0.00, 1.00] | **3/3** [1.00, 1.00] |" in both
+    # Wilson intervals: 1 of 2 is [0.09, 0.91] and 3 of 3 is [0.44, 1.00], never a single point
+    assert "| **all** | dense | **1/2** [0.09, 0.91] | **3/3** [0.44, 1.00] |" in both
     out = plot_rl.plot(runs, tmp_path / "rl.png", "test")
     assert out.stat().st_size > 10_000
     diag = ["steps,states,phi_mean,phi_std,phi_spearman,shaping_mean,env_reward_mean,success_rate"]
@@ -71,3 +72,15 @@ def test_the_other_results_tables_are_their_committed_csvs():
         missing = [line for line in plot_rl.summary(plot_rl.load_runs(results / folder))
                    if line not in readme.read_text()]
         assert not missing, f"{readme} is stale: {missing[:2]}"
+
+
+def test_ci95_is_the_wilson_interval_of_runs_solved():
+    import numpy as np
+    import pytest
+
+    lo, hi = plot_rl.ci95(np.zeros(24))
+    assert lo == 0.0 and hi == pytest.approx(0.1380, abs=1e-4)  # 0 of 24: z^2 / (n + z^2) at z = 1.96
+    lo, hi = plot_rl.ci95(np.array([1.0] * 6 + [0.0] * 18 + [np.nan]))  # NaN: a run that has not got there
+    assert (lo, hi) == pytest.approx((0.1200, 0.4490), abs=1e-4)  # centre 0.2845, half-width 0.1645
+    with pytest.raises(ValueError, match="runs solved"):
+        plot_rl.ci95(np.array([0.5, 1.0]))
