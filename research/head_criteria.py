@@ -75,13 +75,37 @@ def policy_rows(policy: list[Path], reference: tuple[Path, ...] = REFERENCE) -> 
     return lines, ok_all
 
 
+def compare_rows(reports: dict[str, Path]) -> list[str]:
+    """Several heads' reports on one evaluation set, per task: accuracy (the best trivial baseline's) and random
+    tau, heads in the order given."""
+    loaded = {name: {t["task"]: t for t in _load(path)["tasks"]} for name, path in reports.items()}
+    first = next(iter(loaded.values()))
+    lines = ["| task | best baseline | " + " | ".join(f"{n}: accuracy / tau random" for n in loaded) + " |",
+             "|---|---|" + "---|" * len(loaded)]
+    for task, t in first.items():
+        best = max(t["baselines"].values())
+        cells = []
+        for by_task in loaded.values():
+            row = by_task.get(task)
+            cells.append("-" if row is None else (f"{'**' if row['accuracy'] <= best else ''}{row['accuracy']:.3f}"
+                                                  f"{'**' if row['accuracy'] <= best else ''} / "
+                                                  f"{row['tau_mean']['random']:.3f}"))
+        lines.append(f"| {task} | {best:.3f} | " + " | ".join(cells) + " |")
+    return lines + ["", "Bold: at or below the best trivial baseline."]
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--grid", type=Path, required=True, help="the grid file whose heads_note is checked")
     p.add_argument("--report", type=Path, required=True, help="the head's report.json on the evaluation set")
     p.add_argument("--policy", type=Path, nargs=2, required=True, metavar=("STEPS150", "STEPS500"),
                    help="the head's report.json on policy-eval-s2-150 and policy-eval-s2-500")
+    p.add_argument("--compare", nargs="+", default=[], metavar="NAME=REPORT",
+                   help="also print these heads' reports on the same evaluation set beside this one, per task")
     a = p.parse_args()
+    if a.compare:
+        pairs = dict(c.split("=", 1) for c in a.compare)
+        print("\n".join(compare_rows({"this head": a.report, **{k: Path(v) for k, v in pairs.items()}})) + "\n")
     grid = _load(a.grid)
     tasks, ok_tasks = task_rows(_load(a.report), grid["tasks"], grid.get("tau_exempt") or {})
     pol, ok_pol = policy_rows(a.policy)

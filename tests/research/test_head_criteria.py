@@ -57,3 +57,14 @@ def test_a_report_clearing_every_bar_passes(tmp_path):
     assert "meets" in done.stdout and "**no**" not in done.stdout
     policy[0].write_text(json.dumps(json.loads(REFERENCE[0].read_text())))  # back to the reference: not better
     assert subprocess.run(cmd, cwd=ROOT, capture_output=True).returncode == 1
+
+
+def test_compare_rows_put_heads_side_by_side_and_mark_losses():
+    from research.head_criteria import compare_rows
+
+    grid_head = ROOT / "weights" / "rdino-surrogate-v2-s16d4-64m02-24task" / "report.json"
+    lines = compare_rows({"v3": V3 / "report" / "report.json", "grid head": grid_head})
+    row = next(r for r in lines if r.startswith("| door-lock-v3 "))
+    assert row == "| door-lock-v3 | 0.774 | **0.667** / 0.133 | **0.723** / 0.391 |"  # both lose there
+    row = next(r for r in lines if r.startswith("| handle-press-side-v3 "))
+    assert row.rstrip(" |").split(" | ")[2:4] == ["0.951 / 0.701", "**0.843** / 0.739"]  # v3 fixed it, the grid head lost
