@@ -148,3 +148,20 @@ def test_pick_cube_views_draws_the_expert_episode(tmp_path):
     assert sorted(shots) == [0, 3] and all(len(views) == 2 and views[0].shape == (32, 32, 3)
                                            for views, _, _ in shots.values())
     assert not np.array_equal(shots[0][0][0], shots[3][0][0])  # the gripper camera moves with the expert
+
+
+def test_feature_probe_finds_the_reward_where_the_tokens_hold_it(tmp_path, tiny_encoder):
+    from research import feature_probe
+    from rewarding_dino_gym.collect.dataset import Dataset
+
+    roots = {}
+    for name, seed in (("train", 0), ("eval", 1)):
+        ds = write_fake_dataset(tmp_path / name, tasks=("drawer-open-v3",), episodes=24, steps=20, size=32,
+                                cameras=("gripperPOV", "corner"), seed=seed)
+        write_synthetic_cache(ds, tiny_encoder, ds / "features")  # one "encoder": the reward's angle, same axes
+        roots[name] = Dataset(ds)
+    row = feature_probe.probe_task(roots["train"], roots["eval"], "drawer-open-v3")
+    assert row["token_probe"] > 0.95 > max(row["baselines"].values())  # read off the tokens, on new episodes
+    assert row["state_regressor"] < 0.7  # the fake state is noise: nothing to find there
+    assert row["pairs"] > 1000 and row["ridge_alpha"] in feature_probe.ALPHAS
+    assert "| drawer-open-v3 |" in "\n".join(feature_probe.table([row]))
