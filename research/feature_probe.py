@@ -107,7 +107,8 @@ def main() -> None:
     note = ("Surrogate encoder (seeded random init): these tokens are not DINOv3's.\n\n"
             if rows and rows[0]["encoder_surrogate"] else "")
     a.out.parent.mkdir(parents=True, exist_ok=True)
-    a.out.with_suffix(".json").write_text(json.dumps(rows, indent=1) + "\n")
+    record = {"train": str(a.train), "eval": str(a.eval), "seed": a.seed, "tasks": rows}
+    a.out.with_suffix(".json").write_text(json.dumps(record, indent=1) + "\n")
     a.out.with_suffix(".md").write_text(note + "\n".join(table(rows)) + "\n")
     print(note + "\n".join(table(rows)))
 
