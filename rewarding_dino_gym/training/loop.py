@@ -48,6 +48,7 @@ from rewarding_dino_gym.training.pairs import (
     PairSource,
     PreferenceFileSource,
     SparseSuccessSource,
+    check_policy_share,
     concat_batches,
     split_trajectories,
     task_prompts,
@@ -153,9 +154,10 @@ class TrainConfig:
                              f"{self.pairs_per_epoch}, {self.batch_size}")
         if self.lr_schedule not in get_args(LrSchedule):
             raise ValueError(f"unknown lr_schedule {self.lr_schedule!r}; use one of {get_args(LrSchedule)}")
-        if self.policy_share is not None and (self.supervision != "analytic" or not 0 < self.policy_share < 1):
-            raise ValueError(f"policy_share={self.policy_share} needs supervision='analytic' and a value in (0, 1); "
-                             "leave it None to draw frames uniformly")
+        check_policy_share(self.policy_share)
+        if self.policy_share is not None and self.supervision != "analytic":
+            raise ValueError(f"policy_share={self.policy_share} needs supervision='analytic' (got "
+                             f"{self.supervision!r}); leave it None to draw frames uniformly")
         if not 0 < self.val_fraction < 1:
             raise ValueError(f"val_fraction must be in (0, 1), got {self.val_fraction}")
 

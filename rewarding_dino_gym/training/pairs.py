@@ -66,6 +66,12 @@ def _rejection_pairs(rows: np.ndarray, n: int, rng: np.random.Generator, value: 
     raise ValueError(f"could not draw {n} pairs with |d| >= {min_delta} from {len(rows)} rows")
 
 
+def check_policy_share(share: float | None) -> None:
+    """The one check of a ``policy_share`` setting (the train config's and the source's)."""
+    if share is not None and not 0.0 < share < 1.0:
+        raise ValueError(f"policy_share must be in (0, 1), got {share}; None draws every frame uniformly")
+
+
 def policy_share_weights(kinds: np.ndarray, share: float) -> np.ndarray | None:
     """Draw probabilities over one task's rows that give its saved-policy rows (kind 2) ``share`` of the
     draws and the other rows the rest, uniformly within each group; None (uniform) when the task has no
@@ -92,12 +98,9 @@ class AnalyticRewardSource:
     name: str = "analytic"
 
     def __post_init__(self) -> None:
-        if self.policy_share is not None:
-            if not 0.0 < self.policy_share < 1.0:
-                raise ValueError(f"policy_share must be in (0, 1), got {self.policy_share}; None draws every "
-                                 "frame uniformly")
-            if self.policy is None:
-                raise ValueError("policy_share needs policy: each row's policy kind (the dataset index's column)")
+        check_policy_share(self.policy_share)
+        if self.policy_share is not None and self.policy is None:
+            raise ValueError("policy_share needs policy: each row's policy kind (the dataset index's column)")
 
     def has_pairs(self, rows: np.ndarray) -> bool:
         v = self.reward_norm[rows]

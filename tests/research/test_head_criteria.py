@@ -67,4 +67,5 @@ def test_compare_rows_put_heads_side_by_side_and_mark_losses():
     row = next(r for r in lines if r.startswith("| door-lock-v3 "))
     assert row == "| door-lock-v3 | 0.774 | **0.667** / 0.133 | **0.723** / 0.391 |"  # both lose there
     row = next(r for r in lines if r.startswith("| handle-press-side-v3 "))
-    assert row.rstrip(" |").split(" | ")[2:4] == ["0.951 / 0.701", "**0.843** / 0.739"]  # v3 fixed it, the grid head lost
+    # v3 fixed it, the grid head lost
+    assert row.rstrip(" |").split(" | ")[2:4] == ["0.951 / 0.701", "**0.843** / 0.739"]

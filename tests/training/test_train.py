@@ -127,7 +127,7 @@ def test_bad_configs_fail_before_training(cache, tmp_path):
         train(cfg(cache, tmp_path / "x", tasks=("window-open-v3",)), progress=False)
     with pytest.raises(ValueError, match=r"policy_share=0.3 needs supervision='analytic'"):
         cfg(cache, tmp_path / "x", supervision="sparse", policy_share=0.3)
-    with pytest.raises(ValueError, match=r"policy_share=1.5 needs .* a value in \(0, 1\)"):
+    with pytest.raises(ValueError, match=r"policy_share must be in \(0, 1\), got 1.5"):
         cfg(cache, tmp_path / "x", policy_share=1.5)
     with pytest.raises(ValueError, match="needs preference_file"):
         cfg(cache, tmp_path / "x", supervision="preferences")
