@@ -28,7 +28,7 @@ from sklearn.linear_model import Ridge
 from research.tau_ceiling import task_frames
 from rewarding_dino_gym.collect.dataset import Dataset
 from rewarding_dino_gym.evaluation.evaluate import baseline_scores
-from rewarding_dino_gym.evaluation.metrics import sample_pairs
+from rewarding_dino_gym.evaluation.metrics import pairwise_accuracy, sample_pairs
 from rewarding_dino_gym.features.embed import FeatureCache
 
 ALPHAS = (1.0, 10.0, 100.0, 1000.0, 10000.0)
@@ -42,10 +42,8 @@ def tokens(ds: Dataset, cache: FeatureCache, rows: np.ndarray, cameras: list[str
 
 
 def accuracy(pred: np.ndarray, reward: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
-    """Share of pairs (a, b) whose order ``pred`` gets right (ties count half)."""
-    right = np.sign(pred[a] - pred[b]) == np.sign(reward[a] - reward[b])
-    ties = pred[a] == pred[b]
-    return float(np.mean(np.where(ties, 0.5, right)))
+    """Share of pairs (a, b) whose order ``pred`` gets right (ties count half), as ``rdino evaluate`` counts it."""
+    return pairwise_accuracy(pred[a], pred[b], reward[a], reward[b])
 
 
 def pick_alpha(x: np.ndarray, r: np.ndarray, traj: np.ndarray, seed: int) -> float:
