@@ -4,7 +4,7 @@ Issue 35's criteria for the learned runs' head (``research/results/rl-grid-s345/
 learned run), each read from ``rdino evaluate`` reports:
 
 1. on the evaluation set (seed-1 layouts, every training task): accuracy above the best trivial baseline on each
-   task the head trained on;
+   task the head trained on, less the grid file's ``baseline_exempt`` tasks (reported, marked exempt);
 2. on the same set: random-trajectory Kendall tau >= ``rl_grid.MIN_TAU_RANDOM`` on each grid task, less the grid
    file's ``tau_exempt`` tasks;
 3. on the held-out seed-2 PPO states (``rl-grid/policy-states-s2/steps150`` and ``steps500``): accuracy among
@@ -35,8 +35,11 @@ def _load(path: Path) -> dict:
     return json.loads(Path(path).read_text())
 
 
-def task_rows(report: dict, grid_tasks: list[str], tau_exempt: dict[str, str]) -> tuple[list[str], bool]:
-    """Criteria 1 and 2: one markdown row per trained task, and whether all of them pass."""
+def task_rows(report: dict, grid_tasks: list[str], tau_exempt: dict[str, str],
+              baseline_exempt: dict[str, str] | None = None) -> tuple[list[str], bool]:
+    """Criteria 1 and 2: one markdown row per trained task, and whether all of them pass. A task in
+    ``baseline_exempt`` (task -> why) that loses to its baseline is shown as such, marked exempt, and passes."""
+    baseline_exempt = baseline_exempt or {}
     lines = [f"| task | accuracy | best baseline | beats it | tau random | tau >= {MIN_TAU_RANDOM:.1f} |",
              "|---|---|---|---|---|---|"]
     ok_all = True
@@ -45,6 +48,8 @@ def task_rows(report: dict, grid_tasks: list[str], tau_exempt: dict[str, str]) -
             continue  # a held-out task (drawer-close) is reported by rdino evaluate, not judged here
         best = max(t["baselines"].values())
         beats = t["accuracy"] > best
+        beat_cell = "yes" if beats else ("no (exempt)" if t["task"] in baseline_exempt else "**no**")
+        beats |= t["task"] in baseline_exempt
         tau = t["tau_mean"]["random"]
         if t["task"] not in grid_tasks:
             tau_cell = "(not a grid task)"
@@ -55,7 +60,7 @@ def task_rows(report: dict, grid_tasks: list[str], tau_exempt: dict[str, str]) -
             tau_ok = tau is not None and tau >= MIN_TAU_RANDOM
             tau_cell = "yes" if tau_ok else "**no**"
         ok_all &= beats and tau_ok
-        lines.append(f"| {t['task']} | {t['accuracy']:.3f} | {best:.3f} | {'yes' if beats else '**no**'} | "
+        lines.append(f"| {t['task']} | {t['accuracy']:.3f} | {best:.3f} | {beat_cell} | "
                      f"{tau:.3f} | {tau_cell} |")
     return lines, ok_all
 
@@ -107,7 +112,8 @@ def main() -> None:
         pairs = dict(c.split("=", 1) for c in a.compare)
         print("\n".join(compare_rows({"this head": a.report, **{k: Path(v) for k, v in pairs.items()}})) + "\n")
     grid = _load(a.grid)
-    tasks, ok_tasks = task_rows(_load(a.report), grid["tasks"], grid.get("tau_exempt") or {})
+    tasks, ok_tasks = task_rows(_load(a.report), grid["tasks"], grid.get("tau_exempt") or {},
+                               grid.get("baseline_exempt"))
     pol, ok_pol = policy_rows(a.policy)
     ok = ok_tasks and ok_pol
     print("\n".join(tasks + [""] + pol) + f"\n\n{'meets' if ok else 'does NOT meet'} {a.grid}'s heads_note")

@@ -27,10 +27,14 @@ from research import ppo
 GRID = Path(__file__).resolve().parent / "results" / "rl-grid" / "grid.json"
 
 
-def runs(grid: dict, modes: list[str]) -> list[dict]:
-    """The grid's runs in its fixed order: seed-major, so a partial grid covers every task."""
+def runs(grid: dict, modes: list[str], seeds: list[int] | None = None) -> list[dict]:
+    """The grid's runs in its fixed order: seed-major, so a partial grid covers every task. ``seeds`` keeps only
+    those of the grid's seeds (two processes, one per core, each take their own)."""
+    unknown = sorted(set(seeds or []) - set(grid["seeds"]))
+    if unknown:
+        raise ValueError(f"seeds {unknown} are not in the grid's {grid['seeds']}")
     return [{"task": t, "mode": m, "seed": s} for s in grid["seeds"] for t in grid["tasks"] for m in grid["modes"]
-            if m in modes]
+            if m in modes and (seeds is None or s in seeds)]
 
 
 def head_path(head: str | None) -> str | None:
@@ -49,7 +53,7 @@ def finished(path: Path, steps: int) -> bool:
     return bool(rows) and (float(rows[-1]["solved_fraction"]) >= 1.0 or int(rows[-1]["steps"]) >= steps)
 
 
-def run_grid(grid_path: Path, modes: list[str], out: Path, results: Path) -> None:
+def run_grid(grid_path: Path, modes: list[str], out: Path, results: Path, seeds: list[int] | None = None) -> None:
     grid = json.loads(grid_path.read_text())
     unknown = sorted(set(modes) - set(grid["modes"]))
     if unknown:
@@ -58,7 +62,7 @@ def run_grid(grid_path: Path, modes: list[str], out: Path, results: Path) -> Non
     if unfixed:
         raise ValueError(f"the grid fixes no head for modes {unfixed} yet ({grid_path}: heads): fix it there, "
                          "before the first such run, by the criteria in heads_note")
-    todo = runs(grid, modes)
+    todo = runs(grid, modes, seeds)
     for k, r in enumerate(todo):
         a = ppo.Args(**r, **grid["ppo"], weights=head_path(grid["heads"].get(r["mode"])), out=out)
         if finished(results / f"{a.run}.csv", a.steps):
@@ -146,6 +150,8 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--grid", type=Path, default=GRID)
     p.add_argument("--modes", nargs="+", default=None, help="which of the grid's reward modes to run")
+    p.add_argument("--seeds", nargs="+", type=int, default=None,
+                   help="only these of the grid's seeds (default: all; two processes can split them)")
     p.add_argument("--save-partial", nargs="+", default=None, metavar="RUN",
                    help="copy these runs' CSVs and last checkpoints from --out to the results (runs in flight)")
     p.add_argument("--restore-partial", nargs="+", default=None, metavar="RUN",
@@ -182,7 +188,7 @@ def main() -> None:
         return
     if not a.modes:
         p.error("--modes is required (or --check-head, --save-partial, --restore-partial)")
-    run_grid(a.grid, a.modes, a.out, a.results or a.grid.parent)
+    run_grid(a.grid, a.modes, a.out, a.results or a.grid.parent, a.seeds)
 
 
 if __name__ == "__main__":

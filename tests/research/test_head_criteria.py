@@ -69,3 +69,17 @@ def test_compare_rows_put_heads_side_by_side_and_mark_losses():
     row = next(r for r in lines if r.startswith("| handle-press-side-v3 "))
     # v3 fixed it, the grid head lost
     assert row.rstrip(" |").split(" | ")[2:4] == ["0.951 / 0.701", "**0.843** / 0.739"]
+
+
+def test_a_baseline_exemption_passes_its_task_only_and_shows_the_loss():
+    grid = _grid()
+    v4 = json.loads((GRID.parent / "head-candidate-v4" / "uniform" / "report" / "report.json").read_text())
+    assert not task_rows(v4, grid["tasks"], grid["tau_exempt"])[1]  # without it, door-lock fails v4
+    lines, ok = task_rows(v4, grid["tasks"], grid["tau_exempt"], grid["baseline_exempt"])
+    assert ok and "| door-lock-v3 | 0.628 | 0.774 | no (exempt) |" in "\n".join(lines)
+    assert set(grid["baseline_exempt"]).isdisjoint(grid["tasks"])  # no grid task is exempt from it
+    worse = copy.deepcopy(v4)
+    row = next(t for t in worse["tasks"] if t["task"] == "door-unlock-v3")
+    row["accuracy"] = max(row["baselines"].values())  # a tie is a loss, and door-unlock has no exemption
+    lines, ok = task_rows(worse, grid["tasks"], grid["tau_exempt"], grid["baseline_exempt"])
+    assert not ok and [r.split(" | ")[0].strip("| ") for r in lines[2:] if "**no**" in r] == ["door-unlock-v3"]

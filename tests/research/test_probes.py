@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from research import action_repeat_probe, pair_kinds, phi_probe, pick_cube_views, ppo, tau_ceiling
+from research import action_repeat_probe, pair_kinds, phi_probe, pick_cube_views, ppo, prompt_swap, tau_ceiling
 from rewarding_dino_gym.evaluation.evaluate import EvalConfig, evaluate
 from tests.synthetic import write_fake_dataset, write_synthetic_cache
 
@@ -165,3 +165,42 @@ def test_feature_probe_finds_the_reward_where_the_tokens_hold_it(tmp_path, tiny_
     assert row["state_regressor"] < 0.7  # the fake state is noise: nothing to find there
     assert row["pairs"] > 1000 and row["ridge_alpha"] in feature_probe.ALPHAS
     assert "| drawer-open-v3 |" in "\n".join(feature_probe.table([row]))
+
+
+def test_prompt_swap_tells_a_head_that_ignores_the_goal_from_one_that_reads_it(tmp_path, noisy_model, tiny_encoder):
+    import torch
+
+    tasks = ("door-lock-v3", "door-unlock-v3")
+    ds = write_fake_dataset(tmp_path / "eval", tasks=tasks, episodes=6, steps=20, size=32,
+                            cameras=("gripperPOV", "corner"), seed=1)
+    feats = write_synthetic_cache(ds, tiny_encoder, tmp_path / "features")
+    g = torch.Generator().manual_seed(0)
+    with torch.no_grad():  # a FiLM generator that moves gamma and beta by O(1): a head that reads the goal
+        film = noisy_model.head.film.net[-1]
+        film.weight.copy_(torch.randn(film.weight.shape, generator=g))
+    reads = prompt_swap.run(noisy_model, {"eval": (ds, feats)}, *tasks, pairs=2000)
+    kinds = pair_kinds.run(noisy_model, {"eval": (ds, feats)}, [tasks[0]], pairs=2000)["eval"][0]["groups"]["all"]
+    split = reads["splits"]["eval"]
+    first = next(iter(split["accuracy"].values()))
+    # the same pairs as pair_kinds (and so as the report), scored under the task's first prompt
+    assert split["pairs"] == kinds["pairs"] and first["all"] == kinds["head"]
+    assert [v["prompt_of"] for v in split["accuracy"].values()] == [tasks[0]] * 4 + [tasks[1]] * 4
+    assert split["spearman_own_vs_other"] < 0.95
+    # a FiLM generator that outputs zeros is the unconditioned head: every prompt scores the frames alike
+    with torch.no_grad():
+        noisy_model.head.film.net[-1].weight.zero_()
+        noisy_model.head.film.net[-1].bias.zero_()
+    deaf = prompt_swap.run(noisy_model, {"eval": (ds, feats)}, *tasks, pairs=2000)["splits"]["eval"]
+    assert deaf["spearman_own_vs_other"] == pytest.approx(1.0)
+    assert len({v["all"] for v in deaf["accuracy"].values()}) == 1
+    sim = reads["similarity"]
+    assert -1.0 <= sim["goal_embedding_across_tasks"] <= 1.0 and -1.0 <= sim["film_across_tasks"] <= 1.0
+    out = tmp_path / "swap"
+    prompt_swap.main([str(tmp_path / "none"), "--from-json", str(_write(out, tasks, reads)), "--out", str(out)])
+    assert "| eval | lock the door | door-lock-v3 |" in out.with_suffix(".md").read_text()
+
+
+def _write(out: Path, tasks: tuple[str, str], results: dict) -> Path:
+    path = out.with_suffix(".json")
+    path.write_text(json.dumps({"task": tasks[0], "other": tasks[1], "results": results}))
+    return path

@@ -25,6 +25,9 @@ def test_rl_grid_runs_in_parts_and_checks_its_head(tmp_path):
     assert rl_grid.GRID == GRID  # the default grid file is the committed one
     order = rl_grid.runs(grid, ["sparse", "dense"])
     assert len(order) == 8 * 3 * 2 and {r["seed"] for r in order[:16]} == {0}  # seed-major: every task first
+    assert rl_grid.runs(grid, ["sparse", "dense"], [2, 1]) == order[16:]  # a subset keeps the grid's order
+    with pytest.raises(ValueError, match=r"seeds \[7\] are not in the grid's \[0, 1, 2\]"):
+        rl_grid.runs(grid, ["sparse"], [7])
     (tmp_path / "unfixed.json").write_text(json.dumps({**grid, "heads": {"shaped": None}}))
     with pytest.raises(ValueError, match="fixes no head"):
         rl_grid.run_grid(tmp_path / "unfixed.json", ["shaped"], tmp_path, tmp_path)
