@@ -66,8 +66,11 @@ class SceneGeoms:
         self.ints = np.frombuffer(buf, np.int32).reshape(int(scene.maxgeom), words)
         self.floats = self.ints.view(np.float32)
         self.scene = scene  # the views point into its memory: keep it alive with them
-        g0.type, g0.objtype, g0.objid = 3, 5, 7  # a scratch geom (the scene is refilled by every update)
-        if tuple(self.ints[0, [0, 2, 3]]) != (3, 5, 7) or not np.array_equal(self.floats[0, 11:14], g0.pos):
+        # a scratch geom (the scene is refilled by every update); its pos is written too, because a new scene's
+        # memory is uninitialised and a NaN there never equals itself (culling was then off at random)
+        g0.type, g0.objtype, g0.objid = 3, 5, 7
+        g0.pos[:] = (0.25, -0.5, 0.75)
+        if tuple(self.ints[0, [0, 2, 3]]) != (3, 5, 7) or tuple(self.floats[0, 11:14]) != (0.25, -0.5, 0.75):
             raise RuntimeError("unexpected mjvGeom layout: type/objtype/objid/pos not at the offsets assumed")
 
     def kinds(self, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -53,6 +53,17 @@ def test_scene_geom_views_match_the_bindings() -> None:
     assert isinstance(SceneGeoms(r.scene), SceneGeoms)
 
 
+def test_scene_geom_views_do_not_depend_on_the_new_scenes_uninitialised_memory() -> None:
+    """A new scene's geoms hold whatever its memory held: a NaN position there once turned culling off at random
+    (the layout check compared it with itself)."""
+    model = make_metaworld_env("window-close-v3").unwrapped.model
+    scene = mujoco.MjvScene(model, maxgeom=100)
+    scene.geoms[0].pos[:] = np.nan
+    scene.geoms[0].type = -1
+    geoms = SceneGeoms(scene)
+    assert tuple(geoms.positions(1)[0]) == tuple(scene.geoms[0].pos)
+
+
 def test_bounding_radii_cover_every_simplified_vertex_and_never_cull_planes() -> None:
     model = simplified_model(make_metaworld_env("window-close-v3").unwrapped.model, 0.2)
     geom, site = bounding_radii(model)
