@@ -1,4 +1,5 @@
-"""Collection speed: default vs fast render, steps/s vs the floor (env.step + 2 fast renders), 1 vs 2 workers.
+"""Collection speed: env make, default vs fast render, steps/s vs the floor (env.step + 2 fast renders), 1 vs 2
+workers.
 
 Usage: python benchmarks/bench_collect.py [--steps 150] [--task drawer-open-v3]
 """
@@ -12,6 +13,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import gymnasium as gym
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
@@ -37,6 +39,16 @@ def render_times(task: str) -> list[list[object]]:
             t[fast] = best_time(lambda: r.render(env), repeats=15, warmup=2)
         rows.append([size, f"{1e3 * t[False]:.1f}", f"{1e3 * t[True]:.1f}", f"{t[False] / t[True]:.1f}x"])
     return rows
+
+
+def make_times(task: str) -> list[list[object]]:
+    """Meta-World's own ``gym.make`` (it builds MT1's 50 variants every time) vs ``make_metaworld_env`` (memoised
+    per process, so a process's second env of a task and seed skips them)."""
+    make_metaworld_env(task, seed=0)  # the memo filled, imports and caches warm
+    plain = best_time(lambda: gym.make("Meta-World/MT1", env_name=task, seed=0, disable_env_checker=True), repeats=5)
+    ours = best_time(lambda: make_metaworld_env(task, seed=0), repeats=5)
+    return [["gym.make('Meta-World/MT1')", f"{1e3 * plain:.0f}", "1.00"],
+            ["make_metaworld_env (variants memoised)", f"{1e3 * ours:.0f}", f"{plain / ours:.2f}x"]]
 
 
 def steps_vs_floor(task: str, steps: int) -> list[list[object]]:
@@ -85,6 +97,8 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=150)
     args = ap.parse_args()
     print(f"# Collection benchmarks — {machine()}")
+    print("\n## Env make (ms), the second env of one task and seed in a process")
+    print(table(["make", "ms", "speed-up"], make_times(args.task)))
     print("\n## Render time per camera (ms), Meta-World corner camera")
     print(table(["size", "default", "fast", "speed-up"], render_times(args.task)))
     print(f"\n## Collection steps/s, 2 cameras at 224, {args.steps}-step random episode")

@@ -7,6 +7,10 @@ shaping and registration treat the catalogue's tasks and a user's own alike.
 
 from __future__ import annotations
 
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
+from functools import lru_cache
 from typing import Any
 
 import gymnasium as gym
@@ -40,11 +44,51 @@ def make_metaworld_env(task: str, seed: int | None = 0, max_episode_steps: int |
     # Meta-World's goal dims violate its own observation space (docs/guides/metaworld.md); the checker would repeat
     # that warning from every env and worker without telling anything new.
     kwargs.setdefault("disable_env_checker", True)
-    env = gym.make("Meta-World/MT1", env_name=task, seed=CANONICAL_VARIANTS_SEED if seed is None else int(seed),
-                   max_episode_steps=max_episode_steps, terminate_on_success=False, **kwargs)
+    with _memoised_variants():
+        env = gym.make("Meta-World/MT1", env_name=task, seed=CANONICAL_VARIANTS_SEED if seed is None else int(seed),
+                       max_episode_steps=max_episode_steps, terminate_on_success=False, **kwargs)
     if seed is None:  # the canonical variants, drawn from fresh entropy until reset(seed=...)
         env.unwrapped.seed(int(np.random.SeedSequence().generate_state(1)[0]))
     return MetaWorldSeeding(env if record_episode_statistics else without_episode_statistics(env))
+
+
+@lru_cache(maxsize=256)
+def _mt1_variants(task: str, seed: int) -> tuple[Any, ...]:
+    """MT1's train tasks (its 50 object/goal variants) for ``(task, seed)``, built once per process. Meta-World
+    builds them at every ``gym.make`` by resetting a throw-away env 50 times (~70% of a make: ~1 s of its ~1.4 s
+    on 2 cores); they depend only on the seed (``_make_tasks`` seeds NumPy's global generator and restores it
+    after), and each ``Task`` is an immutable named tuple, so one copy serves every env of a process."""
+    return tuple(_MT1(task, seed=seed).train_tasks)
+
+
+class _MemoisedMT1(metaworld.MT1):
+    """``metaworld.MT1`` whose seeded variants come from :func:`_mt1_variants` (an unseeded one is built anew)."""
+
+    def __init__(self, env_name: str, seed: int | None = None) -> None:
+        if seed is None:
+            super().__init__(env_name, seed=seed)
+            return
+        metaworld.Benchmark.__init__(self)
+        cls = metaworld.ALL_V3_ENVIRONMENTS[env_name]  # an unknown name fails in _mt1_variants, as MT1 fails
+        self._train_tasks = list(_mt1_variants(env_name, int(seed)))
+        self._train_classes = self._test_classes = {env_name: cls}
+        self._test_tasks = []
+
+
+_MT1 = metaworld.MT1
+_SWAP = threading.Lock()
+
+
+@contextmanager
+def _memoised_variants() -> Iterator[None]:
+    """Meta-World's MT1 entry point with memoised variants, for the one ``gym.make`` inside (the entry point looks
+    ``MT1`` up in its module at call time; the lock keeps threads' makes from seeing each other's swap)."""
+    with _SWAP:
+        metaworld.MT1 = _MemoisedMT1
+        try:
+            yield
+        finally:
+            metaworld.MT1 = _MT1
 
 
 # MT1's 50 object/goal variants depend on the seed given at make; an env made without one uses this seed's list,
