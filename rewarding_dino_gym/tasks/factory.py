@@ -8,6 +8,7 @@ shaping and registration treat the catalogue's tasks and a user's own alike.
 from __future__ import annotations
 
 import threading
+from collections import OrderedDict
 from collections.abc import Iterator
 from contextlib import contextmanager
 from functools import lru_cache
@@ -54,10 +55,12 @@ def make_metaworld_env(task: str, seed: int | None = 0, max_episode_steps: int |
 
 @lru_cache(maxsize=256)
 def _mt1_variants(task: str, seed: int) -> tuple[Any, ...]:
-    """MT1's train tasks (its 50 object/goal variants) for ``(task, seed)``, built once per process. Meta-World
-    builds them at every ``gym.make`` by resetting a throw-away env 50 times (~70% of a make: ~1 s of its ~1.4 s
-    on 2 cores); they depend only on the seed (``_make_tasks`` seeds NumPy's global generator and restores it
-    after), and each ``Task`` is an immutable named tuple, so one copy serves every env of a process."""
+    """MT1's train tasks (its 50 object/goal variants) for ``(task, seed)``, built once per process.
+
+    Meta-World builds them at every ``gym.make`` by resetting a throw-away env 50 times, most of a make's time (a
+    second make takes 0.34 s instead of 2.66 s on 2 busy cores: ``benchmarks/bench_collect.py``). They depend only
+    on the seed (``_make_tasks`` seeds NumPy's global generator and restores it after), and each ``Task`` is an
+    immutable named tuple, so one copy serves every env of a process."""
     return tuple(_MT1(task, seed=seed).train_tasks)
 
 
@@ -71,7 +74,7 @@ class _MemoisedMT1(metaworld.MT1):
         metaworld.Benchmark.__init__(self)
         cls = metaworld.ALL_V3_ENVIRONMENTS[env_name]  # an unknown name fails in _mt1_variants, as MT1 fails
         self._train_tasks = list(_mt1_variants(env_name, int(seed)))
-        self._train_classes = self._test_classes = {env_name: cls}
+        self._train_classes, self._test_classes = OrderedDict([(env_name, cls)]), OrderedDict([(env_name, cls)])
         self._test_tasks = []
 
 
