@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import json
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -85,32 +86,51 @@ def markdown(results: dict[str, list[dict[str, Any]]]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def feature_splits(model: RewardModel, splits: dict[str, tuple[Path, Path | None]]
+                   ) -> Iterator[tuple[str, Dataset, Any]]:
+    """Per split name: ``(name, dataset, feature cache)``, the cache found (or embedded) as ``rdino evaluate`` does
+    (it reads only features and precision from the config)."""
+    for split, (root, features) in splits.items():
+        ds = Dataset(root)
+        yield split, ds, ensure_features(EvalConfig(model=".", dataset=root, out=".", features=features), model, ds)
+
+
 def run(model: RewardModel, splits: dict[str, tuple[Path, Path | None]], tasks: list[str], pairs: int = 20000,
         seed: int = 0) -> dict[str, list[dict[str, Any]]]:
     """Per split name: (dataset, feature cache or None for the model's default next to the dataset)."""
     out = {}
-    for split, (root, features) in splits.items():
-        ds = Dataset(root)
-        # evaluate's own cache lookup (it reads only features and precision from the config; embeds if missing)
-        cache = ensure_features(EvalConfig(model=".", dataset=root, out=".", features=features), model, ds)
+    for split, ds, cache in feature_splits(model, splits):
         rng = np.random.default_rng(seed)
         out[split] = [task_pair_kinds(model, cache, ds, t, pairs, rng) for t in tasks]
     return out
 
 
-def main(argv: list[str] | None = None) -> None:
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+def add_split_arguments(p: argparse.ArgumentParser) -> None:
+    """The arguments of a probe that scores a head's pairs on an evaluation and a training split (this one's and
+    :mod:`research.prompt_swap`'s); :func:`splits_of` reads them."""
     p.add_argument("model", nargs="?", help="a head directory (config.json + model.safetensors)")
     p.add_argument("--eval", help="evaluation dataset")
     p.add_argument("--eval-features", help="its feature cache (default: features_<fingerprint> inside it)")
     p.add_argument("--train", help="training dataset, to see the same split on frames the head was trained on")
     p.add_argument("--train-features", help="its feature cache")
-    p.add_argument("--tasks", nargs="+")
     p.add_argument("--pairs", type=int, default=20000, help="pairs per task, as rdino evaluate's pairs_per_task")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--from-json", type=Path, help="only rewrite <out>.md from an earlier run's <out>.json (the "
                    "committed tables regenerate without the datasets)")
     p.add_argument("--out", required=True, help="output stem: writes <out>.json and <out>.md")
+
+
+def splits_of(args: argparse.Namespace) -> dict[str, tuple[Path, Path | None]]:
+    splits = {"eval": (Path(args.eval), args.eval_features and Path(args.eval_features))}
+    if args.train:
+        splits["train"] = (Path(args.train), args.train_features and Path(args.train_features))
+    return splits
+
+
+def main(argv: list[str] | None = None) -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    add_split_arguments(p)
+    p.add_argument("--tasks", nargs="+")
     args = p.parse_args(argv)
     out = Path(args.out)
     if args.from_json:
@@ -125,9 +145,7 @@ def main(argv: list[str] | None = None) -> None:
 
 def measure(args: argparse.Namespace, out: Path) -> dict[str, list[dict[str, Any]]]:
     """Split the head's pairs by kind on the datasets ``args`` names; writes ``<out>.json``."""
-    splits = {"eval": (Path(args.eval), args.eval_features and Path(args.eval_features))}
-    if args.train:
-        splits["train"] = (Path(args.train), args.train_features and Path(args.train_features))
+    splits = splits_of(args)
     results = run(RewardModel.from_pretrained(args.model), splits, args.tasks, args.pairs, args.seed)
     out.parent.mkdir(parents=True, exist_ok=True)
     meta = {"about": __doc__.split("\n\n")[0], "model": Path(args.model).name,

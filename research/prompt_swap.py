@@ -30,8 +30,9 @@ import numpy as np
 import torch
 from scipy.stats import spearmanr
 
+from research.pair_kinds import add_split_arguments, feature_splits, splits_of
 from rewarding_dino_gym.collect.dataset import Dataset
-from rewarding_dino_gym.evaluation.evaluate import EvalConfig, ensure_features, score_rows
+from rewarding_dino_gym.evaluation.evaluate import score_rows
 from rewarding_dino_gym.evaluation.metrics import pairwise_accuracy, sample_pairs
 from rewarding_dino_gym.model.reward_model import RewardModel
 from rewarding_dino_gym.tasks.catalogue import task_info
@@ -95,9 +96,7 @@ def run(model: RewardModel, splits: dict[str, tuple[Path, Path | None]], task: s
     """Per split name: (dataset, feature cache or None for the model's default next to the dataset)."""
     out: dict[str, Any] = {"similarity": embedding_similarity(model, task_info(task).prompts,
                                                               task_info(other).prompts), "splits": {}}
-    for split, (root, features) in splits.items():
-        ds = Dataset(root)
-        cache = ensure_features(EvalConfig(model=".", dataset=root, out=".", features=features), model, ds)
+    for split, ds, cache in feature_splits(model, splits):
         out["splits"][split] = split_result(model, cache, ds, task, other, pairs, np.random.default_rng(seed))
     return out
 
@@ -128,17 +127,9 @@ def _portable(path: Path) -> str:
 
 def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("model", nargs="?", help="a head directory (config.json + model.safetensors)")
-    p.add_argument("--eval", help="evaluation dataset")
-    p.add_argument("--eval-features", help="its feature cache (default: features_<fingerprint> inside it)")
-    p.add_argument("--train", help="training dataset (the head saw those frames)")
-    p.add_argument("--train-features", help="its feature cache")
+    add_split_arguments(p)
     p.add_argument("--task", help="whose pairs to score")
     p.add_argument("--other", help="the task whose prompts are swapped in")
-    p.add_argument("--pairs", type=int, default=20000, help="pairs, as rdino evaluate's pairs_per_task")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--from-json", type=Path, help="only rewrite <out>.md from an earlier run's <out>.json")
-    p.add_argument("--out", required=True, help="output stem: writes <out>.json and <out>.md")
     args = p.parse_args(argv)
     out = Path(args.out)
     if args.from_json:
@@ -146,9 +137,7 @@ def main(argv: list[str] | None = None) -> None:
     else:
         if not (args.model and args.eval and args.task and args.other):
             p.error("pass MODEL --eval DATASET --task TASK --other TASK (or --from-json an earlier <out>.json)")
-        splits = {"eval": (Path(args.eval), args.eval_features and Path(args.eval_features))}
-        if args.train:
-            splits["train"] = (Path(args.train), args.train_features and Path(args.train_features))
+        splits = splits_of(args)
         model = RewardModel.from_pretrained(args.model)
         meta = {"about": __doc__.split("\n\n")[0], "model": _portable(Path(args.model)), "task": args.task,
                 "other": args.other, "encoder_surrogate": bool(model.config.surrogate),
