@@ -194,8 +194,31 @@ def _resume_state(a: Args, csv_path: Path, ckpt: Path, args_path: Path) -> list[
                          "flags, another --out, or --resume false to start over")
     args_path.write_text(json.dumps({**before, **record}, indent=1, default=str) + "\n")  # this run's steps, CPU
     with open(csv_path, newline="") as f:
-        return [{**r, "steps": int(r["steps"]), "solved_fraction": float(r["solved_fraction"])}
+        rows = [{**r, "steps": int(r["steps"]), "solved_fraction": float(r["solved_fraction"])}
                 for r in csv.DictReader(f)]
+    if rows:  # the checkpoint is the last evaluation's: rollouts after it were lost with the process that ran them
+        drop_rows_after(csv_path.with_name(csv_path.stem + "_diagnostics.csv"), rows[-1]["steps"])
+    return rows
+
+
+def drop_rows_after(path: Path, steps: int) -> None:
+    """Keep a CSV's rows up to ``steps`` (its ``steps`` column), so that a resumed run's diagnostics continue one
+    history instead of repeating the steps between its checkpoint and the interruption. Written beside and
+    renamed over: a crash leaves the old file or the new one, never a part."""
+    if not path.is_file():
+        return
+    with open(path, newline="") as f:
+        reader = csv.DictReader(f)
+        fields, rows = reader.fieldnames, list(reader)
+    kept = [r for r in rows if int(float(r["steps"])) <= steps]
+    if fields is None or len(kept) == len(rows):
+        return
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=fields)
+        w.writeheader()
+        w.writerows(kept)
+    tmp.replace(path)
 
 
 def train(a: Args) -> list[dict]:

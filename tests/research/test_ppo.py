@@ -43,10 +43,15 @@ def test_train_ppo_resumes_where_it_stopped_and_refuses_other_settings(tmp_path)
     assert (tmp_path / "checkpoints" / f"{run}.zip").is_file()
     diag_rows = (tmp_path / f"{run}_diagnostics.csv").read_text().splitlines()
     assert diag_rows[0].startswith("steps,") and len(diag_rows) == 3  # header + one row per rollout of 64
+    with open(tmp_path / f"{run}_diagnostics.csv", "a") as f:  # a rollout after the checkpoint, lost with its process
+        f.write("160" + diag_rows[-1][diag_rows[-1].index(","):] + "\n")
     rows = ppo.train(ppo.Args(steps=192, **kw))  # the same command with more steps continues
     assert [r["steps"] for r in rows] == [64, 128, 192]
     assert [int(r["steps"]) for r in csv_rows(tmp_path / f"{run}.csv")] == [64, 128, 192]
-    assert len((tmp_path / f"{run}_diagnostics.csv").read_text().splitlines()) == 4  # appended, not rewritten
+    diag = (tmp_path / f"{run}_diagnostics.csv").read_text().splitlines()
+    assert diag[:3] == diag_rows and len(diag) == 4  # appended, not rewritten; the lost rollout's row is gone
+    steps = [int(r["steps"]) for r in csv_rows(tmp_path / f"{run}_diagnostics.csv")]
+    assert steps == sorted(set(steps)) and 160 not in steps
     with pytest.raises(ValueError, match="settings differ"):
         ppo.train(ppo.Args(steps=256, **{**kw, "batch_size": 16}))
     fresh = ppo.train(ppo.Args(steps=64, resume=False, **kw))  # --resume false starts over
