@@ -179,9 +179,10 @@ def _resume_state(a: Args, csv_path: Path, ckpt: Path, args_path: Path) -> list[
     """The evaluations of the run so far (empty for a new run); refuses a resumption with other settings."""
     settings = {k: v for k, v in asdict(a).items() if k not in (*RESUMABLE, "resume")}
     record = {**settings, "steps": a.steps, "cpu": cpu_kind_line(probe_libraries=False)}  # --settings re-runs it
+    diagnostics = csv_path.with_name(csv_path.stem + "_diagnostics.csv")
     if not (a.resume and ckpt.exists()):
         args_path.write_text(json.dumps(record, indent=1, default=str) + "\n")
-        for path in (csv_path, csv_path.with_name(csv_path.stem + "_diagnostics.csv")):
+        for path in (csv_path, diagnostics):
             path.unlink(missing_ok=True)  # a fresh run does not append to an older run's rows
         return []
     before = json.loads(args_path.read_text()) if args_path.exists() else {}
@@ -197,7 +198,7 @@ def _resume_state(a: Args, csv_path: Path, ckpt: Path, args_path: Path) -> list[
         rows = [{**r, "steps": int(r["steps"]), "solved_fraction": float(r["solved_fraction"])}
                 for r in csv.DictReader(f)]
     if rows:  # the checkpoint is the last evaluation's: rollouts after it were lost with the process that ran them
-        drop_rows_after(csv_path.with_name(csv_path.stem + "_diagnostics.csv"), rows[-1]["steps"])
+        drop_rows_after(diagnostics, rows[-1]["steps"])
     return rows
 
 
