@@ -72,8 +72,8 @@ class _MemoisedMT1(metaworld.MT1):
             super().__init__(env_name, seed=seed)
             return
         metaworld.Benchmark.__init__(self)
-        cls = metaworld.ALL_V3_ENVIRONMENTS[env_name]  # an unknown name fails in _mt1_variants, as MT1 fails
-        self._train_tasks = list(_mt1_variants(env_name, int(seed)))
+        self._train_tasks = list(_mt1_variants(env_name, int(seed)))  # first: an unknown name fails as in MT1
+        cls = metaworld.ALL_V3_ENVIRONMENTS[env_name]
         self._train_classes, self._test_classes = OrderedDict([(env_name, cls)]), OrderedDict([(env_name, cls)])
         self._test_tasks = []
 
