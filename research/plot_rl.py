@@ -5,7 +5,7 @@ rollouts succeeded (training stops there). Confidence intervals: Wilson score in
 the fraction of runs solved (:func:`ci95`).
 
   python -m research.plot_rl runs/rl --out rl.png [--diagnostics runs/rl/RUN_diagnostics.csv] [--per-task]
-      [--learned-diagnostics diagnostics.png]
+      [--compare OTHER_GRID_FOLDER] [--goal] [--learned-diagnostics diagnostics.png] [--markdown README.md]
 """
 
 from __future__ import annotations
@@ -14,6 +14,7 @@ import argparse
 import csv
 import json
 from collections import Counter, defaultdict
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -141,7 +142,9 @@ def plot(runs: dict[str, list[list[dict]]], out: Path, title: str) -> Path:
     fig, ax = plt.subplots(figsize=(7, 4))
     for mode, rs in sorted(runs.items()):
         curves = np.array([solved_curve(run, grid) for run in rs])
-        mean = np.nanmean(curves, axis=0)
+        seen = np.isfinite(curves).any(axis=0)  # steps no run has reached yet stay off the curve (NaN)
+        mean = np.full(len(grid), np.nan)
+        mean[seen] = np.nanmean(curves[:, seen], axis=0)
         lo, hi = zip(*(ci95(curves[:, k]) for k in range(len(grid))))
         ax.plot(grid, mean, "o-", label=f"{mode} ({len(rs)} runs)", alpha=0.8)
         ax.fill_between(grid, lo, hi, alpha=0.2)
@@ -156,36 +159,111 @@ def plot(runs: dict[str, list[list[dict]]], out: Path, title: str) -> Path:
     return out
 
 
-def solved_by_task(runs: dict[str, list[list[dict]]]) -> dict[tuple[str, str], tuple[int, int]]:
-    """``(task, mode) -> (runs solved, runs)``."""
-    out: dict[tuple[str, str], tuple[int, int]] = {}
+@dataclass(frozen=True)
+class Count:
+    """Runs of one task x mode (or of one mode): ``finished`` ones solved, or stopped at the step cap; ``in_flight``
+    ones neither yet (a run committed at a checkpoint, to be resumed), which count as neither solved nor failed."""
+
+    solved: int = 0
+    finished: int = 0
+    in_flight: int = 0
+
+    def cell(self) -> str:
+        return f"{self.solved}/{self.finished}" + (f" + {self.in_flight} in flight" if self.in_flight else "")
+
+
+def is_finished(run: list[dict], cap: int | None) -> bool:
+    """Solved, or evaluated at the step cap ``cap`` (None: every run counts as finished)."""
+    return cap is None or first_solve(run) is not None or last_step(run) >= cap
+
+
+def count(rs: list[list[dict]], cap: int | None) -> Count:
+    done = [run for run in rs if is_finished(run, cap)]
+    return Count(sum(first_solve(run) is not None for run in done), len(done), len(rs) - len(done))
+
+
+def grid_cap(folder: Path) -> int | None:
+    """The step cap of the grid whose results are in ``folder`` (its ``grid.json``), or None where it has none."""
+    spec = folder / "grid.json"
+    return int(json.loads(spec.read_text())["ppo"]["steps"]) if spec.is_file() else None
+
+
+def solved_by_task(runs: dict[str, list[list[dict]]], cap: int | None = None) -> dict[tuple[str, str], Count]:
+    """``(task, mode) -> Count``; runs below the step cap ``cap`` and unsolved are in flight."""
+    by: dict[tuple[str, str], list[list[dict]]] = defaultdict(list)
     for mode, rs in runs.items():
         for run in rs:
-            k = (run[0]["task"], mode)
-            solved, n = out.get(k, (0, 0))
-            out[k] = (solved + (first_solve(run) is not None), n + 1)
-    return out
+            by[run[0]["task"], mode].append(run)
+    return {k: count(rs, cap) for k, rs in by.items()}
 
 
-def comparison_table(grids: dict[str, dict[str, list[list[dict]]]]) -> list[str]:
+def comparison_table(grids: dict[str, dict[str, list[list[dict]]]],
+                     caps: dict[str, int | None] | None = None) -> list[str]:
     """Two (or more) grids side by side: runs solved per task x mode in each, and overall with a 95% Wilson CI
-    of the fraction solved (seeds, not single runs, are the unit: a single run does not repeat across CPUs)."""
+    of the fraction solved (seeds, not single runs, are the unit: a single run does not repeat across CPUs).
+    ``caps`` (grid -> step cap) tells runs in flight from finished ones; the CIs cover finished runs only."""
+    caps = caps or {}
     names = list(grids)
-    by = {g: solved_by_task(r) for g, r in grids.items()}
+    by = {g: solved_by_task(r, caps.get(g)) for g, r in grids.items()}
     modes = sorted({m for r in grids.values() for m in r})
     lines = ["| task | mode | " + " | ".join(f"{g}: solved" for g in names) + " |", "|---|---|" + "---|" * len(names)]
     for task in sorted({t for b in by.values() for t, _ in b}):
         for m in modes:
-            cells = [f"{by[g][task, m][0]}/{by[g][task, m][1]}" if (task, m) in by[g] else "not run" for g in names]
+            cells = [by[g][task, m].cell() if (task, m) in by[g] else "not run" for g in names]
             lines.append(f"| {task} | {m} | " + " | ".join(cells) + " |")
     for m in modes:
-        cells = []
-        for g in names:
-            solved = np.array([float(first_solve(run) is not None) for run in grids[g].get(m, [])])
-            lo, hi = ci95(solved) if len(solved) else (np.nan, np.nan)
-            cells.append(f"**{int(solved.sum())}/{len(solved)}** [{lo:.2f}, {hi:.2f}]" if len(solved) else "not run")
+        cells = [total_cell(count(grids[g].get(m, []), caps.get(g))) for g in names]
         lines.append(f"| **all** | {m} | " + " | ".join(cells) + " |")
     return lines
+
+
+def total_cell(c: Count) -> str:
+    if not c.finished:
+        return f"{c.in_flight} in flight" if c.in_flight else "not run"
+    lo, hi = ci95(np.array([1.0] * c.solved + [0.0] * (c.finished - c.solved)))
+    return f"**{c.solved}/{c.finished}** [{lo:.2f}, {hi:.2f}]" + (f" + {c.in_flight} in flight" if c.in_flight else "")
+
+
+def goal_table(runs: dict[str, list[list[dict]]], grid: dict[str, Any]) -> list[str]:
+    """Issue 35's goal for a grid (``grid``: its ``grid.json``), per task and overall, from its runs so far: learned
+    >= dense in runs solved overall, and on every task that any reward solves at least once, learned solves more
+    runs than sparse (or all of them, where sparse does). Each line is met, missed (no run still to come can change
+    it) or open; runs in flight or not started are the ones to come."""
+    cap, n, tasks = int(grid["ppo"]["steps"]), len(grid["seeds"]), list(grid["tasks"])
+    learned = next((m for m in runs if m.startswith("shaped")), "shaped")
+    by = solved_by_task(runs, cap)
+    lines = ["| task | sparse | dense | learned | learned must solve | status |", "|---|---|---|---|---|---|"]
+    statuses = []
+    for task in tasks:
+        c = {m: by.get((task, m), Count()) for m in ("sparse", "dense", learned)}
+        sp, le = c["sparse"], c[learned]
+        need = n if sp.solved == n else sp.solved + 1
+        status = _status(le.solved, n - le.finished, need, n - sp.finished)
+        if not any(x.solved for x in c.values()):
+            status = "nothing: no reward solved it" + (" yet" if any(x.finished < n for x in c.values()) else "")
+        else:
+            statuses.append(status)
+        cells = " | ".join(x.cell() for x in c.values())
+        must = "-" if status.startswith("nothing") else f"{'all' if need == n else 'more than sparse'} ({need})"
+        lines.append(f"| {task} | {cells} | {must} | {status} |")
+    dense, le = count(runs.get("dense", []), cap), count(runs.get(learned, []), cap)
+    total = n * len(tasks)
+    overall = _status(le.solved, total - le.finished, dense.solved, total - dense.finished)
+    lines.append(f"| **all** | {count(runs.get('sparse', []), cap).cell()} | {dense.cell()} | {le.cell()} | "
+                 f"at least dense ({dense.solved}) | {overall} |")
+    statuses.append(overall)
+    verdict = "missed" if "missed" in statuses else "open" if any(s.startswith("open") for s in statuses) else "met"
+    return [*lines, "", f"**goal: {verdict}**"]
+
+
+def _status(solved: int, to_come: int, need: int, need_may_rise: int) -> str:
+    """met / missed / open for ``solved`` runs (``to_come`` more to come) against ``need`` (which
+    ``need_may_rise`` runs of the other arm still to come can raise)."""
+    if solved >= need and not need_may_rise:
+        return "met"
+    if solved + to_come < need:
+        return "missed"
+    return f"open ({to_come} learned runs to come)"
 
 
 def plot_diagnostics(path: Path, out: Path, title: str) -> Path:
@@ -294,6 +372,37 @@ def plot_learned_diagnostics(diag: dict[str, dict[int, dict[str, Any]]], out: Pa
     return out
 
 
+BEGIN, END = "<!-- research.plot_rl tables: begin -->", "<!-- research.plot_rl tables: end -->"
+
+
+def write_block(page: Path, text: str) -> Path:
+    """Put ``text`` between the page's BEGIN and END markers (what was there goes), so that a results page is
+    regenerated by the command that prints its tables, not pasted by hand."""
+    old = page.read_text()
+    if old.count(BEGIN) != 1 or old.count(END) != 1 or old.index(BEGIN) > old.index(END):
+        raise ValueError(f"{page} needs one {BEGIN} line and, after it, one {END} line around its tables")
+    head, rest = old.split(BEGIN)
+    page.write_text(f"{head}{BEGIN}\n{text}\n{END}{rest.split(END)[1]}")
+    return page
+
+
+def tables(folder: Path, per_task: bool = False, compare: list[Path] | None = None, goal: bool = False,
+           diagnostics: bool = False) -> str:
+    """The markdown tables of the grid in ``folder`` that the command line asks for, in order, as one text."""
+    runs = load_runs(folder)
+    blocks = [summary(runs)]
+    if per_task:
+        blocks.append(per_task_table(runs))
+    if compare:
+        folders = [folder, *compare]
+        blocks.append(comparison_table({f.name: load_runs(f) for f in folders}, {f.name: grid_cap(f) for f in folders}))
+    if goal:
+        blocks.append(goal_table(runs, json.loads((folder / "grid.json").read_text())))
+    if diagnostics:
+        blocks.append(diagnostics_table(learned_diagnostics(folder)))
+    return "\n\n".join("\n".join(b) for b in blocks)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("folder", type=Path)
@@ -304,23 +413,22 @@ def main() -> None:
     ap.add_argument("--per-task", action="store_true", help="also print steps to solve per task x mode x seed")
     ap.add_argument("--compare", type=Path, nargs="+", default=None, metavar="FOLDER",
                     help="other grids' result folders: print runs solved per task x mode beside this folder's")
+    ap.add_argument("--goal", action="store_true",
+                    help="also check the grid's goal (issue 35) from FOLDER/grid.json: met, missed or open per task")
     ap.add_argument("--learned-diagnostics", type=Path, default=None, metavar="PNG",
                     help="also print a table of every learned run's diagnostics CSV in FOLDER and plot them there")
+    ap.add_argument("--markdown", type=Path, nargs="+", default=None, metavar="PAGE",
+                    help=f"also write the tables into these pages, between their {BEGIN} and {END} lines")
     args = ap.parse_args()
     if args.diagnostics:
         print(f"wrote {plot_diagnostics(args.diagnostics, args.diagnostics_out, args.diagnostics.stem)}")
-    runs = load_runs(args.folder)
-    print("\n".join(summary(runs)))
-    if args.per_task:
-        print("\n" + "\n".join(per_task_table(runs)))
-    if args.compare:
-        grids = {args.folder.name: runs, **{f.name: load_runs(f) for f in args.compare}}
-        print("\n" + "\n".join(comparison_table(grids)))
+    text = tables(args.folder, args.per_task, args.compare, args.goal, args.learned_diagnostics is not None)
+    print(text)
+    for page in args.markdown or []:
+        print(f"wrote the tables into {write_block(page, text)}")
     if args.learned_diagnostics:
-        diag = learned_diagnostics(args.folder)
-        print("\n" + "\n".join(diagnostics_table(diag)))
-        print(f"wrote {plot_learned_diagnostics(diag, args.learned_diagnostics)}")
-    print(f"wrote {plot(runs, args.out, args.title)}")
+        print(f"wrote {plot_learned_diagnostics(learned_diagnostics(args.folder), args.learned_diagnostics)}")
+    print(f"wrote {plot(load_runs(args.folder), args.out, args.title)}")
 
 
 if __name__ == "__main__":

@@ -84,3 +84,72 @@ def test_ci95_is_the_wilson_interval_of_runs_solved():
     assert (lo, hi) == pytest.approx((0.1200, 0.4490), abs=1e-4)  # centre 0.2845, half-width 0.1645
     with pytest.raises(ValueError, match="runs solved"):
         plot_rl.ci95(np.array([0.5, 1.0]))
+
+
+def _write_run(folder: Path, name: str, task: str, mode: str, seed: int, solved: list[float]) -> None:
+    lines = ["task,mode,seed,scale,steps,solved_fraction,seconds"]
+    lines += [f"{task},{mode},{seed},10.0,{50_000 * (k + 1)},{s},1" for k, s in enumerate(solved)]
+    (folder / f"{name}.csv").write_text("\n".join(lines) + "\n")
+
+
+def test_runs_in_flight_are_neither_solved_nor_failed_and_the_goal_is_told_from_them(tmp_path):
+    """A learned run stopped below the step cap, unsolved, is in flight: the comparison and the goal check leave it
+    out of the counts (and their CIs), and the goal stays open while runs still to come could change it."""
+    grid = {"ppo": {"steps": 100_000}, "seeds": [0, 1], "tasks": ["a", "b"]}
+    (tmp_path / "grid.json").write_text(json.dumps(grid))
+    for seed in (0, 1):
+        _write_run(tmp_path, f"a_sparse_s{seed}", "a", "sparse", seed, [0.0, float(seed)])  # s1 solves at 100k
+        _write_run(tmp_path, f"a_dense_s{seed}", "a", "dense", seed, [1.0])
+        _write_run(tmp_path, f"b_sparse_s{seed}", "b", "sparse", seed, [0.0, 0.0])
+        _write_run(tmp_path, f"b_dense_s{seed}", "b", "dense", seed, [0.0, 0.0])
+    _write_run(tmp_path, "a_shaped_s0", "a", "shaped", 0, [1.0])  # solved at 50k
+    _write_run(tmp_path, "a_shaped_s1", "a", "shaped", 1, [0.0])  # at 50k of 100k: in flight
+    runs = plot_rl.load_runs(tmp_path)
+    cap = plot_rl.grid_cap(tmp_path)
+    assert cap == 100_000 and plot_rl.grid_cap(tmp_path / "nowhere") is None
+    table = "\n".join(plot_rl.comparison_table({"here": runs}, {"here": cap}))
+    assert "| a | shaped x10 | 1/1 + 1 in flight |" in table
+    assert "| **all** | shaped x10 | **1/1** [0.21, 1.00] + 1 in flight |" in table  # Wilson 1 of 1, finished only
+    assert "| a | shaped x10 | 1/2 |" in "\n".join(plot_rl.comparison_table({"here": runs}))  # no cap: all finished
+    goal = plot_rl.goal_table(runs, grid)
+    # a: sparse solved 1 of 2, so learned must solve 2; it has 1 and one run to come
+    assert "| a | 1/2 | 2/2 | 1/1 + 1 in flight | all (2) | open (1 learned runs to come) |" in goal
+    assert goal[-1] == "**goal: open**"
+    _write_run(tmp_path, "a_shaped_s1", "a", "shaped", 1, [0.0, 0.0])  # now unsolved at the cap
+    goal = plot_rl.goal_table(plot_rl.load_runs(tmp_path), grid)
+    assert "| a | 1/2 | 2/2 | 1/2 | all (2) | missed |" in goal and goal[-1] == "**goal: missed**"
+    # b: no reward solved it yet, so nothing is asked of learned there; overall, learned (1, with b's 2 runs to
+    # come) can still reach dense (2)
+    assert any(line.startswith("| b |") and "nothing: no reward solved it yet" in line for line in goal)
+    assert "| **all** | 1/4 | 2/4 | 1/2 | at least dense (2) | open (2 learned runs to come) |" in goal
+    _write_run(tmp_path, "a_shaped_s1", "a", "shaped", 1, [0.0, 1.0])
+    for seed in (0, 1):
+        _write_run(tmp_path, f"b_shaped_s{seed}", "b", "shaped", seed, [0.0, 0.0])
+    goal = plot_rl.goal_table(plot_rl.load_runs(tmp_path), grid)
+    assert "| a | 1/2 | 2/2 | 2/2 | all (2) | met |" in goal and "| b | 0/2 | 0/2 | 0/2 | - | nothing: no reward " \
+        "solved it |" in goal and goal[-1] == "**goal: met**"
+
+
+def test_write_block_replaces_only_what_is_between_the_markers(tmp_path):
+    import pytest
+
+    page = tmp_path / "README.md"
+    page.write_text(f"# title\n\n{plot_rl.BEGIN}\nold table\n{plot_rl.END}\n\nafter\n")
+    plot_rl.write_block(page, "| new |")
+    assert page.read_text() == f"# title\n\n{plot_rl.BEGIN}\n| new |\n{plot_rl.END}\n\nafter\n"
+    plot_rl.write_block(page, "| newer |")  # idempotent in shape: regenerating twice keeps one block
+    assert page.read_text().count("| new") == 1 and "| newer |" in page.read_text()
+    page.write_text("no markers\n")
+    with pytest.raises(ValueError, match="needs one"):
+        plot_rl.write_block(page, "x")
+
+
+def test_the_seeds_3_5_grid_pages_hold_the_tables_its_committed_csvs_give():
+    """The fresh-seeds grid's README and the docs' results page carry, between their markers, exactly the tables
+    the README's command writes (this grid beside the first one, the goal, the learned runs' diagnostics)."""
+    results = ROOT / "research" / "results"
+    text = plot_rl.tables(results / "rl-grid-s345", compare=[results / "rl-grid"], goal=True, diagnostics=True)
+    for page in (results / "rl-grid-s345" / "README.md", ROOT / "docs" / "results" / "rl-grid.md"):
+        block = page.read_text().split(plot_rl.BEGIN)[1].split(plot_rl.END)[0].strip("\n")
+        assert block == text, (f"{page} is stale; regenerate with the research.plot_rl command in "
+                               "research/results/rl-grid-s345/README.md")
