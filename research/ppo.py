@@ -32,6 +32,7 @@ not single runs.
   python -m research.ppo --task window-close-v3 --mode dense --seed 0 --steps 1000000
   # learned-potential PPO on a 2-core CPU (the cpu-rl preset's head, 8 parallel envs):
   python -m research.ppo --mode shaped --weights runs/cpu-rl/run/best --n-envs 8 --vector-strategy async
+  # two learned runs side by side on a 2-core CPU: one torch thread each (--threads 1), or each is several times slower
   # re-run a committed grid run from its settings alone (the step cap of its grid file; the head by registry name)
   python -m research.ppo --settings research/results/rl-grid/window-close-v3_shaped_s2_x10.json
 """
@@ -59,8 +60,9 @@ from rewarding_dino_gym.registration import shipped_or_path  # noqa: E402
 MODES = ("sparse", "dense", "shaped", "shaped-analytic")
 VEC_ENVS = ("make_vec", "dummy", "subproc")
 VECTOR_STRATEGIES = ("sync", "async")
-# Settings that may change between a run and its resumption (everything else must match the checkpoint's run).
-RESUMABLE = ("steps", "out")
+# Settings that may change between a run and its resumption (everything else must match the checkpoint's run);
+# the thread count is the machine's, like the CPU: each run's "cpu" line records the count it (last) ran with.
+RESUMABLE = ("steps", "out", "threads")
 # Recorded in a run's settings, never compared: the machine it (last) ran on.
 RECORDED = ("cpu",)
 
@@ -83,6 +85,7 @@ class Args:
     vec_env: str = "make_vec"
     vector_strategy: str = "sync"  # make_vec with the learned potential: sub-envs in-process or in workers
     resume: bool = True
+    threads: int = 0  # torch threads in this process; 0: one for sparse/dense (a 64-unit MLP), all for shaped
     out: Path = Path("runs/ppo")
 
     def __post_init__(self) -> None:
@@ -245,8 +248,13 @@ def _train(a: Args) -> list[dict]:
         from rewarding_dino_gym.registration import register_task
 
         register_task(a.task_file)  # its ids, made like the catalogue's (sub-envs get the spec by value)
-    if a.mode != "shaped":
-        torch.set_num_threads(1)  # a 64-unit MLP runs fastest on one thread; leaves the other core free
+    if a.threads < 0:
+        raise ValueError(f"--threads {a.threads}: give a positive thread count, or 0 for the default")
+    if a.threads or a.mode != "shaped":
+        # a 64-unit MLP runs fastest on one thread. Two shaped runs side by side on 2 cores want one each: with
+        # two, every op's OpenMP barrier waits on a thread the other run's process has descheduled (the grid's
+        # encoder took 5-18x as long for a batch of 16, 2026-12-21; its tokens were the same bits on 1 thread)
+        torch.set_num_threads(a.threads or 1)
     run = a.run
     a.out.mkdir(parents=True, exist_ok=True)
     csv_path, ckpt = a.out / f"{run}.csv", a.out / "checkpoints" / f"{run}.zip"

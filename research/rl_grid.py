@@ -9,6 +9,8 @@ interrupted runs resume from their checkpoint in ``--out``.
 
   python -m research.rl_grid --modes sparse dense          # the baselines
   python -m research.rl_grid --modes shaped                 # the learned potential (the grid's head)
+  python -m research.rl_grid --modes shaped --seeds 0 --threads 1 &   # or two processes, one thread each
+  python -m research.rl_grid --modes shaped --seeds 1 2 --threads 1
   python -m research.plot_rl research/results/rl-grid --out research/results/rl-grid/rl.png
   python -m research.rl_grid --check-head weights/NAME   # the head's table on the grid's tasks, and the criteria
 """
@@ -53,7 +55,8 @@ def finished(path: Path, steps: int) -> bool:
     return bool(rows) and (float(rows[-1]["solved_fraction"]) >= 1.0 or int(rows[-1]["steps"]) >= steps)
 
 
-def run_grid(grid_path: Path, modes: list[str], out: Path, results: Path, seeds: list[int] | None = None) -> None:
+def run_grid(grid_path: Path, modes: list[str], out: Path, results: Path, seeds: list[int] | None = None,
+             threads: int = 0) -> None:
     grid = json.loads(grid_path.read_text())
     unknown = sorted(set(modes) - set(grid["modes"]))
     if unknown:
@@ -64,7 +67,7 @@ def run_grid(grid_path: Path, modes: list[str], out: Path, results: Path, seeds:
                          "before the first such run, by the criteria in heads_note")
     todo = runs(grid, modes, seeds)
     for k, r in enumerate(todo):
-        a = ppo.Args(**r, **grid["ppo"], weights=head_path(grid["heads"].get(r["mode"])), out=out)
+        a = ppo.Args(**r, **grid["ppo"], weights=head_path(grid["heads"].get(r["mode"])), out=out, threads=threads)
         if finished(results / f"{a.run}.csv", a.steps):
             print(f"[{k + 1}/{len(todo)}] {a.run}: finished in {results}", flush=True)
             continue
@@ -152,6 +155,8 @@ def main() -> None:
     p.add_argument("--modes", nargs="+", default=None, help="which of the grid's reward modes to run")
     p.add_argument("--seeds", nargs="+", type=int, default=None,
                    help="only these of the grid's seeds (default: all; two processes can split them)")
+    p.add_argument("--threads", type=int, default=0, help="torch threads per run (research.ppo --threads; 0: its "
+                   "default). Two learned processes on 2 cores: 1 each")
     p.add_argument("--save-partial", nargs="+", default=None, metavar="RUN",
                    help="copy these runs' CSVs and last checkpoints from --out to the results (runs in flight)")
     p.add_argument("--restore-partial", nargs="+", default=None, metavar="RUN",
@@ -188,7 +193,7 @@ def main() -> None:
         return
     if not a.modes:
         p.error("--modes is required (or --check-head, --save-partial, --restore-partial)")
-    run_grid(a.grid, a.modes, a.out, a.results or a.grid.parent, a.seeds)
+    run_grid(a.grid, a.modes, a.out, a.results or a.grid.parent, a.seeds, a.threads)
 
 
 if __name__ == "__main__":

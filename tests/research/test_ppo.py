@@ -8,6 +8,7 @@ import json
 from pathlib import Path
 
 import pytest
+import torch
 
 from research import ppo
 from rewarding_dino_gym.common import defaults
@@ -45,7 +46,10 @@ def test_train_ppo_resumes_where_it_stopped_and_refuses_other_settings(tmp_path)
     assert diag_rows[0].startswith("steps,") and len(diag_rows) == 3  # header + one row per rollout of 64
     with open(tmp_path / f"{run}_diagnostics.csv", "a") as f:  # a rollout after the checkpoint, lost with its process
         f.write("160" + diag_rows[-1][diag_rows[-1].index(","):] + "\n")
-    rows = ppo.train(ppo.Args(steps=192, **kw))  # the same command with more steps continues
+    threads = torch.get_num_threads()
+    rows = ppo.train(ppo.Args(steps=192, threads=1, **kw))  # more steps continue, on any thread count
+    assert torch.get_num_threads() == threads  # the caller's count back
+    assert "; threads 1;" in json.loads((tmp_path / f"{run}.json").read_text())["cpu"]  # what it last ran with
     assert [r["steps"] for r in rows] == [64, 128, 192]
     assert [int(r["steps"]) for r in csv_rows(tmp_path / f"{run}.csv")] == [64, 128, 192]
     diag = (tmp_path / f"{run}_diagnostics.csv").read_text().splitlines()
@@ -54,6 +58,8 @@ def test_train_ppo_resumes_where_it_stopped_and_refuses_other_settings(tmp_path)
     assert steps == sorted(set(steps)) and 160 not in steps
     with pytest.raises(ValueError, match="settings differ"):
         ppo.train(ppo.Args(steps=256, **{**kw, "batch_size": 16}))
+    with pytest.raises(ValueError, match="--threads -1"):
+        ppo.train(ppo.Args(steps=256, threads=-1, **kw))
     fresh = ppo.train(ppo.Args(steps=64, resume=False, **kw))  # --resume false starts over
     assert [r["steps"] for r in fresh] == [64]
 
