@@ -173,8 +173,8 @@ class Count:
 
 
 def is_finished(run: list[dict], cap: int | None) -> bool:
-    """Solved, or evaluated at the step cap ``cap`` (None: every run counts as finished)."""
-    return cap is None or first_solve(run) is not None or last_step(run) >= cap
+    """Solved, or evaluated at the step cap ``cap`` (None: every run counts as finished); an empty CSV is not."""
+    return bool(run) and (cap is None or first_solve(run) is not None or last_step(run) >= cap)
 
 
 def count(rs: list[list[dict]], cap: int | None) -> Count:

@@ -18,13 +18,12 @@ interrupted runs resume from their checkpoint in ``--out``.
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import shutil
 import sys
 from pathlib import Path
 
-from research import ppo
+from research import plot_rl, ppo
 
 GRID = Path(__file__).resolve().parent / "results" / "rl-grid" / "grid.json"
 
@@ -48,11 +47,7 @@ def head_path(head: str | None) -> str | None:
 
 def finished(path: Path, steps: int) -> bool:
     """A run's evaluation CSV shows it solved (10/10) or at the step cap."""
-    if not path.is_file():
-        return False
-    with open(path, newline="") as f:
-        rows = list(csv.DictReader(f))
-    return bool(rows) and (float(rows[-1]["solved_fraction"]) >= 1.0 or int(rows[-1]["steps"]) >= steps)
+    return path.is_file() and plot_rl.is_finished(plot_rl.read_rows(path), steps)
 
 
 def run_grid(grid_path: Path, modes: list[str], out: Path, results: Path, seeds: list[int] | None = None,
