@@ -11,6 +11,7 @@ interrupted runs resume from their checkpoint in ``--out``.
   python -m research.rl_grid --modes shaped                 # the learned potential (the grid's head)
   python -m research.rl_grid --modes shaped --seeds 0 --threads 1 &   # or two processes, one thread each
   python -m research.rl_grid --modes shaped --seeds 1 2 --threads 1
+  python -m research.rl_grid --modes shaped --seeds 2 --tasks door-open-v3 window-open-v3 --threads 1  # a seed in parts
   python -m research.plot_rl research/results/rl-grid --out research/results/rl-grid/rl.png
   python -m research.rl_grid --check-head weights/NAME   # the head's table on the grid's tasks, and the criteria
 """
@@ -28,14 +29,18 @@ from research import plot_rl, ppo
 GRID = Path(__file__).resolve().parent / "results" / "rl-grid" / "grid.json"
 
 
-def runs(grid: dict, modes: list[str], seeds: list[int] | None = None) -> list[dict]:
-    """The grid's runs in its fixed order: seed-major, so a partial grid covers every task. ``seeds`` keeps only
-    those of the grid's seeds (two processes, one per core, each take their own)."""
+def runs(grid: dict, modes: list[str], seeds: list[int] | None = None, tasks: list[str] | None = None) -> list[dict]:
+    """The grid's runs in its fixed order: seed-major, so a partial grid covers every task. ``seeds`` and ``tasks``
+    keep only those of the grid's seeds and tasks (two processes, one per core, each take their own; ``tasks``
+    splits the last seed's runs when the other process has none left)."""
     unknown = sorted(set(seeds or []) - set(grid["seeds"]))
     if unknown:
         raise ValueError(f"seeds {unknown} are not in the grid's {grid['seeds']}")
+    unknown_tasks = sorted(set(tasks or []) - set(grid["tasks"]))
+    if unknown_tasks:
+        raise ValueError(f"tasks {unknown_tasks} are not in the grid's {grid['tasks']}")
     return [{"task": t, "mode": m, "seed": s} for s in grid["seeds"] for t in grid["tasks"] for m in grid["modes"]
-            if m in modes and (seeds is None or s in seeds)]
+            if m in modes and (seeds is None or s in seeds) and (tasks is None or t in tasks)]
 
 
 def head_path(head: str | None) -> str | None:
@@ -51,7 +56,7 @@ def finished(path: Path, steps: int) -> bool:
 
 
 def run_grid(grid_path: Path, modes: list[str], out: Path, results: Path, seeds: list[int] | None = None,
-             threads: int = 0) -> None:
+             threads: int = 0, tasks: list[str] | None = None) -> None:
     grid = json.loads(grid_path.read_text())
     unknown = sorted(set(modes) - set(grid["modes"]))
     if unknown:
@@ -60,7 +65,7 @@ def run_grid(grid_path: Path, modes: list[str], out: Path, results: Path, seeds:
     if unfixed:
         raise ValueError(f"the grid fixes no head for modes {unfixed} yet ({grid_path}: heads): fix it there, "
                          "before the first such run, by the criteria in heads_note")
-    todo = runs(grid, modes, seeds)
+    todo = runs(grid, modes, seeds, tasks)
     for k, r in enumerate(todo):
         a = ppo.Args(**r, **grid["ppo"], weights=head_path(grid["heads"].get(r["mode"])), out=out, threads=threads)
         if finished(results / f"{a.run}.csv", a.steps):
@@ -150,6 +155,8 @@ def main() -> None:
     p.add_argument("--modes", nargs="+", default=None, help="which of the grid's reward modes to run")
     p.add_argument("--seeds", nargs="+", type=int, default=None,
                    help="only these of the grid's seeds (default: all; two processes can split them)")
+    p.add_argument("--tasks", nargs="+", default=None,
+                   help="only these of the grid's tasks (default: all; two processes can split one seed's runs)")
     p.add_argument("--threads", type=int, default=0, help="torch threads per run (research.ppo --threads; 0: its "
                    "default). Two learned processes on 2 cores: 1 each")
     p.add_argument("--save-partial", nargs="+", default=None, metavar="RUN",
@@ -188,7 +195,7 @@ def main() -> None:
         return
     if not a.modes:
         p.error("--modes is required (or --check-head, --save-partial, --restore-partial)")
-    run_grid(a.grid, a.modes, a.out, a.results or a.grid.parent, a.seeds, a.threads)
+    run_grid(a.grid, a.modes, a.out, a.results or a.grid.parent, a.seeds, a.threads, a.tasks)
 
 
 if __name__ == "__main__":

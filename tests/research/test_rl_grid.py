@@ -28,6 +28,13 @@ def test_rl_grid_runs_in_parts_and_checks_its_head(tmp_path):
     assert rl_grid.runs(grid, ["sparse", "dense"], [2, 1]) == order[16:]  # a subset keeps the grid's order
     with pytest.raises(ValueError, match=r"seeds \[7\] are not in the grid's \[0, 1, 2\]"):
         rl_grid.runs(grid, ["sparse"], [7])
+    # one seed split by task between two processes: the halves are the seed's runs, in order, each once
+    first, second = grid["tasks"][:4], grid["tasks"][4:]
+    halves = [rl_grid.runs(grid, ["sparse", "dense"], [2], half) for half in (second, first)]
+    assert sorted(halves[0] + halves[1], key=order.index) == order[32:]
+    assert all(r["task"] in second for r in halves[0]) and halves[0] == sorted(halves[0], key=order.index)
+    with pytest.raises(ValueError, match=r"tasks \['pick-cube'\] are not in the grid's"):
+        rl_grid.runs(grid, ["sparse"], None, ["pick-cube"])
     (tmp_path / "unfixed.json").write_text(json.dumps({**grid, "heads": {"shaped": None}}))
     with pytest.raises(ValueError, match="fixes no head"):
         rl_grid.run_grid(tmp_path / "unfixed.json", ["shaped"], tmp_path, tmp_path)
