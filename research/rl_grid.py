@@ -29,16 +29,19 @@ from research import plot_rl, ppo
 GRID = Path(__file__).resolve().parent / "results" / "rl-grid" / "grid.json"
 
 
+def check_in_grid(grid: dict, key: str, chosen: list | None) -> None:
+    """Refuse a choice of seeds, tasks or modes that the grid file does not hold, naming them and the grid's own."""
+    unknown = sorted(set(chosen or []) - set(grid[key]))
+    if unknown:
+        raise ValueError(f"{key} {unknown} are not in the grid's {grid[key]}")
+
+
 def runs(grid: dict, modes: list[str], seeds: list[int] | None = None, tasks: list[str] | None = None) -> list[dict]:
     """The grid's runs in its fixed order: seed-major, so a partial grid covers every task. ``seeds`` and ``tasks``
     keep only those of the grid's seeds and tasks (two processes, one per core, each take their own; ``tasks``
     splits the last seed's runs when the other process has none left)."""
-    unknown = sorted(set(seeds or []) - set(grid["seeds"]))
-    if unknown:
-        raise ValueError(f"seeds {unknown} are not in the grid's {grid['seeds']}")
-    unknown_tasks = sorted(set(tasks or []) - set(grid["tasks"]))
-    if unknown_tasks:
-        raise ValueError(f"tasks {unknown_tasks} are not in the grid's {grid['tasks']}")
+    check_in_grid(grid, "seeds", seeds)
+    check_in_grid(grid, "tasks", tasks)
     return [{"task": t, "mode": m, "seed": s} for s in grid["seeds"] for t in grid["tasks"] for m in grid["modes"]
             if m in modes and (seeds is None or s in seeds) and (tasks is None or t in tasks)]
 
@@ -58,9 +61,7 @@ def finished(path: Path, steps: int) -> bool:
 def run_grid(grid_path: Path, modes: list[str], out: Path, results: Path, seeds: list[int] | None = None,
              threads: int = 0, tasks: list[str] | None = None) -> None:
     grid = json.loads(grid_path.read_text())
-    unknown = sorted(set(modes) - set(grid["modes"]))
-    if unknown:
-        raise ValueError(f"modes {unknown} are not in the grid's {grid['modes']}")
+    check_in_grid(grid, "modes", modes)
     unfixed = [m for m in modes if m in grid["heads"] and not grid["heads"][m]]
     if unfixed:
         raise ValueError(f"the grid fixes no head for modes {unfixed} yet ({grid_path}: heads): fix it there, "
