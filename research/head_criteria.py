@@ -5,7 +5,7 @@ learned run), each read from ``rdino evaluate`` reports:
 
 1. on the evaluation set (seed-1 layouts, every training task): accuracy above the best trivial baseline on each
    task the head trained on, less the grid file's ``baseline_exempt`` tasks (reported, marked exempt);
-2. on the same set: random-trajectory Kendall tau >= ``rl_grid.MIN_TAU_RANDOM`` on each grid task, less the grid
+2. on the same set: random-trajectory Kendall tau >= :data:`MIN_TAU_RANDOM` on each grid task, less the grid
    file's ``tau_exempt`` tasks;
 3. on the held-out seed-2 PPO states (``rl-grid/policy-states-s2/steps150`` and ``steps500``): accuracy among
    them higher, and overrating lower, than the reference head's reports on the same datasets.
@@ -24,7 +24,10 @@ import json
 import sys
 from pathlib import Path
 
-from research.rl_grid import MIN_TAU_RANDOM
+#: A learned runs' head must beat its best trivial baseline on each grid task and rank random trajectories with
+#: a mean Kendall tau of at least this on each (PPO explores with near-random trajectories first). Both grid files'
+#: checks (``rl_grid --check-head`` and this module) judge a task with :func:`verdict`.
+MIN_TAU_RANDOM = 0.3
 
 RESULTS = Path(__file__).resolve().parent / "results"
 #: The grid head's reports on the held-out PPO states (the reference of criterion 3), per episode length.
@@ -33,6 +36,18 @@ REFERENCE = tuple(RESULTS / "rl-grid" / "policy-states-s2" / f"steps{n}" / "repo
 
 def _load(path: Path) -> dict:
     return json.loads(Path(path).read_text())
+
+
+def verdict(t: dict, grid_task: bool, tau_exempt: dict[str, str] | None = None,
+            baseline_exempt: dict[str, str] | None = None) -> tuple[bool, bool]:
+    """One task's row of an evaluation report (``report["tasks"][i]``) judged: (accuracy above its best trivial
+    baseline or the task ``baseline_exempt``, random tau >= :data:`MIN_TAU_RANDOM` or not required). Tau is
+    required of grid tasks only, less ``tau_exempt`` (task -> why: a state potential barely reaches it, which
+    :mod:`research.tau_ceiling` measures)."""
+    task, tau = t["task"], t["tau_mean"]["random"]
+    beats = t["accuracy"] > max(t["baselines"].values()) or task in (baseline_exempt or {})
+    tau_ok = not grid_task or task in (tau_exempt or {}) or (tau is not None and tau >= MIN_TAU_RANDOM)
+    return beats, tau_ok
 
 
 def task_rows(report: dict, grid_tasks: list[str], tau_exempt: dict[str, str],
@@ -46,22 +61,14 @@ def task_rows(report: dict, grid_tasks: list[str], tau_exempt: dict[str, str],
     for t in report["tasks"]:
         if t["task"] not in report["trained_tasks"]:
             continue  # a held-out task (drawer-close) is reported by rdino evaluate, not judged here
-        best = max(t["baselines"].values())
-        beats = t["accuracy"] > best
-        beat_cell = "yes" if beats else ("no (exempt)" if t["task"] in baseline_exempt else "**no**")
-        beats |= t["task"] in baseline_exempt
-        tau = t["tau_mean"]["random"]
-        if t["task"] not in grid_tasks:
-            tau_cell = "(not a grid task)"
-            tau_ok = True
-        elif t["task"] in tau_exempt:
-            tau_cell, tau_ok = "exempt", True
-        else:
-            tau_ok = tau is not None and tau >= MIN_TAU_RANDOM
-            tau_cell = "yes" if tau_ok else "**no**"
+        beats, tau_ok = verdict(t, t["task"] in grid_tasks, tau_exempt, baseline_exempt)
+        beat_cell = "yes" if t["accuracy"] > max(t["baselines"].values()) else (
+            "no (exempt)" if beats else "**no**")
+        tau_cell = ("(not a grid task)" if t["task"] not in grid_tasks else "exempt" if t["task"] in tau_exempt
+                    else "yes" if tau_ok else "**no**")
         ok_all &= beats and tau_ok
-        lines.append(f"| {t['task']} | {t['accuracy']:.3f} | {best:.3f} | {beat_cell} | "
-                     f"{tau:.3f} | {tau_cell} |")
+        lines.append(f"| {t['task']} | {t['accuracy']:.3f} | {max(t['baselines'].values()):.3f} | {beat_cell} | "
+                     f"{t['tau_mean']['random']:.3f} | {tau_cell} |")
     return lines, ok_all
 
 

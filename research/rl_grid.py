@@ -25,6 +25,7 @@ import sys
 from pathlib import Path
 
 from research import plot_rl, ppo
+from research.head_criteria import MIN_TAU_RANDOM, verdict
 
 GRID = Path(__file__).resolve().parent / "results" / "rl-grid" / "grid.json"
 
@@ -115,18 +116,13 @@ def restore_partial(run: str, results: Path, out: Path) -> None:
             shutil.copy2(results / name, out / name)
 
 
-#: The learned runs' head must beat its best trivial baseline on each grid task and rank random trajectories
-#: with a mean Kendall tau of at least this on each (PPO explores with near-random trajectories first).
-MIN_TAU_RANDOM = 0.3
-
-
 def head_table(report_path: Path, tasks: list[str], tau_exempt: dict[str, str] | None = None
                ) -> tuple[list[str], bool]:
     """Markdown rows of a head's evaluation report on ``tasks`` and whether it meets the grid's criteria.
 
     ``tau_exempt`` (the grid file's ``tau_exempt``: task -> why) lists tasks whose random-trajectory tau is reported
     but not required, because a state potential barely reaches it (:mod:`research.tau_ceiling` measures what a
-    regressor on the exact state reaches)."""
+    regressor on the exact state reaches); the judgement is :func:`research.head_criteria.verdict`."""
     tau_exempt = tau_exempt or {}
     report = json.loads(report_path.read_text())
     by_task = {t["task"]: t for t in report["tasks"]}
@@ -141,8 +137,7 @@ def head_table(report_path: Path, tasks: list[str], tau_exempt: dict[str, str] |
             continue
         best = max(t["baselines"].values())
         tau_r, tau_e = t["tau_mean"]["random"], t["tau_mean"]["expert"]
-        tau_ok = task in tau_exempt or (tau_r is not None and tau_r >= MIN_TAU_RANDOM)
-        ok = t["accuracy"] > best and tau_ok
+        ok = all(verdict(t, True, tau_exempt))
         ok_all &= ok
         note = " (tau exempt: see the grid's tau_exempt)" if task in tau_exempt and ok else ""
         lines.append(f"| {task} | {t['accuracy']:.3f} | {best:.3f} | {tau_r:.3f} | {tau_e:.3f} | "
