@@ -387,19 +387,22 @@ def write_block(page: Path, text: str) -> Path:
 
 
 def tables(folder: Path, per_task: bool = False, compare: list[Path] | None = None, goal: bool = False,
-           diagnostics: bool = False) -> str:
-    """The markdown tables of the grid in ``folder`` that the command line asks for, in order, as one text."""
-    runs = load_runs(folder)
+           diagnostics: bool = False, runs: dict[str, list[list[dict]]] | None = None,
+           diag: dict[str, dict[int, dict[str, Any]]] | None = None) -> str:
+    """The markdown tables of the grid in ``folder`` that the command line asks for, in order, as one text.
+    ``runs`` and ``diag`` are ``folder``'s :func:`load_runs` and :func:`learned_diagnostics`, when the caller has
+    them already (they are read here otherwise)."""
+    runs = load_runs(folder) if runs is None else runs
     blocks = [summary(runs)]
     if per_task:
         blocks.append(per_task_table(runs))
     if compare:
-        folders = [folder, *compare]
-        blocks.append(comparison_table({f.name: load_runs(f) for f in folders}, {f.name: grid_cap(f) for f in folders}))
+        grids = {folder.name: runs, **{f.name: load_runs(f) for f in compare}}
+        blocks.append(comparison_table(grids, {f.name: grid_cap(f) for f in [folder, *compare]}))
     if goal:
         blocks.append(goal_table(runs, json.loads((folder / "grid.json").read_text())))
     if diagnostics:
-        blocks.append(diagnostics_table(learned_diagnostics(folder)))
+        blocks.append(diagnostics_table(learned_diagnostics(folder) if diag is None else diag))
     return "\n\n".join("\n".join(b) for b in blocks)
 
 
@@ -422,13 +425,15 @@ def main() -> None:
     args = ap.parse_args()
     if args.diagnostics:
         print(f"wrote {plot_diagnostics(args.diagnostics, args.diagnostics_out, args.diagnostics.stem)}")
-    text = tables(args.folder, args.per_task, args.compare, args.goal, args.learned_diagnostics is not None)
+    runs = load_runs(args.folder)  # read once: the tables and the figure show the same files
+    diag = learned_diagnostics(args.folder) if args.learned_diagnostics else None
+    text = tables(args.folder, args.per_task, args.compare, args.goal, diag is not None, runs, diag)
     print(text)
     for page in args.markdown or []:
         print(f"wrote the tables into {write_block(page, text)}")
     if args.learned_diagnostics:
-        print(f"wrote {plot_learned_diagnostics(learned_diagnostics(args.folder), args.learned_diagnostics)}")
-    print(f"wrote {plot(load_runs(args.folder), args.out, args.title)}")
+        print(f"wrote {plot_learned_diagnostics(diag, args.learned_diagnostics)}")
+    print(f"wrote {plot(runs, args.out, args.title)}")
 
 
 if __name__ == "__main__":
