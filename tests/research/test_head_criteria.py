@@ -83,3 +83,16 @@ def test_a_baseline_exemption_passes_its_task_only_and_shows_the_loss():
     row["accuracy"] = max(row["baselines"].values())  # a tie is a loss, and door-unlock has no exemption
     lines, ok = task_rows(worse, grid["tasks"], grid["tau_exempt"], grid["baseline_exempt"])
     assert not ok and [r.split(" | ")[0].strip("| ") for r in lines[2:] if "**no**" in r] == ["door-unlock-v3"]
+
+
+def test_verdict_judges_baseline_and_tau_as_each_grid_file_says():
+    from research.head_criteria import MIN_TAU_RANDOM, verdict
+
+    row = {"task": "door-lock-v3", "accuracy": 0.70, "baselines": {"reward_of_first": 0.77, "random": 0.5},
+           "tau_mean": {"random": MIN_TAU_RANDOM - 0.01, "expert": 0.9}}
+    assert verdict(row, True) == (False, False)  # below the best baseline, tau just short of the bar
+    assert verdict(row, True, {"door-lock-v3": "why"}, {"door-lock-v3": "why"}) == (True, True)  # both exempt
+    assert verdict(row, False) == (False, True)  # tau is asked of grid tasks only
+    at_bar = {**row, "accuracy": 0.77, "tau_mean": {"random": MIN_TAU_RANDOM}}
+    assert verdict(at_bar, True) == (False, True)  # a tie with the baseline does not beat it; tau at the bar passes
+    assert verdict({**row, "tau_mean": {"random": None}}, True) == (False, False)  # no tau measured: not met
