@@ -10,6 +10,9 @@ learned run), each read from ``rdino evaluate`` reports:
 3. on the held-out seed-2 PPO states (``rl-grid/policy-states-s2/steps150`` and ``steps500``): accuracy among
    them higher, and overrating lower, than the reference head's reports on the same datasets.
 
+It also prints criterion 3 per task, for the record (:func:`policy_task_rows`), and names the tasks where the
+candidate is worse than the reference there: a gain over all tasks can hide a loss on one.
+
 Usage (exit status 0 when every criterion is met)::
 
   python -m research.head_criteria --grid research/results/rl-grid-s345/grid.json \\
@@ -87,6 +90,31 @@ def policy_rows(policy: list[Path], reference: tuple[Path, ...] = REFERENCE) -> 
     return lines, ok_all
 
 
+def policy_task_rows(policy: list[Path], reference: tuple[Path, ...] = REFERENCE) -> tuple[list[str], list[str]]:
+    """Criterion 3 per task, for the record (the grid file judges it over all tasks at once): accuracy among the
+    held-out PPO states and overrating per task and episode length, the reference's beside. Returns the rows and
+    the tasks where the candidate is worse than the reference on either, at any length (bold in the rows).
+
+    Why: head v4 beat the reference overall (0.720 vs 0.707 at 500 steps) while ranking window-open's states at
+    0.603 against 0.859, and its window-open runs then stalled at φ's top (``rl-grid-s345/README.md``)."""
+    lines = ["| task | length | accuracy among them (reference) | overrating (reference) |", "|---|---|---|---|"]
+    worse: list[str] = []
+    for mine_path, ref_path in zip(policy, reference, strict=True):
+        ref_tasks = {t["task"]: t["policy_states"] for t in _load(ref_path)["tasks"] if t.get("policy_states")}
+        for t in _load(mine_path)["tasks"]:
+            mine, ref = t.get("policy_states"), ref_tasks.get(t["task"])
+            if not mine or not ref:
+                continue  # a task without policy states in either report has nothing to compare
+            acc_worse, over_worse = mine["accuracy"] < ref["accuracy"], mine["overrating"] > ref["overrating"]
+            if (acc_worse or over_worse) and t["task"] not in worse:
+                worse.append(t["task"])
+            acc = f"{mine['accuracy']:.3f} ({ref['accuracy']:.3f})"
+            over = f"{mine['overrating']:+.3f} ({ref['overrating']:+.3f})"
+            lines.append(f"| {t['task']} | {ref_path.parent.name} | {f'**{acc}**' if acc_worse else acc} | "
+                         f"{f'**{over}**' if over_worse else over} |")
+    return lines, worse
+
+
 def compare_rows(reports: dict[str, Path]) -> list[str]:
     """Several heads' reports on one evaluation set, per task: accuracy (the best trivial baseline's) and random
     tau, heads in the order given."""
@@ -122,8 +150,13 @@ def main() -> None:
     tasks, ok_tasks = task_rows(_load(a.report), grid["tasks"], grid.get("tau_exempt") or {},
                                grid.get("baseline_exempt"))
     pol, ok_pol = policy_rows(a.policy)
+    per_task, worse = policy_task_rows(a.policy)
     ok = ok_tasks and ok_pol
-    print("\n".join(tasks + [""] + pol) + f"\n\n{'meets' if ok else 'does NOT meet'} {a.grid}'s heads_note")
+    print("\n".join(tasks + [""] + pol + ["", "Per task (for the record, not a criterion; bold: worse than the "
+                                           "reference):"] + per_task))
+    if worse:
+        print(f"\nworse than the reference on the held-out PPO states of: {', '.join(worse)}")
+    print(f"\n{'meets' if ok else 'does NOT meet'} {a.grid}'s heads_note")
     sys.exit(0 if ok else 1)
 
 

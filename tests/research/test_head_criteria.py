@@ -96,3 +96,14 @@ def test_verdict_judges_baseline_and_tau_as_each_grid_file_says():
     at_bar = {**row, "accuracy": 0.77, "tau_mean": {"random": MIN_TAU_RANDOM}}
     assert verdict(at_bar, True) == (False, True)  # a tie with the baseline does not beat it; tau at the bar passes
     assert verdict({**row, "tau_mean": {"random": None}}, True) == (False, False)  # no tau measured: not met
+
+
+def test_policy_task_rows_name_the_tasks_where_v4_lost_to_the_reference():
+    from research.head_criteria import policy_task_rows
+
+    v4 = GRID.parent / "head-candidate-v4" / "uniform"
+    rows, worse = policy_task_rows([v4 / f"report-policy-s2-{n}" / "report.json" for n in (150, 500)])
+    assert worse == ["assembly-v3", "door-open-v3", "plate-slide-v3", "window-open-v3"]
+    assert "| window-open-v3 | steps500 | **0.603 (0.859)** | **+0.117 (+0.075)** |" in rows
+    assert len(rows) == 2 + 2 * 8  # every grid task at both lengths
+    assert policy_task_rows(list(REFERENCE))[1] == []  # against itself, worse nowhere
