@@ -96,7 +96,8 @@ def policy_task_rows(policy: list[Path], reference: tuple[Path, ...] = REFERENCE
     the tasks where the candidate is worse than the reference on either, at any length (bold in the rows).
 
     Why: head v4 beat the reference overall (0.720 vs 0.707 at 500 steps) while ranking window-open's states at
-    0.603 against 0.859, and its window-open runs then stalled at φ's top (``rl-grid-s345/README.md``)."""
+    0.603 against 0.859, and its window-open s3 run then stalled at φ's top short of the handle
+    (``rl-grid-s345/README.md``)."""
     lines = ["| task | length | accuracy among them (reference) | overrating (reference) |", "|---|---|---|---|"]
     worse: list[str] = []
     for mine_path, ref_path in zip(policy, reference, strict=True):

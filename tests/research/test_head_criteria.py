@@ -9,7 +9,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from research.head_criteria import REFERENCE, policy_rows, task_rows
+from research.head_criteria import MIN_TAU_RANDOM, REFERENCE, policy_rows, policy_task_rows, task_rows, verdict
 
 ROOT = Path(__file__).resolve().parents[2]
 GRID = ROOT / "research" / "results" / "rl-grid-s345" / "grid.json"
@@ -86,8 +86,6 @@ def test_a_baseline_exemption_passes_its_task_only_and_shows_the_loss():
 
 
 def test_verdict_judges_baseline_and_tau_as_each_grid_file_says():
-    from research.head_criteria import MIN_TAU_RANDOM, verdict
-
     row = {"task": "door-lock-v3", "accuracy": 0.70, "baselines": {"reward_of_first": 0.77, "random": 0.5},
            "tau_mean": {"random": MIN_TAU_RANDOM - 0.01, "expert": 0.9}}
     assert verdict(row, True) == (False, False)  # below the best baseline, tau just short of the bar
@@ -99,8 +97,6 @@ def test_verdict_judges_baseline_and_tau_as_each_grid_file_says():
 
 
 def test_policy_task_rows_name_the_tasks_where_v4_lost_to_the_reference():
-    from research.head_criteria import policy_task_rows
-
     v4 = GRID.parent / "head-candidate-v4" / "uniform"
     rows, worse = policy_task_rows([v4 / f"report-policy-s2-{n}" / "report.json" for n in (150, 500)])
     assert worse == ["assembly-v3", "door-open-v3", "plate-slide-v3", "window-open-v3"]
