@@ -65,12 +65,13 @@ def task_rows(report: dict, grid_tasks: list[str], tau_exempt: dict[str, str],
         if t["task"] not in report["trained_tasks"]:
             continue  # a held-out task (drawer-close) is reported by rdino evaluate, not judged here
         beats, tau_ok = verdict(t, t["task"] in grid_tasks, tau_exempt, baseline_exempt)
-        beat_cell = "yes" if t["accuracy"] > max(t["baselines"].values()) else (
+        best = max(t["baselines"].values())
+        beat_cell = "yes" if t["accuracy"] > best else (
             "no (exempt)" if beats else "**no**")
         tau_cell = ("(not a grid task)" if t["task"] not in grid_tasks else "exempt" if t["task"] in tau_exempt
                     else "yes" if tau_ok else "**no**")
         ok_all &= beats and tau_ok
-        lines.append(f"| {t['task']} | {t['accuracy']:.3f} | {max(t['baselines'].values()):.3f} | {beat_cell} | "
+        lines.append(f"| {t['task']} | {t['accuracy']:.3f} | {best:.3f} | {beat_cell} | "
                      f"{t['tau_mean']['random']:.3f} | {tau_cell} |")
     return lines, ok_all
 
