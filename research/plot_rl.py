@@ -5,7 +5,8 @@ rollouts succeeded (training stops there). Confidence intervals: Wilson score in
 the fraction of runs solved (:func:`ci95`).
 
   python -m research.plot_rl runs/rl --out rl.png [--diagnostics runs/rl/RUN_diagnostics.csv] [--per-task]
-      [--compare OTHER_GRID_FOLDER] [--goal] [--learned-diagnostics diagnostics.png] [--markdown README.md]
+      [--compare OTHER_GRID_FOLDER ...] [--same-seeds] [--goal] [--learned-diagnostics diagnostics.png]
+      [--markdown README.md]
 """
 
 from __future__ import annotations
@@ -217,6 +218,48 @@ def comparison_table(grids: dict[str, dict[str, list[list[dict]]]],
     return lines
 
 
+def run_cell(run: list[dict], cap: int | None) -> str:
+    """A run's outcome: steps to first solve, "- (150k)" unsolved at its last evaluation, or in flight."""
+    first = first_solve(run)
+    if first is not None:
+        return f"{first // 1000}k"
+    return f"- ({last_step(run) // 1000}k)" + ("" if is_finished(run, cap) else " in flight")
+
+
+def same_seed_table(grids: dict[str, dict[str, list[list[dict]]]],
+                    caps: dict[str, int | None] | None = None) -> list[str]:
+    """The first grid's runs beside the other grids' runs of the same (task, mode, seed): a paired comparison, so
+    that two heads (or rewards) are told apart on the same seeds, not on seeds that may be easier. Only runs some
+    other grid also ran are listed. Per mode, over the seeds finished in every grid shown: runs solved in each, and
+    per other grid the discordant pairs (solved in one grid only) with the exact two-sided McNemar p (a binomial
+    test of the discordant pairs), since the seeds, not the runs, are paired."""
+    caps = caps or {}
+    keyed = {g: {(r[0]["task"], m, int(r[0]["seed"])): r for m, rs in runs.items() for r in rs}
+             for g, runs in grids.items()}
+    first, *others = list(grids)
+    shared = sorted(k for k in keyed[first] if any(k in keyed[g] for g in others))
+    shown = [first, *(g for g in others if any(k in keyed[g] for k in shared))]
+    lines = ["| task | mode | seed | " + " | ".join(f"{g}: steps to solve" for g in shown) + " |",
+             "|---|---|---|" + "---|" * len(shown)]
+    for task, mode, seed in shared:
+        cells = [run_cell(keyed[g][task, mode, seed], caps.get(g)) if (task, mode, seed) in keyed[g] else "not run"
+                 for g in shown]
+        lines.append(f"| {task} | {mode} | s{seed} | " + " | ".join(cells) + " |")
+    for mode in sorted({m for _, m, _ in shared}):
+        done = [k for k in shared if k[1] == mode
+                and all(k in keyed[g] and is_finished(keyed[g][k], caps.get(g)) for g in shown)]
+        solved = {g: {k for k in done if first_solve(keyed[g][k]) is not None} for g in shown}
+        cells = [f"**{len(solved[g])}/{len(done)}**" for g in shown]
+        seeds = f"{len(done)} seed" + "s" * (len(done) != 1)
+        lines.append(f"| **all, finished in every grid** | {mode} | {seeds} | " + " | ".join(cells) + " |")
+        for g in shown[1:]:
+            here, there = len(solved[first] - solved[g]), len(solved[g] - solved[first])
+            p = binomtest(here, here + there).pvalue if here + there else 1.0
+            lines.append(f"| discordant: {first} vs {g} | {mode} | {seeds} | solved only in {first}: "
+                         f"{here}; only in {g}: {there}; exact McNemar p = {p:.2f} |" + " |" * (len(shown) - 1))
+    return lines
+
+
 def total_cell(c: Count) -> str:
     if not c.finished:
         return f"{c.in_flight} in flight" if c.in_flight else "not run"
@@ -388,7 +431,7 @@ def write_block(page: Path, text: str) -> Path:
 
 def tables(folder: Path, per_task: bool = False, compare: list[Path] | None = None, goal: bool = False,
            diagnostics: bool = False, runs: dict[str, list[list[dict]]] | None = None,
-           diag: dict[str, dict[int, dict[str, Any]]] | None = None) -> str:
+           diag: dict[str, dict[int, dict[str, Any]]] | None = None, same_seeds: bool = False) -> str:
     """The markdown tables of the grid in ``folder`` that the command line asks for, in order, as one text.
     ``runs`` and ``diag`` are ``folder``'s :func:`load_runs` and :func:`learned_diagnostics`, when the caller has
     them already (they are read here otherwise)."""
@@ -398,7 +441,10 @@ def tables(folder: Path, per_task: bool = False, compare: list[Path] | None = No
         blocks.append(per_task_table(runs))
     if compare:
         grids = {folder.name: runs, **{f.name: load_runs(f) for f in compare}}
-        blocks.append(comparison_table(grids, {f.name: grid_cap(f) for f in [folder, *compare]}))
+        caps = {f.name: grid_cap(f) for f in [folder, *compare]}
+        blocks.append(comparison_table(grids, caps))
+        if same_seeds:
+            blocks.append(same_seed_table(grids, caps))
     if goal:
         blocks.append(goal_table(runs, json.loads((folder / "grid.json").read_text())))
     if diagnostics:
@@ -416,6 +462,9 @@ def main() -> None:
     ap.add_argument("--per-task", action="store_true", help="also print steps to solve per task x mode x seed")
     ap.add_argument("--compare", type=Path, nargs="+", default=None, metavar="FOLDER",
                     help="other grids' result folders: print runs solved per task x mode beside this folder's")
+    ap.add_argument("--same-seeds", action="store_true",
+                    help="also print this folder's runs beside the --compare folders' runs of the same task, mode "
+                         "and seed (a paired comparison)")
     ap.add_argument("--goal", action="store_true",
                     help="also check the grid's goal (issue 35) from FOLDER/grid.json: met, missed or open per task")
     ap.add_argument("--learned-diagnostics", type=Path, default=None, metavar="PNG",
@@ -427,7 +476,8 @@ def main() -> None:
         print(f"wrote {plot_diagnostics(args.diagnostics, args.diagnostics_out, args.diagnostics.stem)}")
     runs = load_runs(args.folder)  # read once: the tables and the figure show the same files
     diag = learned_diagnostics(args.folder) if args.learned_diagnostics else None
-    text = tables(args.folder, args.per_task, args.compare, args.goal, diag is not None, runs, diag)
+    text = tables(args.folder, args.per_task, args.compare, args.goal, diag is not None, runs, diag,
+                  args.same_seeds)
     print(text)
     for page in args.markdown or []:
         print(f"wrote the tables into {write_block(page, text)}")

@@ -146,10 +146,37 @@ def test_write_block_replaces_only_what_is_between_the_markers(tmp_path):
 
 def test_the_seeds_3_5_grid_pages_hold_the_tables_its_committed_csvs_give():
     """The fresh-seeds grid's README and the docs' results page carry, between their markers, exactly the tables
-    the README's command writes (this grid beside the first one, the goal, the learned runs' diagnostics)."""
+    the README's command writes (this grid beside the first one and the old head's, the same-seed pairs, the goal,
+    the learned runs' diagnostics); the old head's README carries its own grid's tables the same way."""
     results = ROOT / "research" / "results"
-    text = plot_rl.tables(results / "rl-grid-s345", compare=[results / "rl-grid"], goal=True, diagnostics=True)
-    for page in (results / "rl-grid-s345" / "README.md", ROOT / "docs" / "results" / "rl-grid.md"):
+    s345, oldhead, first = results / "rl-grid-s345", results / "rl-grid-s345-oldhead", results / "rl-grid"
+    text = plot_rl.tables(s345, compare=[first, oldhead], goal=True, diagnostics=True, same_seeds=True)
+    pages = {s345 / "README.md": text, ROOT / "docs" / "results" / "rl-grid.md": text,
+             oldhead / "README.md": plot_rl.tables(oldhead, per_task=True, compare=[s345, first])}
+    for page, want in pages.items():
         block = page.read_text().split(plot_rl.BEGIN)[1].split(plot_rl.END)[0].strip("\n")
-        assert block == text, (f"{page} is stale; regenerate with the research.plot_rl command in "
-                               "research/results/rl-grid-s345/README.md")
+        assert block == want, f"{page} is stale; regenerate with the research.plot_rl command in its grid's README"
+
+
+def test_same_seed_table_pairs_runs_by_task_mode_and_seed(tmp_path):
+    """Two heads on the same seeds: each (task, mode, seed) the other grid also ran is one row; the totals count
+    only seeds finished in both grids, and the discordant pairs give the exact McNemar p."""
+    here, there = tmp_path / "here", tmp_path / "there"
+    for folder in (here, there):
+        folder.mkdir()
+        (folder / "grid.json").write_text(json.dumps({"ppo": {"steps": 100_000}}))
+    for seed in range(4):  # here solves seeds 0-3 at 50k; there solves only seed 0, at 100k
+        _write_run(here, f"a_shaped_s{seed}", "a", "shaped", seed, [1.0])
+        _write_run(there, f"a_shaped_s{seed}", "a", "shaped", seed, [0.0, float(seed == 0)])
+    _write_run(here, "a_shaped_s4", "a", "shaped", 4, [0.0])  # in flight here: out of the totals
+    _write_run(there, "a_shaped_s4", "a", "shaped", 4, [0.0, 0.0])
+    _write_run(here, "a_dense_s0", "a", "dense", 0, [1.0])  # there has no dense run: not a row
+    _write_run(there, "b_shaped_s0", "b", "shaped", 0, [1.0])  # here has no b run: not a row
+    text = plot_rl.tables(here, compare=[there], same_seeds=True).split("| task | mode | seed |")[1]
+    assert "| a | shaped x10 | s0 | 50k | 100k |" in text and "| a | shaped x10 | s1 | 50k | - (100k) |" in text
+    assert "| a | shaped x10 | s4 | - (50k) in flight | - (100k) |" in text
+    assert "dense" not in text and "| b |" not in text
+    assert "| **all, finished in every grid** | shaped x10 | 4 seeds | **4/4** | **1/4** |" in text
+    # 3 discordant pairs, all one way: p = 2 * 0.5**3 = 0.25
+    assert "solved only in here: 3; only in there: 0; exact McNemar p = 0.25 |" in text
+    assert "| task | mode | seed |" not in plot_rl.tables(here, compare=[there])  # only when asked
