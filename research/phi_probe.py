@@ -22,6 +22,12 @@ crash loses no finished run), and from it ``<out>/phi_probe.md`` (a table per ru
 ``<out>/phi_probe_episodes.md`` (the same columns per episode). ``--from-traces`` regenerates these from the traces
 alone; ``--resume`` adds the runs a traces file lacks (a probe in parts). Episodes run the full time limit (500
 steps), as the training episodes the diagnostics summarise do (success does not end a Meta-World episode).
+
+``--weights HEAD`` scores the runs' policies with another head than their own (recorded in ``<out>/probe.json``).
+The policy acts on the state, never on φ, and its sampling is seeded, so the states are the same as under the
+run's own head: with ``--against OWN_OUT ...`` (probes with each run's own head) ``<out>/phi_probe_heads.md`` sets
+the two heads' φ side by side on those states. It tells whether a policy that stalled under one head's φ would
+have been paid to go on by another's.
 """
 
 from __future__ import annotations
@@ -99,9 +105,11 @@ def episode_summary(ep: dict[str, np.ndarray]) -> dict[str, float]:
 
 
 def probe_run(run: str, results: Path, episodes: int, max_steps: int | None = None,
-              seed: int = SEED0) -> list[dict[str, Any]]:
+              seed: int = SEED0, weights: str | None = None) -> list[dict[str, Any]]:
     """Roll out a grid run's checkpoint ``episodes`` times per policy kind (episode i on layout ``seed + i``); the
-    rows of its trace."""
+    rows of its trace. φ comes from ``weights`` (a shipped name or a head folder) where given, from the run's own
+    head otherwise: the policy acts on the state, not on φ, and its sampling is seeded with ``seed``, so two probes
+    of a run with two heads score the same states."""
     from stable_baselines3 import PPO
 
     from rewarding_dino_gym.registration import env_id, shipped_or_path
@@ -117,13 +125,14 @@ def probe_run(run: str, results: Path, episodes: int, max_steps: int | None = No
     with open(results / f"{run}.csv", newline="") as f:
         steps = int(list(csv.DictReader(f))[-1]["steps"])  # the checkpoint is written with the last row
     model = PPO.load(ckpt, device="cpu")
-    weights = shipped_or_path(settings["weights"])  # the grid's settings name a shipped head by registry name
+    head = shipped_or_path(weights or settings["weights"])  # the grid's settings name a shipped head by name
     # the batched drop-in path (one encoder pass per vector step), as the grid's runs were trained through
-    envs = gym.make_vec(env_id(settings["task"]), num_envs=episodes, weights=weights, scale=settings["scale"],
+    envs = gym.make_vec(env_id(settings["task"]), num_envs=episodes, weights=head, scale=settings["scale"],
                         prompt=settings["prompt"])
     rows: list[dict[str, Any]] = []
     try:
         for policy in ("stochastic", "deterministic"):
+            model.set_random_seed(seed)  # the stochastic policy's samples repeat, whichever head scores them
             for i, ep in enumerate(rollouts(model, envs, seed, policy == "deterministic", max_steps)):
                 for t in range(len(ep["phi"])):
                     rows.append({"run": run, "task": settings["task"], "checkpoint_steps": steps, "policy": policy,
@@ -225,10 +234,39 @@ def plot(probes: list[dict[str, Any]], path: Path) -> None:
     plt.close(fig)
 
 
-def report(traces: Path, out: Path) -> str:
+def head_pairs(probes: list[dict[str, Any]], against: list[dict[str, Any]]) -> str:
+    """This probe's φ beside another probe's (another head) on the episodes of the same run, policy kind and layout
+    whose reward traces are equal, step for step: the same states, scored by two heads. Per run and policy kind,
+    the episode means of where φ is high and of its rank correlation with the reward, under each head."""
+    other = {(p["run"], e["policy"], e["seed"]): e["trace"] for p in against for e in p["episodes"]}
+    cols = ("phi_high_share", "reward_at_phi_high", "rho_reward", "rho_reward_before_success")
+    names = ("share φ ≥ 0.9", "reward where φ ≥ 0.9", "ρ(φ, reward)", "ρ before success")
+    lines = ["| run | policy | same-state episodes | " + " | ".join(f"{n}: here / there" for n in names) + " |",
+             "|" + "---|" * (3 + len(cols))]
+    for p in probes:
+        for policy in ("stochastic", "deterministic"):
+            pairs = [(e["trace"], other[p["run"], policy, e["seed"]]) for e in p["episodes"]
+                     if e["policy"] == policy and (p["run"], policy, e["seed"]) in other
+                     and np.array_equal(e["trace"]["reward"], other[p["run"], policy, e["seed"]]["reward"])]
+            if not pairs:
+                continue
+            sums = [(episode_summary(a), episode_summary(b)) for a, b in pairs]
+            cells = []
+            for c in cols:
+                here, there = ([s[k][c] for s in sums if np.isfinite(s[k][c])] for k in (0, 1))
+                cells.append(" / ".join(f"{np.mean(v):.2f}" if v else "-" for v in (here, there)))
+            lines.append(f"| {p['run']} ({p['checkpoint_steps'] // 1000}k) | {policy} | {len(pairs)} | "
+                         + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def report(traces: Path, out: Path, against: list[Path] | None = None) -> str:
     probes = read_traces(traces)
     md = table(probes)
     (out / "phi_probe.md").write_text(md + "\n")
+    if against:
+        others = [p for folder in against for p in read_traces(folder / "traces.csv.gz")]
+        (out / "phi_probe_heads.md").write_text(head_pairs(probes, others) + "\n")
     (out / "phi_probe_episodes.md").write_text(episode_table(probes) + "\n")
     plot(probes, out / "phi_probe.png")
     return md
@@ -247,6 +285,15 @@ def probed_runs(traces: Path, episodes: int, seed: int) -> set[str]:
     return {p["run"] for p in probes}
 
 
+def record_head(path: Path, weights: str | None) -> None:
+    """Write which head scores the probe (None: each run's own), or check it against an earlier part's record, so
+    that one traces file never mixes two heads' φ."""
+    had = json.loads(path.read_text())["weights"] if path.is_file() else weights
+    if had != weights:
+        raise ValueError(f"{path.parent} was probed with --weights {had}, not {weights}: pass the same --weights, "
+                         "or another --out")
+    path.write_text(json.dumps({"weights": weights}) + "\n")
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--results", type=Path, default=RESULTS,
@@ -260,6 +307,11 @@ def main() -> None:
                     "<out>/traces.csv.gz")
     ap.add_argument("--resume", action="store_true", help="add to an existing <out>/traces.csv.gz: probe only "
                     "the --runs it lacks (a probe in parts, or one that was stopped), with the same episodes")
+    ap.add_argument("--weights", default=None, help="score with this head (a shipped name or a head folder) "
+                    "instead of each run's own; recorded in <out>/probe.json")
+    ap.add_argument("--against", type=Path, nargs="+", default=None, metavar="OUT", help="other probes' --out, of "
+                    "the same runs with another head: also write <out>/phi_probe_heads.md, both heads on the same "
+                    "states")
     ap.add_argument("--out", type=Path, required=True)
     a = ap.parse_args()
     if a.episodes < 1 or (a.max_steps is not None and a.max_steps < 3):
@@ -275,9 +327,11 @@ def main() -> None:
                 raise FileExistsError(f"{traces} exists: pass another --out, --resume to add runs to it, or "
                                       "--from-traces to report on it")
             done = probed_runs(traces, a.episodes, a.seed)
+        record_head(a.out / "probe.json", a.weights)
         for run in tqdm([r for r in a.runs if r not in done], desc="runs"):
-            append_traces(traces, probe_run(run, a.results, a.episodes, a.max_steps, a.seed))
-    print(report(traces, a.out))
+            append_traces(traces, probe_run(run, a.results, a.episodes, a.max_steps, a.seed, a.weights))
+    print(report(traces, a.out, a.against))
+
 
 
 if __name__ == "__main__":

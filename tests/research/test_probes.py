@@ -109,6 +109,43 @@ def test_phi_probe_breaks_the_potential_reward_agreement_down_by_component_and_p
         phi_probe.probe_run(sparse.run, results, 1)
 
 
+
+def test_phi_probe_scores_the_same_states_with_another_head(tmp_path, monkeypatch, tiny_weights):
+    """--weights scores a run's policy with another head: the policy acts on the state and its sampling is seeded,
+    so both probes hold the same states (equal reward traces, stochastic episodes too) with the two heads' φ, which
+    --against sets side by side; one output folder never mixes two heads."""
+    import torch
+
+    from rewarding_dino_gym.model.reward_model import RewardModel
+
+    other = tmp_path / "other-head"
+    model = RewardModel.from_pretrained(tiny_weights)
+    with torch.no_grad():
+        for w in model.head.parameters():
+            w.add_(0.5 * torch.randn(w.shape, generator=torch.Generator().manual_seed(3)))
+    model.save_pretrained(other)
+    results = tmp_path / "results"
+    args = ppo.Args(task="window-close-v3", mode="shaped", steps=64, eval_freq=64, eval_episodes=1, n_steps=32,
+                    batch_size=32, n_envs=2, out=results, weights=str(tiny_weights))
+    ppo.train(args)
+    base = ["probe", "--results", str(results), "--runs", args.run, "--episodes", "2", "--max-steps", "10"]
+    monkeypatch.setattr(sys, "argv", base + ["--out", str(tmp_path / "own")])
+    phi_probe.main()
+    monkeypatch.setattr(sys, "argv", base + ["--out", str(tmp_path / "swap"), "--weights", str(other),
+                                             "--against", str(tmp_path / "own")])
+    phi_probe.main()
+    (own,), (swap,) = (phi_probe.read_traces(tmp_path / d / "traces.csv.gz") for d in ("own", "swap"))
+    for a, b in zip(own["episodes"], swap["episodes"]):
+        assert np.array_equal(a["trace"]["reward"], b["trace"]["reward"]), a["policy"]  # the same states
+        assert not np.array_equal(a["trace"]["phi"], b["trace"]["phi"])  # scored by another head
+    heads = (tmp_path / "swap" / "phi_probe_heads.md").read_text()
+    assert f"| {args.run} (0k) | stochastic | 2 |" in heads and f"| {args.run} (0k) | deterministic | 2 |" in heads
+    assert json.loads((tmp_path / "swap" / "probe.json").read_text()) == {"weights": str(other)}
+    assert json.loads((tmp_path / "own" / "probe.json").read_text()) == {"weights": None}
+    monkeypatch.setattr(sys, "argv", base + ["--out", str(tmp_path / "swap"), "--resume"])
+    with pytest.raises(ValueError, match="--weights"):
+        phi_probe.main()
+
 def test_pair_kinds_splits_the_reports_own_pairs(tmp_path, noisy_model, tiny_encoder):
     ds = write_fake_dataset(tmp_path / "eval", tasks=("drawer-open-v3",), episodes=6, steps=20, size=32,
                             cameras=("gripperPOV", "corner"), seed=1)
