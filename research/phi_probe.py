@@ -245,9 +245,9 @@ def head_pairs(probes: list[dict[str, Any]], against: list[dict[str, Any]]) -> s
              "|" + "---|" * (3 + len(cols))]
     for p in probes:
         for policy in ("stochastic", "deterministic"):
-            pairs = [(e["trace"], other[p["run"], policy, e["seed"]]) for e in p["episodes"]
-                     if e["policy"] == policy and (p["run"], policy, e["seed"]) in other
-                     and np.array_equal(e["trace"]["reward"], other[p["run"], policy, e["seed"]]["reward"])]
+            pairs = [(e["trace"], o) for e in p["episodes"] if e["policy"] == policy
+                     and (o := other.get((p["run"], policy, e["seed"]))) is not None
+                     and np.array_equal(e["trace"]["reward"], o["reward"])]
             if not pairs:
                 continue
             sums = [(episode_summary(a), episode_summary(b)) for a, b in pairs]
@@ -294,6 +294,7 @@ def record_head(path: Path, weights: str | None) -> None:
                          "or another --out")
     path.write_text(json.dumps({"weights": weights}) + "\n")
 
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--results", type=Path, default=RESULTS,
@@ -331,7 +332,6 @@ def main() -> None:
         for run in tqdm([r for r in a.runs if r not in done], desc="runs"):
             append_traces(traces, probe_run(run, a.results, a.episodes, a.max_steps, a.seed, a.weights))
     print(report(traces, a.out, a.against))
-
 
 
 if __name__ == "__main__":

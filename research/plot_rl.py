@@ -472,6 +472,8 @@ def main() -> None:
     ap.add_argument("--markdown", type=Path, nargs="+", default=None, metavar="PAGE",
                     help=f"also write the tables into these pages, between their {BEGIN} and {END} lines")
     args = ap.parse_args()
+    if args.same_seeds and not args.compare:
+        ap.error("--same-seeds pairs this folder's runs with other grids' runs: name those with --compare FOLDER")
     if args.diagnostics:
         print(f"wrote {plot_diagnostics(args.diagnostics, args.diagnostics_out, args.diagnostics.stem)}")
     runs = load_runs(args.folder)  # read once: the tables and the figure show the same files
