@@ -117,9 +117,7 @@ def per_task_table(runs: dict[str, list[list[dict]]]) -> list[str]:
     cell: dict[tuple[str, str], dict[int, str]] = defaultdict(dict)
     for mode, rs in runs.items():
         for run in rs:
-            first = first_solve(run)
-            last = last_step(run)
-            cell[(run[0]["task"], mode)][int(run[0]["seed"])] = f"{first // 1000}k" if first else f"- ({last // 1000}k)"
+            cell[(run[0]["task"], mode)][int(run[0]["seed"])] = run_cell(run, None)  # no cap: every run finished
     modes = sorted(runs)
     lines = ["| task | " + " | ".join(f"{m}: steps to solve per seed" for m in modes) + " |",
              "|---|" + "---|" * len(modes)]
