@@ -40,11 +40,31 @@ def check_in_grid(grid: dict, key: str, chosen: list | None) -> None:
 def runs(grid: dict, modes: list[str], seeds: list[int] | None = None, tasks: list[str] | None = None) -> list[dict]:
     """The grid's runs in its fixed order: seed-major, so a partial grid covers every task. ``seeds`` and ``tasks``
     keep only those of the grid's seeds and tasks (two processes, one per core, each take their own; ``tasks``
-    splits the last seed's runs when the other process has none left)."""
+    splits the last seed's runs when the other process has none left).
+
+    A grid with ``"scales": [...]`` (a sweep of the shaping scale) runs each shaped mode once per scale, the
+    scales innermost; sparse and dense runs have no scale and run once. Without it every run takes
+    ``ppo.scale`` (the library default where the grid names none)."""
     check_in_grid(grid, "seeds", seeds)
     check_in_grid(grid, "tasks", tasks)
-    return [{"task": t, "mode": m, "seed": s} for s in grid["seeds"] for t in grid["tasks"] for m in grid["modes"]
+    scales = grid_scales(grid)
+    return [{"task": t, "mode": m, "seed": s, **({} if x is None else {"scale": x})}
+            for s in grid["seeds"] for t in grid["tasks"] for m in grid["modes"]
+            for x in (scales if m.startswith("shaped") else [None])
             if m in modes and (seeds is None or s in seeds) and (tasks is None or t in tasks)]
+
+
+def grid_scales(grid: dict) -> list[float | None]:
+    """The grid's shaping scales: its ``scales`` list, or ``[None]`` (``ppo.scale`` or the default) without one."""
+    if "scales" not in grid:
+        return [None]
+    if "scale" in grid["ppo"]:
+        raise ValueError(f"the grid gives both scales {grid['scales']} and ppo.scale {grid['ppo']['scale']}: "
+                         "keep one")
+    scales = [float(x) for x in grid["scales"]]
+    if not scales or any(x <= 0 for x in scales) or len(set(scales)) != len(scales):
+        raise ValueError(f"scales {grid['scales']} must be distinct positive numbers")
+    return scales
 
 
 def head_path(head: str | None) -> str | None:

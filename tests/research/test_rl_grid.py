@@ -87,3 +87,30 @@ def test_rl_grid_save_partial_names_the_head_as_the_grid_does(tmp_path, monkeypa
     rl_grid.main()
     assert (tmp_path / "fresh" / "checkpoints" / f"{run}.zip").read_bytes() == b"zip"
     assert (tmp_path / "fresh" / f"{run}.csv").read_text() == (tmp_path / "out" / f"{run}.csv").read_text()
+
+
+def test_rl_grid_sweeps_the_shaping_scale_over_shaped_modes_only(tmp_path):
+    grid = {**json.loads(GRID.read_text()), "modes": ["sparse", "shaped-analytic"], "scales": [1, 30],
+            "tasks": ["window-close-v3"], "seeds": [0, 1]}
+    order = rl_grid.runs(grid, ["sparse", "shaped-analytic"])
+    assert order == [{"task": "window-close-v3", "mode": "sparse", "seed": 0},
+                     {"task": "window-close-v3", "mode": "shaped-analytic", "seed": 0, "scale": 1.0},
+                     {"task": "window-close-v3", "mode": "shaped-analytic", "seed": 0, "scale": 30.0},
+                     {"task": "window-close-v3", "mode": "sparse", "seed": 1},
+                     {"task": "window-close-v3", "mode": "shaped-analytic", "seed": 1, "scale": 1.0},
+                     {"task": "window-close-v3", "mode": "shaped-analytic", "seed": 1, "scale": 30.0}]
+    assert "scale" not in rl_grid.runs(json.loads(GRID.read_text()), ["shaped"])[0]  # no sweep: ppo's scale
+    for bad in ([], [1, 1], [0, 3]):
+        with pytest.raises(ValueError, match="distinct positive"):
+            rl_grid.runs({**grid, "scales": bad}, ["shaped-analytic"])
+    with pytest.raises(ValueError, match="keep one"):
+        rl_grid.runs({**grid, "ppo": {**grid["ppo"], "scale": 10}}, ["shaped-analytic"])
+    # each scale is its own run, named by it, through the same runner
+    tiny = {**grid, "modes": ["shaped-analytic"], "seeds": [0],
+            "ppo": {**grid["ppo"], "steps": 32, "eval_freq": 32, "eval_episodes": 1, "n_steps": 16, "n_envs": 2,
+                    "vector_strategy": "sync"}}
+    (tmp_path / "grid.json").write_text(json.dumps(tiny))
+    rl_grid.run_grid(tmp_path / "grid.json", ["shaped-analytic"], tmp_path / "out", tmp_path / "results")
+    for x in (1, 30):
+        rows = csv_rows(tmp_path / "results" / f"window-close-v3_shaped-analytic_s0_x{x}.csv")
+        assert [float(r["scale"]) for r in rows] == [float(x)]
