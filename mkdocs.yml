@@ -1,6 +1,10 @@
 # The documentation site: `pip install -e ".[docs]"`, then `mkdocs serve` (live preview at http://127.0.0.1:8000)
 # or `mkdocs build --strict` (what .ci/run runs: any warning, e.g. a broken link, fails the build).
 site_name: rewarding_dino_gym
+site_url: https://rewarding-dino.github.io/rewarding_dino_gym/
+repo_url: https://github.com/rewarding-dino/rewarding_dino_gym
+repo_name: rewarding-dino/rewarding_dino_gym
+edit_uri: edit/main/docs/
 site_description: Learned, language-conditioned image rewards (Rewarding DINO) as Gymnasium wrappers
 docs_dir: docs
 site_dir: build/site  # build/ is git-ignored
@@ -43,7 +47,8 @@ plugins:
             members_order: source
             filters: ["!^_"]
             merge_init_into_class: true
-            show_signature_annotations: false
+            show_signature_annotations: true
+            signature_crossrefs: true  # the annotations' names link to their entries
             separate_signature: true
             heading_level: 2
 
@@ -66,6 +71,7 @@ markdown_extensions:
 nav:
   - Home: index.md
   - Getting started: getting-started.md
+  - Gallery: gallery.md
   - Concepts:
       - Reward shaping (PBRS): concepts/pbrs.md
       - The reward model: concepts/model.md
@@ -73,6 +79,7 @@ nav:
       - What is safe to open: concepts/safety.md
   - Guides:
       - Meta-World: guides/metaworld.md
+      - Choosing a head and an encoder: guides/choosing.md
       - Your own environment: guides/own-env.md
       - robosuite: guides/robosuite.md
       - Pick-cube (Franka): guides/pick-cube.md
@@ -93,7 +100,9 @@ nav:
           - rdino-surrogate-v2-s16-64-24task: results/heads/rdino-surrogate-v2-s16-64-24task.md
           - rdino-surrogate-v2-s16-224-3task: results/heads/rdino-surrogate-v2-s16-224-3task.md
       - Benchmarks per CPU kind: results/benchmarks.md
+  - FAQ and troubleshooting: faq.md
   - Reference:
+      - Environments (ids): reference/envs.md
       - CLI (rdino): reference/cli.md
       - API:
           - reference/api/index.md

@@ -18,7 +18,7 @@ import torch
 sys.path.insert(0, str(Path(__file__).parent))
 from common import best_time, machine, table
 
-from rewarding_dino_gym.model.encoders import ImageEncoder
+from rewarding_dino_gym.model.encoders import EncoderSpec, ImageEncoder
 from rewarding_dino_gym.model.reward_model import RewardModel, RewardModelConfig
 from rewarding_dino_gym.rendering.spec import RenderSpec
 
@@ -53,7 +53,7 @@ def main() -> None:
 
     # Head share: one scoring call = 1 encoder pass over N x 2 views + head.
     enc.bf16 = False
-    cfg = RewardModelConfig(image_size=args.size, render=RenderSpec(width=args.size, height=args.size))
+    cfg = RewardModelConfig(EncoderSpec(image_size=args.size), render=RenderSpec(width=args.size, height=args.size))
     model = RewardModel.from_config(cfg, image_encoder=enc)
     goal = torch.randn(384)
     share_rows = []

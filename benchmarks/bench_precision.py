@@ -38,12 +38,12 @@ def images_per_s(enc: ImageEncoder, size: int, batch: int, repeats: int = 3) -> 
 
 
 def score_agreement() -> tuple[float, float]:
+    from rewarding_dino_gym.hub.registry import default_head
     from rewarding_dino_gym.model.reward_model import RewardModel
-    from rewarding_dino_gym.registration import default_weights
     from rewarding_dino_gym.rendering.renderer import MultiViewRenderer
     from rewarding_dino_gym.tasks.factory import make_metaworld_env
 
-    model = RewardModel.from_pretrained(default_weights())
+    model = RewardModel.from_pretrained(default_head())
     env = make_metaworld_env("drawer-open-v3", seed=0)
     env.reset(seed=0)
     renderer = MultiViewRenderer(model.config.render.nominal())

@@ -24,7 +24,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).parent))
 from common import machine, table  # noqa: E402
 
-from rewarding_dino_gym.quickstart import run_quickstart  # noqa: E402
+from rewarding_dino_gym.cli.quickstart import run_quickstart  # noqa: E402
 from rewarding_dino_gym.training.presets import Preset, preset  # noqa: E402
 
 FULL_DEPTH = 12

@@ -18,13 +18,20 @@ every core busy all the time, no overlap lost. Measured beside them: PBRSRewardW
 with full meshes and no culling (the goal's reference), and the async step overlapped in groups
 (``PBRSVectorWrapper(overlap_groups=)``, :mod:`rewarding_dino_gym.shaping.overlap`).
 
+The encoder runs in ``--precision`` (default ``auto``: what the library picks, int8 for the surrogate on a CPU
+without native bf16 when the fast extra is installed; ``fp32``: 0.2's float32 eager path); 0.1's reference step is
+always fp32 (0.1 had no other path). ``--threads N`` sets torch's (and so ONNX Runtime's) thread count for the
+whole run, as the RL grid's ``--threads 1`` does.
+
 Usage: python benchmarks/bench_roofline.py [--configs 64:4:0.2 224:12:1] [--steps 30] [--envs 8] [--overlap 2 4]
+                                           [--precision auto|fp32|bf16|int8] [--threads N]
 Run it under ``ATEN_CPU_CAPABILITY=avx2 DNNL_MAX_CPU_ISA=AVX2 MKL_ENABLE_INSTRUCTIONS=AVX2`` for the AVX2-only kind.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import multiprocessing as mp
 import os
 import sys
@@ -39,6 +46,8 @@ import torch
 sys.path.insert(0, str(Path(__file__).parent))
 from common import machine, table  # noqa: E402
 
+from rewarding_dino_gym.model.encoders import EncoderSpec  # noqa: E402
+from rewarding_dino_gym.model.precision import PRECISIONS  # noqa: E402
 from rewarding_dino_gym.model.reward_model import RewardModel, RewardModelConfig  # noqa: E402
 from rewarding_dino_gym.rendering.culling import CULL_ENV  # noqa: E402
 from rewarding_dino_gym.rendering.renderer import RenderSpec, _get_renderer, cull_outside_frustum, mujoco  # noqa: E402
@@ -153,7 +162,7 @@ def reference_async(cfg: RewardModelConfig, n: int, steps: int) -> float:
 
     os.environ[CULL_ENV] = "0"
     try:
-        ref = RewardModelConfig(**{**cfg.__dict__, "render": RenderSpec(**{**cfg.render.to_dict(), "mesh_keep": 1.0})})
+        ref = dataclasses.replace(cfg, render=dataclasses.replace(cfg.render, mesh_keep=1.0))
         return batched(RewardModel.from_config(ref), n, "async", steps, np.random.default_rng(0))
     finally:
         del os.environ[CULL_ENV]
@@ -161,9 +170,11 @@ def reference_async(cfg: RewardModelConfig, n: int, steps: int) -> float:
 
 def rows_for(size: int, depth: int, keep: float, args: argparse.Namespace) -> list[list[str]]:
     kwargs = {} if depth == 12 else {"depth": depth}
-    cfg = RewardModelConfig(image_size=size, render=RenderSpec(width=size, height=size, mesh_keep=keep),
-                            encoder_kwargs=kwargs)
-    model, n, label = RewardModel.from_config(cfg), args.envs, f"{size} px, {depth} blocks, mesh_keep {keep:g}"
+    cfg = RewardModelConfig(EncoderSpec(image_size=size, model_kwargs=kwargs),
+                            render=RenderSpec(width=size, height=size, mesh_keep=keep))
+    model, n = RewardModel.from_config(cfg), args.envs
+    model.image_encoder.precision = args.precision
+    label = f"{size} px, {depth} blocks, mesh_keep {keep:g}, {model.image_encoder.precision}"
     views = view_parts(cfg.render, args.steps * 4, cull=True)
     ref_views = view_parts(RenderSpec(width=size, height=size), args.steps * 4, cull=False)
     physics = mean_time(partial(_physics_step, make_metaworld_env(TASK, seed=3)), min(args.steps * 10, 400))
@@ -214,13 +225,19 @@ def main() -> None:
     ap.add_argument("--envs", type=int, default=8)
     ap.add_argument("--overlap", type=int, nargs="*", default=[2, 4],
                     help="also measure the async step overlapped in these numbers of groups (overlap_groups)")
+    ap.add_argument("--precision", default="auto", choices=PRECISIONS,
+                    help="the encoder's (0.1's reference step stays fp32)")
+    ap.add_argument("--threads", type=int, default=None, help="torch (and ONNX Runtime) threads; default: torch's")
     args = ap.parse_args()
+    if args.threads:
+        torch.set_num_threads(args.threads)
     warnings.simplefilter("ignore")
     rows = []
     for c in args.configs:
         size, depth, keep = c.split(":")
         rows += rows_for(int(size), int(depth), float(keep), args)
-    print(f"# Roofline of a shaped env step, 2 views, fp32, {CORES} cores ({TASK}) — {machine()}\n")
+    print(f"# Roofline of a shaped env step, 2 views, encoder precision {args.precision}, {CORES} cores, "
+          f"{torch.get_num_threads()} thread(s) ({TASK}) — {machine()}\n")
     print(table(["config", "component", "ms", "note"], rows))
 
 

@@ -29,11 +29,12 @@ import torch
 sys.path.insert(0, str(Path(__file__).parent))
 from common import machine, table  # noqa: E402
 
+from rewarding_dino_gym.model.encoders import EncoderSpec  # noqa: E402
 from rewarding_dino_gym.model.precision import PRECISIONS, resolve_precision  # noqa: E402
 from rewarding_dino_gym.model.reward_model import RewardModel, RewardModelConfig  # noqa: E402
 from rewarding_dino_gym.rendering.renderer import MultiViewRenderer, RenderSpec  # noqa: E402
 from rewarding_dino_gym.shaping.pbrs import PBRSRewardWrapper  # noqa: E402
-from rewarding_dino_gym.shaping.sb3 import make_shaped_vec_env  # noqa: E402
+from rewarding_dino_gym.shaping.sb3 import PBRSVecEnvWrapper  # noqa: E402
 from rewarding_dino_gym.tasks.factory import make_metaworld_env  # noqa: E402
 
 TASK, PROMPT = "window-close-v3", "close the window"
@@ -72,8 +73,8 @@ def batched(model: RewardModel, n: int, vec: str, steps: int, rng: np.random.Gen
     if vec == "async":
         return batched_gymnasium(model, n, steps, rng)
     cls = SubprocVecEnv if vec == "subproc" else DummyVecEnv
-    venv = make_shaped_vec_env([lambda i=i: make_metaworld_env(TASK, seed=20 + i) for i in range(n)], n, model,
-                               PROMPT, vec_env_cls=cls)
+    fns = [lambda i=i: make_metaworld_env(TASK, seed=20 + i) for i in range(n)]
+    venv = PBRSVecEnvWrapper.from_env_fns(fns, n, model, PROMPT, vec_env_cls=cls)
     venv.reset()
     actions = rng.uniform(-1, 1, (n, 4)).astype(np.float32)
     t = per_step(lambda: venv.step(actions), steps)
@@ -86,10 +87,11 @@ def batched_gymnasium(model: RewardModel, n: int, steps: int, rng: np.random.Gen
 
     from gymnasium.vector import AutoresetMode
 
-    from rewarding_dino_gym.shaping.gym_vector import make_shaped_vector_env
+    from rewarding_dino_gym.shaping.gym_vector import PBRSVectorWrapper
 
-    envs = make_shaped_vector_env([partial(make_metaworld_env, TASK, seed=20 + i) for i in range(n)], model, PROMPT,
-                                  vectorization="async", autoreset_mode=AutoresetMode.SAME_STEP)
+    fns = [partial(make_metaworld_env, TASK, seed=20 + i) for i in range(n)]
+    envs = PBRSVectorWrapper.from_env_fns(fns, model, PROMPT, vectorization="async",
+                                          autoreset_mode=AutoresetMode.SAME_STEP)
     envs.reset(seed=0)
     actions = rng.uniform(-1, 1, (n, 4)).astype(np.float32)
     t = per_step(lambda: envs.step(actions), steps)
@@ -99,8 +101,8 @@ def batched_gymnasium(model: RewardModel, n: int, steps: int, rng: np.random.Gen
 
 def rows_for(size: int, depth: int, keep: float, args: argparse.Namespace) -> list[list[str]]:
     kwargs = {} if depth == FULL_DEPTH else {"depth": depth}
-    cfg = RewardModelConfig(image_size=size, render=RenderSpec(width=size, height=size, mesh_keep=keep),
-                            encoder_kwargs=kwargs)
+    cfg = RewardModelConfig(EncoderSpec(image_size=size, model_kwargs=kwargs),
+                            render=RenderSpec(width=size, height=size, mesh_keep=keep))
     model = RewardModel.from_config(cfg, device=args.device, bf16=args.precision == "bf16")
     rng = np.random.default_rng(0)
     t_single, t_floor = single_and_floor(model, args.steps, rng)

@@ -8,7 +8,7 @@ observation wrappers require) spends one step resetting a finished sub-env; that
 masked out of GAE and the losses, and a truncated episode bootstraps from its real last observation (CleanRL
 counts both as ordinary steps). Episode statistics are of the shaped reward, the reward the agent learns from.
 
-  python examples/cleanrl_ppo.py --task window-close-v3 --weights runs/cpu-rl/run/best --num-envs 8
+  python examples/cleanrl_ppo.py --task window-close-v3 --head runs/cpu-rl/run/best --num-envs 8
 
 The envs are ``gym.make_vec`` of the registered shaped id, the drop-in path: one encoder pass per vector step,
 sub-env i of ``reset(seed=s)`` seeded ``s + i``; shaping defaults (scale, gamma) are the library's.
@@ -33,7 +33,7 @@ from rewarding_dino_gym.common.defaults import DEFAULT_GAMMA, DEFAULT_SCALE  # n
 @dataclass
 class Args:
     task: str = "window-close-v3"
-    weights: str | None = None  # reward model directory; default: the shipped head
+    head: str | None = None  # a reward head (directory, shipped name, hub repo); default: the shipped one
     prompt: str | None = None
     scale: float = DEFAULT_SCALE
     seed: int = 1
@@ -56,7 +56,7 @@ class Args:
 def make_envs(a: Args) -> gym.vector.VectorEnv:
     from rewarding_dino_gym.registration import env_id
 
-    envs = gym.make_vec(env_id(a.task), num_envs=a.num_envs, weights=a.weights, prompt=a.prompt, gamma=a.gamma,
+    envs = gym.make_vec(env_id(a.task), num_envs=a.num_envs, head=a.head, prompt=a.prompt, gamma=a.gamma,
                         scale=a.scale, vector_strategy=a.vectorization, max_episode_steps=a.max_episode_steps)
     V = gym.wrappers.vector  # noqa: N806  (CleanRL's stack, vectorised)
     envs = V.RecordEpisodeStatistics(envs)  # of the shaped reward: what the agent gets

@@ -8,7 +8,7 @@ on the task), ``-sparse-v0`` (the success alone) and ``-dense-v0`` (the label as
 vectorised (``gym.make_vec``) as the catalogue's ids.
 
   python examples/own_env.py                               # the sparse and dense ids, and the views a head sees
-  python examples/own_env.py --weights runs/reacher/best   # the shaped id, with a head trained on this task
+  python examples/own_env.py --head runs/reacher/best   # the shaped id, with a head trained on this task
 
 To train that head, save the spec as a task file (``json.dumps(spec.to_dict())``) with ``success`` naming an
 importable module (``my_pkg.reacher:reached``; this script's functions exist in this process only), then
@@ -63,7 +63,7 @@ def random_episode(env_id: str, steps: int, seed: int, **kwargs: Any) -> dict[st
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--weights", default=None, help="a head trained on this task: also run the shaped id")
+    p.add_argument("--head", default=None, help="a head trained on this task: also run the shaped id")
     p.add_argument("--steps", type=int, default=50, help="random steps per id")
     p.add_argument("--size", type=int, default=64, help="the views' size in pixels")
     p.add_argument("--seed", type=int, default=0)
@@ -81,8 +81,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     result["views"] = MultiViewRenderer(RenderSpec(width=a.size, height=a.size, **spec.render_overrides())).render(env)
     env.close()
     print(f"views {spec.cameras}: {[v.shape for v in result['views']]}")
-    if a.weights:
-        result[shaped] = ep = random_episode(shaped, a.steps, a.seed, weights=a.weights)
+    if a.head:
+        result[shaped] = ep = random_episode(shaped, a.steps, a.seed, head=a.head)
         print(f"{shaped}: shaped return {sum(ep['reward']):.3f}, potential {ep['potential'][0]:.3f} -> "
               f"{ep['potential'][-1]:.3f}")
     return result

@@ -7,7 +7,7 @@ with s + i). ``VecMonitor`` logs the episode return of the shaped reward (the on
 episode succeeded.
 
   python examples/sb3_ppo.py --task drawer-open-v3 --num-envs 4 --steps 100000
-  python examples/sb3_ppo.py --weights runs/cpu-rl/run/best          # a head you trained (rdino train)
+  python examples/sb3_ppo.py --head runs/cpu-rl/run/best          # a head you trained (rdino train)
   python examples/sb3_ppo.py --potential analytic                    # the env's own reward as phi: no model
 
 With your own env factories instead of a registered id, the SB3 VecEnvWrapper does the same:
@@ -37,7 +37,7 @@ from rewarding_dino_gym.registration import env_id  # noqa: E402
 @dataclass
 class Args:
     task: str = "window-close-v3"
-    weights: str | None = None  # a reward model directory; default: the shipped head
+    head: str | None = None  # a reward head (directory, shipped name, hub repo); default: the shipped one
     potential: str = "model"  # model (the learned potential) | analytic (the env's normalised dense reward)
     num_envs: int = 4
     steps: int = 100_000
@@ -50,7 +50,7 @@ class Args:
 
 def make_env(a: Args) -> VecMonitor:
     """``num_envs`` shaped sub-envs as an SB3 VecEnv."""
-    kwargs = {"potential": "analytic"} if a.potential == "analytic" else {"weights": a.weights}
+    kwargs = {"potential": "analytic"} if a.potential == "analytic" else {"head": a.head}
     # env_id("window-close-v3") is "RewardingDINO/window-close-v3" (pick-cube's and your own tasks' ids end in -v0)
     envs = gym.make_vec(env_id(a.task), a.num_envs, vectorization_mode="vector_entry_point",
                         autoreset_mode=AutoresetMode.SAME_STEP, max_episode_steps=a.max_episode_steps, **kwargs)

@@ -27,8 +27,8 @@ from PIL import Image  # noqa: E402
 from rewarding_dino_gym import MultiViewRenderer, RewardModel  # noqa: E402
 from rewarding_dino_gym.evaluation.metrics import kendall_tau_b  # noqa: E402
 from rewarding_dino_gym.evaluation.score import ScoreConfig, score_trajectory  # noqa: E402
-from rewarding_dino_gym.hub.registry import default_weights  # noqa: E402
-from rewarding_dino_gym.registration import default_prompt  # noqa: E402
+from rewarding_dino_gym.hub.registry import default_head  # noqa: E402
+from rewarding_dino_gym.tasks.catalogue import default_prompt  # noqa: E402
 from rewarding_dino_gym.tasks.factory import expert_policy, make_task_env  # noqa: E402
 
 
@@ -61,7 +61,7 @@ def main(argv: list[str] | None = None) -> np.ndarray:
     a = p.parse_args(argv)
     if not (a.views or a.record) or (a.record is None and not a.prompt):
         p.error("pass --views VIEW ... --prompt TEXT, or --record TASK")
-    model_dir = a.model or default_weights()
+    model_dir = a.model or default_head()
     model = RewardModel.from_pretrained(model_dir)
     views = a.views or record(a.record, model, a.steps, a.out.parent / "frames")
     prompt = a.prompt or default_prompt(a.record)

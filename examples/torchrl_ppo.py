@@ -7,7 +7,7 @@ fills batches from it with a small tanh-Gaussian policy, GAE computes the advant
 update, the loop TorchRL's PPO tutorial uses.
 
   python examples/torchrl_ppo.py --task window-close-v3 --num-envs 4 --total-frames 100000
-  python examples/torchrl_ppo.py --weights runs/cpu-rl/run/best   # a head you trained (rdino train)
+  python examples/torchrl_ppo.py --head runs/cpu-rl/run/best   # a head you trained (rdino train)
 """
 
 from __future__ import annotations
@@ -31,14 +31,15 @@ from torchrl.objectives.value import GAE  # noqa: E402
 
 from rewarding_dino_gym import PBRSTransform  # noqa: E402
 from rewarding_dino_gym.common.defaults import DEFAULT_GAMMA, DEFAULT_SCALE  # noqa: E402
-from rewarding_dino_gym.registration import default_prompt, model_for_task  # noqa: E402
+from rewarding_dino_gym.hub.load import model_for_task
+from rewarding_dino_gym.tasks.catalogue import default_prompt  # noqa: E402
 from rewarding_dino_gym.tasks.factory import make_task_env  # noqa: E402
 
 
 @dataclass
 class Args:
     task: str = "window-close-v3"
-    weights: str | None = None  # a reward model directory; default: the shipped head
+    head: str | None = None  # a reward head (directory, shipped name, hub repo); default: the shipped one
     scale: float = DEFAULT_SCALE
     gamma: float = DEFAULT_GAMMA  # the learner's discount, and so the shaping's
     num_envs: int = 4
@@ -54,7 +55,7 @@ class Args:
 
 def make_env(a: Args) -> TransformedEnv:
     """``num_envs`` shaped sub-envs (sub-env i seeded ``seed + i``), observations as float32 for the networks."""
-    model = model_for_task(a.task, a.weights)  # warns if the head was not trained on the task
+    model = model_for_task(a.task, a.head)  # warns if the head was not trained on the task
     fns = [partial(make_task_env, a.task, seed=a.seed + i, max_episode_steps=a.max_episode_steps)
            for i in range(a.num_envs)]
     env = PBRSTransform.from_env_fns(fns, model, default_prompt(a.task), gamma=a.gamma, scale=a.scale)

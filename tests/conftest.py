@@ -4,10 +4,14 @@ from __future__ import annotations
 
 import os
 import random
+import tempfile
 import warnings
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
+# the int8 path exports an ONNX graph per tiny encoder: into a temporary directory, never the user's ~/.cache (kept
+# between runs on one machine, and checked by its sha256 sidecar when reused)
+os.environ.setdefault("RDINO_ONNX_CACHE", os.path.join(tempfile.gettempdir(), f"rdino-test-onnx-{os.getuid()}"))
 
 # gymnasium_robotics and metaworld register gymnasium ids when imported: imported once here, before any test
 # snapshots the registry (the fixture below removes what a test registers, so ids registered by a first import
@@ -81,12 +85,18 @@ def tiny_encoder():
 
 
 def tiny_config(**kw):
+    """A config of the tiny encoder; ``image_size``, ``cameras`` and the encoder's ``encoder_weights``/``name``
+    may be given, the rest are RewardModelConfig's own fields."""
+    from rewarding_dino_gym.model.encoders import EncoderSpec
     from rewarding_dino_gym.model.reward_model import RewardModelConfig
     from rewarding_dino_gym.rendering.spec import RenderSpec
 
     size = kw.pop("image_size", 32)
     cams = kw.pop("cameras", ("gripperPOV", "corner"))
-    return RewardModelConfig(image_size=size, num_views=len(cams), encoder_kwargs=dict(TINY),
+    enc = {"image_size": size, "model_kwargs": dict(TINY), **({"weights": kw.pop("encoder_weights")}
+                                                           if "encoder_weights" in kw else {}),
+           **({"name": kw.pop("encoder_name")} if "encoder_name" in kw else {})}
+    return RewardModelConfig(encoder=EncoderSpec(**enc), num_views=len(cams),
                              render=RenderSpec(cameras=cams, width=size, height=size), **kw)
 
 

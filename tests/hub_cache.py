@@ -1,4 +1,4 @@
-"""A Hugging Face hub cache laid out on disk as huggingface_hub leaves it after a download (for offline tests)."""
+"""Hub caches laid out on disk as huggingface_hub and torch.hub leave them after a download (for offline tests)."""
 
 from __future__ import annotations
 
@@ -15,3 +15,13 @@ def lay_out_hub_cache(cache: Path, repo: str, files: dict[str, bytes], commit: s
     for name, data in files.items():
         (snap / name).write_bytes(data)
     return snap
+
+
+def lay_out_torch_hub_cache(torch_home: Path, files: dict[str, bytes]) -> Path:
+    """``torch_home/hub/checkpoints/<files>``, where ``torch.hub.load_state_dict_from_url`` keeps its downloads;
+    returns ``torch_home`` (the ``$TORCH_HOME`` to set)."""
+    checkpoints = torch_home / "hub" / "checkpoints"
+    checkpoints.mkdir(parents=True, exist_ok=True)
+    for name, data in files.items():
+        (checkpoints / name).write_bytes(data)
+    return torch_home

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import json
+import warnings
 from pathlib import Path
 
 import numpy as np
+import torch
 
 from rewarding_dino_gym.collect.dataset import build_index, write_shard
 from rewarding_dino_gym.rendering.spec import RenderSpec
@@ -74,3 +76,24 @@ def write_synthetic_cache(dataset: Path, encoder, out: Path, noise: float = 0.05
             "dtype": "float16", "render": ds.render.to_dict(), "bf16": False}
     (out / "cache.json").write_text(json.dumps(meta))
     return out
+
+
+def random_images(n: int, size: int, seed: int = 0) -> np.ndarray:
+    """``n`` uint8 RGB images ``(n, size, size, 3)`` of uniform noise."""
+    return np.random.default_rng(seed).integers(0, 256, (n, size, size, 3), dtype=np.uint8)
+
+
+def surrogate_encoder(size: int, model_kwargs: dict, layer_scale: float | None = None):
+    """A tiny random-init surrogate encoder (its warning silenced); ``layer_scale``: every block's layer-scales set
+    to it (1.0 makes the blocks carry real weight: the *stress* model, where int8 errors show)."""
+    from rewarding_dino_gym.model.encoders import ImageEncoder
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the random-init surrogate warns
+        enc = ImageEncoder(weights="random", image_size=size, model_kwargs=model_kwargs)
+    if layer_scale is not None:  # before the fingerprint is first read: it keys the ONNX cache
+        with torch.no_grad():
+            for blk in enc.model.blocks:
+                blk.gamma_1.fill_(layer_scale)
+                blk.gamma_2.fill_(layer_scale)
+    return enc

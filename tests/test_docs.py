@@ -45,7 +45,8 @@ TINY = re.compile(r"^(.*?)=.*# tiny: (.*)$", re.M)
 SHELL = {"bash", "sh", "shell", "console"}
 SEPARATORS = {"&&", "||", ";", "|", "&"}
 # rdino commands cheap enough to execute: (subcommand, first positional or None for any)
-CHEAP = {("weights", "list"), ("weights", "verify"), ("weights", "card"), ("weights", "path"), ("smoke", None)}
+CHEAP = {("heads", "list"), ("heads", "verify"), ("heads", "card"), ("heads", "path"), ("weights", "list"),
+         ("weights", "verify"), ("weights", "card"), ("weights", "path"), ("smoke", None)}
 BLOCK_TIMEOUT_S = 300
 DRIVER_TIMEOUT_S = 1500
 
@@ -67,9 +68,10 @@ class Block:
         return f"{self.file}:{self.line}"
 
 
-def parse_blocks(path: Path) -> list[Block]:
-    """The fenced blocks of a Markdown file (fences may be indented, as in lists and admonitions)."""
-    lines = path.read_text().splitlines()
+def parse_blocks(path: Path, text: str | None = None) -> list[Block]:
+    """The fenced blocks of a Markdown file (fences may be indented, as in lists and admonitions); ``text``: parse
+    that as the file's content instead."""
+    lines = (path.read_text() if text is None else text).splitlines()
     blocks, i = [], 0
     rel = path.relative_to(ROOT).as_posix()
     while i < len(lines):
@@ -393,8 +395,9 @@ def test_the_rl_grid_tables_in_the_docs_are_the_committed_csvs():
     page = (DOCS / "results" / "rl-grid.md").read_text()
     stale = [line for line in plot.summary(runs) + plot.per_task_table(runs) if line not in page]
     assert not stale, f"regenerate with python -m research.plot_rl research/results/rl-grid --per-task: {stale[:2]}"
+    # the README shows every grid pooled (research.rl_table; tests/research/test_rl_table.py), never one grid alone
     readme = (ROOT / "README.md").read_text()
-    assert [line for line in plot.summary(runs) if line not in readme] == []
+    assert [line for line in plot.summary(runs) if line.startswith("| ") and line in readme] == []
 
 
 def load_hooks():
@@ -402,6 +405,52 @@ def load_hooks():
     hooks = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(hooks)
     return hooks
+
+
+MAX_CODE_LINE = 88
+# Pages whose code blocks their owners have not wrapped to MAX_CODE_LINE yet; drop a page once it is wrapped.
+UNWRAPPED_PAGES = {"docs/gallery.md", "docs/integrations/torchrl.md", "docs/integrations/sb3.md",
+                   "docs/integrations/cleanrl.md", "docs/integrations/gymnasium-vector.md"}
+
+
+def test_docs_code_lines_fit_the_page():
+    """Every line of a code block under docs/ is at most MAX_CODE_LINE characters (a page's code column shows
+    about that many without scrolling). The set-up block that getting-started repeats from README.md stays
+    byte-equal to the README's (test_the_set_up_commands_are_what_ci_runs), so it is wrapped there."""
+    setup = parse_blocks(ROOT / "README.md")[0].code
+    long = [f"{b.file}:{b.line + 1 + i}: {len(line)} characters"
+            for b in all_blocks() if b.file.startswith("docs/") and b.file not in UNWRAPPED_PAGES and b.code != setup
+            for i, line in enumerate(b.code.splitlines()) if len(line) > MAX_CODE_LINE]
+    assert long == [], f"re-wrap these code lines to <= {MAX_CODE_LINE} characters: {long}"
+
+
+def test_test_markers_are_invisible_on_the_site():
+    """``# tiny: VALUE`` is dropped inside code fences (the pages show the real value), and nowhere else."""
+    hooks = load_hooks()
+    page = ("Write `X = 5  # tiny: 1` to test with 1.\n\n```python\nTIMESTEPS = 1_000_000  # tiny: 32\n"
+            "N = 2  # two envs\n```\n\n~~~~\n  STEPS = 150  # tiny: 12\n~~~~\nY = 3  # tiny: 1\n")
+    shown = hooks.strip_test_markers(page)
+    assert shown == ("Write `X = 5  # tiny: 1` to test with 1.\n\n```python\nTIMESTEPS = 1_000_000\n"
+                     "N = 2  # two envs\n```\n\n~~~~\n  STEPS = 150\n~~~~\nY = 3  # tiny: 1\n")
+    for f in doc_files():
+        text = hooks.strip_test_markers(f.read_text())
+        assert [b.where for b in parse_blocks(f, text) if "# tiny:" in b.code] == []
+
+
+def test_the_shipped_head_reports_render_every_table():
+    """The head report pages (docs/hooks.py head_report_page): every table row has its header's column count,
+    and the model line names the head, though the shipped report.md files (checksummed) are not rewritten."""
+    hooks = load_hooks()
+    reports = sorted((ROOT / "weights").glob("*/report.md"))
+    assert reports
+    for report in reports:
+        page = hooks.head_report_page(report)
+        lines = page.splitlines()
+        rows = [k for k, line in enumerate(lines) if line.lstrip().startswith("|")]
+        for k in rows:
+            header = next(j for j in range(k, -1, -1) if j - 1 not in rows)
+            assert len(hooks.table_cells(lines[k])) == len(hooks.table_cells(lines[header])), (report, lines[k])
+        assert f"- model: `{report.parent.name}`" in page and "- model: `.`" not in page
 
 
 def test_every_figure_a_page_shows_is_served():
@@ -428,26 +477,165 @@ def test_the_generated_reference_covers_every_subcommand_and_subpackage():
     subpackages = sorted(p.parent.name for p in (ROOT / "rewarding_dino_gym").glob("*/__init__.py"))
     pages = {p.stem for p in (DOCS / "reference" / "api").glob("*.md")}
     assert [s for s in subpackages if s not in pages and s != "weights"] == []
-    assert hooks.rst_to_markdown(":class:`~.renderer.RenderSpec` and :func:`foo`\n    Example:\n") == \
-        "`renderer.RenderSpec` and `foo`\n    Examples:\n"
 
 
-# Docstring examples: every module of the package with a `>>>` line.
+TINY_PACKAGE = {  # a package whose docstrings use every form of role the hook resolves
+    "__init__.py": '''"""Root: :mod:`.sub`, :func:`~tinypkg.other.helper`, :class:`Thing` (lazy),
+:class:`pathlib.Path`."""
+_LAZY = {"Thing": ("tinypkg.sub", "Thing")}
+''',
+    "other.py": '''"""Other."""
+
+
+def helper() -> None:
+    """Help: :func:`.sub.Thing.go`, :mod:`..other`."""
+''',
+    "sub.py": '''"""Sub: :func:`~.other.helper`, :func:`helper`, :class:`the thing <.Thing>`, :meth:`Thing.go`.
+
+Example:
+    >>> 1
+    1
+"""
+
+from tinypkg.other import helper
+
+
+class Thing:
+    """A thing: :meth:`go`, :meth:`~.sub.Thing.go`."""
+
+    def go(self) -> None:
+        """Go: :func:`.nowhere`, :mod:`.helper`."""
+
+
+def _private() -> None:
+    """Not on the site: :func:`.gone` is not reported."""
+''',
+}
+
+
+def tiny_package(root: Path) -> Path:
+    for name, text in TINY_PACKAGE.items():
+        (root / "tinypkg").mkdir(parents=True, exist_ok=True)
+        (root / "tinypkg" / name).write_text(text)
+    return root
+
+
+def test_cross_references_resolve_against_their_module(tmp_path, caplog):
+    """docs/hooks.py RstDocstrings: a role's target is looked up from the module it appears in (``.x``: a name of
+    the module, a sibling module, a name of one, up to the root; a bare name in the enclosing classes too; a full
+    path as it is; an imported name or a lazy one at its definition), and becomes an autorefs link (``~``: the last
+    part as the text); a target outside the package is code; one that names nothing is a warning."""
+    import griffe
+
+    hooks = load_hooks()
+    with caplog.at_level("WARNING", logger="mkdocs.hooks.rdino"):
+        pkg = griffe.load("tinypkg", search_paths=[str(tiny_package(tmp_path))],
+                          extensions=griffe.load_extensions(hooks.RstDocstrings()))
+    assert pkg.docstring.value.startswith("Root: [`sub`][tinypkg.sub], [`helper`][tinypkg.other.helper], "
+                                          "[`Thing`][tinypkg.sub.Thing] (lazy),\n`pathlib.Path`.")
+    assert pkg["sub"].docstring.value.startswith("Sub: [`helper`][tinypkg.other.helper], "
+                                                 "[`helper`][tinypkg.other.helper], [`the thing`][tinypkg.sub.Thing], "
+                                                 "[`Thing.go`][tinypkg.sub.Thing.go].\n\nExamples:\n")
+    assert pkg["sub.Thing"].docstring.value == "A thing: [`go`][tinypkg.sub.Thing.go], [`go`][tinypkg.sub.Thing.go]."
+    assert pkg["other.helper"].docstring.value == ("Help: [`sub.Thing.go`][tinypkg.sub.Thing.go], "
+                                                   "[`other`][tinypkg.other].")
+    assert pkg["sub.Thing.go"].docstring.value == "Go: `nowhere`, `helper`."
+    dead = [r.getMessage() for r in caplog.records]
+    assert len(dead) == 2 and all("tinypkg/sub.py:" in m and "tinypkg.sub.Thing.go" in m for m in dead), dead
+    assert ":func:`.nowhere`" in dead[0] and ":mod:`.helper`" in dead[1]  # a function is not a module
+
+
+def test_a_dead_cross_reference_fails_the_strict_build(tmp_path):
+    """A role that names nothing fails ``mkdocs build --strict`` (the hook's warning); fixed, the page builds."""
+    root = tiny_package(tmp_path / "src")
+    (tmp_path / "docs").mkdir()
+    (tmp_path / "docs" / "index.md").write_text("# Tiny\n\n::: tinypkg.sub\n\n::: tinypkg.other\n")
+    (tmp_path / "mkdocs.yml").write_text(
+        f"site_name: tiny\nstrict: true\nplugins:\n  - mkdocstrings:\n      handlers:\n        python:\n"
+        f"          paths: [{root}]\n          options:\n            extensions: [{DOCS / 'hooks.py'}:RstDocstrings]\n"
+        f"            show_root_heading: true\n            show_source: false\n")
+    build = [sys.executable, "-m", "mkdocs", "build", "--strict", "-d", str(tmp_path / "site")]
+    env = {**os.environ, "NO_MKDOCS_2_WARNING": "1"}
+    failed = subprocess.run(build, cwd=tmp_path, capture_output=True, text=True, timeout=300, env=env)
+    assert failed.returncode != 0 and "dead cross-reference :func:`.nowhere`" in failed.stderr, failed.stderr[-2000:]
+    sub = root / "tinypkg" / "sub.py"
+    sub.write_text(sub.read_text().replace(":func:`.nowhere`, :mod:`.helper`", ":func:`helper`"))
+    built = subprocess.run(build, cwd=tmp_path, capture_output=True, text=True, timeout=300, env=env)
+    assert built.returncode == 0, built.stderr[-2000:]
+    page = (tmp_path / "site" / "index.html").read_text()
+    assert 'href="#tinypkg.sub.Thing.go"' in page and ":func:" not in page
+
+
+# Docstring examples: every module of the package (one without examples must still import).
 def doctest_modules() -> list[str]:
     pkg = ROOT / "rewarding_dino_gym"
     names = []
     for path in sorted(pkg.rglob("*.py")):
-        if ">>> " in path.read_text():
-            parts = path.relative_to(ROOT).with_suffix("").parts
+        parts = path.relative_to(ROOT).with_suffix("").parts
+        if parts[-1] != "__main__":  # importing one runs its command
             names.append(".".join(parts[:-1] if parts[-1] == "__init__" else parts))
     return names
 
 
+def module_path(name: str) -> Path:
+    path = ROOT / Path(*name.split("."))
+    return path / "__init__.py" if path.is_dir() else path.with_suffix(".py")
+
+
+EXAMPLE_LINE = re.compile(r"^\s*>>> (?!#)")  # a comment-only >>> line is no example (doctest skips it)
+
+
 @pytest.mark.parametrize("name", doctest_modules())
-def test_docstring_examples_run(name):
+def test_doctests_run(name):
+    """The module imports, doctest finds every example its source holds (none hides where the finder does not
+    look), and they pass."""
     mod = importlib.import_module(name)
+    found = sum(len(t.examples) for t in doctest.DocTestFinder().find(mod))
+    written = sum(bool(EXAMPLE_LINE.match(line)) for line in module_path(name).read_text().splitlines())
+    assert found == written, f"{name}: doctest finds {found} of its {written} examples"
     result = doctest.testmod(mod, optionflags=doctest.ELLIPSIS)
     assert result.failed == 0
+
+
+# Examples the docs test does not run: each run of +SKIP lines has ``>>> # not run: REASON`` on the line before it.
+SKIP_REASON = re.compile(r"^\s*>>> # not run: \S")
+SKIPPED_EXAMPLES = {  # module -> its +SKIP lines, exactly: a new one needs a reason and an entry here
+    "rewarding_dino_gym.tasks.robosuite_envs": 3,  # robosuite is an optional extra the docs test does not install
+}
+# Modules whose owners have not given their +SKIP lines a reason yet: at most this many; drop a module once done.
+UNREASONED_SKIPS: dict[str, int] = {}
+
+
+def skipped_examples(text: str) -> tuple[int, list[int]]:
+    """``(+SKIP example lines, line numbers of those without a reason)`` of a module's source: a reason line
+    covers the example lines after it up to the next blank line or example that runs."""
+    count, unreasoned, reason = 0, [], False
+    for no, line in enumerate(text.splitlines(), start=1):
+        if not line.strip():
+            reason = False
+        elif SKIP_REASON.match(line):
+            reason = True
+        elif EXAMPLE_LINE.match(line):
+            if "doctest: +SKIP" in line:
+                count += 1
+                unreasoned += [] if reason else [no]
+            else:
+                reason = False
+    return count, unreasoned
+
+
+def test_every_skipped_doctest_says_why():
+    assert skipped_examples(">>> # not run: a GPU\n>>> a()  # doctest: +SKIP\n1\n>>> b()  # doctest: +SKIP\n\n"
+                            ">>> c()  # doctest: +SKIP\n>>> d()\n>>> e()  # doctest: +SKIP\n") == (4, [6, 8])
+    counts, unreasoned = {}, {}
+    for name in doctest_modules():
+        n, missing = skipped_examples(module_path(name).read_text())
+        counts.update({name: n} if n else {})
+        unreasoned.update({name: len(missing)} if missing else {})
+    over = {m: n for m, n in unreasoned.items() if n > UNREASONED_SKIPS.get(m, 0)}
+    assert over == {}, f"+SKIP examples without '>>> # not run: REASON' before them: {over}"
+    reasoned = {m: n for m, n in counts.items() if m not in UNREASONED_SKIPS}
+    assert reasoned == SKIPPED_EXAMPLES, "run the example, or give it a reason and update SKIPPED_EXAMPLES"
 
 
 def test_public_classes_have_examples():

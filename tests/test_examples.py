@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from rewarding_dino_gym import RenderSpec
+from rewarding_dino_gym.model.encoders import EncoderSpec
 from rewarding_dino_gym.model.reward_model import RewardModel, RewardModelConfig
 from tests.conftest import TINY, tiny_config
 
@@ -62,7 +63,7 @@ def test_sb3_ppo_trains_on_the_shaped_make_vec_env(tiny_weights, tmp_path):
     from stable_baselines3 import PPO
 
     sb3 = load_example("sb3_ppo")
-    args = sb3.parse(["--weights", str(tiny_weights), "--num-envs", "2", "--steps", "64", "--n-steps", "16",
+    args = sb3.parse(["--head", str(tiny_weights), "--num-envs", "2", "--steps", "64", "--n-steps", "16",
                       "--batch-size", "16", "--max-episode-steps", "10", "--out", str(tmp_path / "ppo.zip")])
     model = sb3.train(args)
     assert model.num_timesteps == 64 and model.n_envs == 2
@@ -78,7 +79,7 @@ def test_sb3_ppo_trains_on_the_shaped_make_vec_env(tiny_weights, tmp_path):
 def test_cleanrl_ppo_on_the_vector_wrapper(tiny_weights, vectorization):
     """CleanRL's wrapper stack over PBRSVectorWrapper: episodes finish, their statistics are of the shaped reward."""
     cleanrl = load_example("cleanrl_ppo")
-    args = cleanrl.Args(task="window-close-v3", weights=str(tiny_weights), num_envs=2, num_steps=16,
+    args = cleanrl.Args(task="window-close-v3", head=str(tiny_weights), num_envs=2, num_steps=16,
                         total_timesteps=64, num_minibatches=2, update_epochs=1, max_episode_steps=10,
                         vectorization=vectorization)
     result = cleanrl.train(args)
@@ -92,9 +93,9 @@ def test_own_env_registers_a_task_spec_and_makes_its_ids(tmp_path):
     the spec's success test, the dense one the label; the shaped one runs with a head of the task's views."""
     own = load_example("own_env")
     spec = own.reacher_spec()
-    head = save_tiny_model(tmp_path / "head", image_size=32, num_views=2, encoder_kwargs=dict(TINY),
+    head = save_tiny_model(tmp_path / "head", encoder=EncoderSpec(image_size=32, model_kwargs=dict(TINY)), num_views=2,
                            render=RenderSpec(width=32, height=32, **spec.render_overrides()))
-    result = own.main(["--steps", "6", "--size", "32", "--weights", str(head)])
+    result = own.main(["--steps", "6", "--size", "32", "--head", str(head)])
     shaped, sparse, dense = result["ids"]
     assert (shaped, sparse, dense) == ("RewardingDINO/reacher-v0", "RewardingDINO/reacher-sparse-v0",
                                        "RewardingDINO/reacher-dense-v0")
@@ -129,7 +130,7 @@ def test_score_video_scores_a_recorded_episode_as_the_model_does(tiny_weights, t
 def test_torchrl_ppo_collects_shaped_batches_and_updates(tiny_weights):
     """PBRSTransform.from_env_fns + Collector + a tiny policy: batches of the shaped reward, the policy updated."""
     torchrl_ppo = load_example("torchrl_ppo")
-    args = torchrl_ppo.parse(["--weights", str(tiny_weights), "--num-envs", "2", "--max-episode-steps", "10",
+    args = torchrl_ppo.parse(["--head", str(tiny_weights), "--num-envs", "2", "--max-episode-steps", "10",
                               "--frames-per-batch", "32", "--total-frames", "64", "--epochs", "1",
                               "--minibatch", "16", "--hidden", "16"])
     history = torchrl_ppo.train(args)

@@ -1,8 +1,10 @@
 """The package's architecture holds: layers import only downwards, no import circle, no oversized module.
 
 Each subpackage is one stage or support layer; a module may import its own subpackage and lower layers only (also
-inside functions, where a lazy import would otherwise hide an upward dependency). The model and weights code
-import nothing from the gymnasium registration; the stages import nothing from the CLI.
+inside functions, where a lazy import would otherwise hide an upward dependency). A module may take a layer of its
+own (``hub.load``, ``hub.publish``: the hub's high side, which builds and writes models, above the low side the
+model code uses). The model and hub code import nothing from the gymnasium registration; the stages import nothing
+from the CLI.
 """
 
 from __future__ import annotations
@@ -16,14 +18,17 @@ PKG = Path(__file__).resolve().parents[1] / "rewarding_dino_gym"
 # low -> high; one rank may hold several subpackages that must not import each other
 RANKS: dict[str, int] = {
     "_deprecated": 0, "common": 0, "rendering": 1, "tasks": 2, "hub": 3, "model": 4, "collect": 4,
-    "features": 5, "shaping": 5, "training": 6, "evaluation": 6, "publish": 7, "registration": 7,
-    "quickstart": 8, "cli": 9, "__init__": 10,
+    "features": 5, "shaping": 5, "training": 6, "evaluation": 6, "hub.load": 7, "hub.publish": 7, "make": 8,
+    "registration": 9, "cli": 10, "__init__": 11,
 }
 
 
 def layer(module: str) -> str:
-    """``rewarding_dino_gym.model.head`` -> ``model``; the package itself -> ``__init__``."""
+    """``rewarding_dino_gym.model.head`` -> ``model``; a module with a layer of its own (``hub.load``) -> itself;
+    the package itself -> ``__init__``."""
     parts = module.split(".")
+    if ".".join(parts[1:3]) in RANKS:
+        return ".".join(parts[1:3])
     return parts[1] if len(parts) > 1 else "__init__"
 
 
@@ -67,7 +72,7 @@ def test_imports_run_downwards_only(module):
 def test_model_weights_and_stages_import_neither_registration_nor_cli():
     for module, path in MODULES.items():
         deps = {layer(m) for m in imports(path)}
-        if layer(module) in ("model", "hub", "publish"):
+        if layer(module) in ("model", "hub", "hub.load", "hub.publish"):
             assert "registration" not in deps, module
         if layer(module) not in ("cli", "__init__"):
             assert "cli" not in deps, module

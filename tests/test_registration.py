@@ -14,7 +14,7 @@ import rewarding_dino_gym  # noqa: F401
 
 
 def test_every_v3_task_has_both_variants():
-    from rewarding_dino_gym.registration import metaworld_v3_tasks
+    from rewarding_dino_gym.tasks.catalogue import metaworld_v3_tasks
 
     tasks = metaworld_v3_tasks()
     assert len(tasks) == 50
@@ -47,7 +47,7 @@ def test_module_prefix_registers_without_import():
 
 def test_missing_weights_is_a_clear_error(tmp_path):
     with pytest.raises(FileNotFoundError, match="not a model directory"):
-        gym.make("RewardingDINO/drawer-open-v3", weights=str(tmp_path / "nope"))
+        gym.make("RewardingDINO/drawer-open-v3", head=str(tmp_path / "nope"))
 
 
 def _cleanrl_env(env_id, gamma=0.99, **kw):
@@ -105,7 +105,8 @@ def test_registered_env_carries_no_inner_episode_statistics():
 def test_shaped_ids_document_and_warn_about_their_head_coverage():
     import json
 
-    from rewarding_dino_gym.registration import PACKAGE_WEIGHTS, shipped_coverage
+    from rewarding_dino_gym.hub.load import shipped_coverage
+    from rewarding_dino_gym.hub.registry import PACKAGE_WEIGHTS
     from rewarding_dino_gym.shaping.pbrs import OutsideTrainingWarning
 
     reg = json.loads((PACKAGE_WEIGHTS / "registry.json").read_text())
@@ -153,14 +154,14 @@ def test_encoder_weights_point_a_head_at_this_machines_copy(tmp_path, text_encod
     moved = tmp_path / "elsewhere.safetensors"
     shutil.move(tmp_path / "trained_on.safetensors", moved)  # another machine: the recorded path is gone
     with pytest.raises(FileNotFoundError, match="does not exist"):
-        gym.make("RewardingDINO/window-close-v3", weights=str(tmp_path / "head"), seed=0)
-    env = gym.make("RewardingDINO/window-close-v3", weights=str(tmp_path / "head"), encoder_weights=str(moved),
+        gym.make("RewardingDINO/window-close-v3", head=str(tmp_path / "head"), seed=0)
+    env = gym.make("RewardingDINO/window-close-v3", head=str(tmp_path / "head"), encoder_weights=str(moved),
                    seed=0, precision="fp32")
     env.reset(seed=0)
     assert np.isfinite(env.step(env.action_space.sample())[1])
     env.close()
-    with pytest.raises(EncoderMismatchError, match="trained on encoder"):
-        gym.make("RewardingDINO/window-close-v3", weights=str(tmp_path / "head"),
+    with pytest.raises(EncoderMismatchError, match="exact weights it was trained on"):
+        gym.make("RewardingDINO/window-close-v3", head=str(tmp_path / "head"),
                  encoder_weights=str(tmp_path / "other.safetensors"), seed=0)
 
 

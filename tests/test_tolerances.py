@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from gymnasium.vector import AutoresetMode
 
-from rewarding_dino_gym.shaping.gym_vector import make_shaped_vector_env
+from rewarding_dino_gym.shaping.gym_vector import PBRSVectorWrapper
 from tests.shaping.test_vector import PROMPT, point_mass, vector_and_single_runs
 from tests.tolerances import FLOAT32_REL, assert_float32_close, float32_tol
 
@@ -45,7 +45,7 @@ def test_wrong_order_and_stale_potentials_are_caught(noisy_model):
 
 
 def test_a_wrong_frame_is_caught(noisy_model):
-    envs = make_shaped_vector_env([point_mass] * 2, noisy_model, PROMPT, autoreset_mode=AutoresetMode.SAME_STEP)
+    envs = PBRSVectorWrapper.from_env_fns([point_mass] * 2, noisy_model, PROMPT, autoreset_mode=AutoresetMode.SAME_STEP)
     envs.reset(seed=0)
     for _ in range(2):
         envs.step(np.random.default_rng(1).uniform(-1, 1, (2, 2)).astype(np.float32))

@@ -10,10 +10,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from rewarding_dino_gym.hub.publish import absolute_paths, publish, verify
+from rewarding_dino_gym.hub.registry import PACKAGE_WEIGHTS as REPO_WEIGHTS
+from rewarding_dino_gym.hub.registry import default_head
+from rewarding_dino_gym.model.families.dinov3 import SURROGATE_RECIPE
 from rewarding_dino_gym.model.reward_model import RewardModel
-from rewarding_dino_gym.model.surrogate import SURROGATE_RECIPE
-from rewarding_dino_gym.publish import absolute_paths, publish, verify
-from rewarding_dino_gym.registration import REPO_WEIGHTS, default_weights
 from tests.conftest import tiny_config
 from tests.model.test_surrogate import GOLDEN_S16
 
@@ -27,7 +28,7 @@ def test_shipped_registry_checksums_and_default_loads(text_encoder):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         # rebuilding the seeded surrogate must give the fingerprint the head was trained on
-        model = RewardModel.from_pretrained(default_weights(), text_encoder=text_encoder)
+        model = RewardModel.from_pretrained(default_head(), text_encoder=text_encoder)
     golden = GOLDEN_S16[(entry["image_size"], model.config.encoder_kwargs.get("depth", 12))]
     assert model.config.encoder_fingerprint == entry["encoder_fingerprint"] == golden
     assert entry["surrogate_recipe"] == model.config.surrogate_recipe == SURROGATE_RECIPE
@@ -80,7 +81,7 @@ class FakeHubApi:
 
 
 def test_push_uploads_the_verified_files_and_a_model_card(tmp_path, tiny_encoder, text_encoder, monkeypatch):
-    from rewarding_dino_gym.publish import push, sha256
+    from rewarding_dino_gym.hub.publish import push, sha256
 
     monkeypatch.delenv("HF_HUB_OFFLINE", raising=False)
     model = RewardModel.from_config(tiny_config(), image_encoder=tiny_encoder, text_encoder=text_encoder)
@@ -106,7 +107,7 @@ def test_push_uploads_the_verified_files_and_a_model_card(tmp_path, tiny_encoder
 def test_push_without_credentials_says_how_to_log_in(monkeypatch, tmp_path):
     import huggingface_hub
 
-    from rewarding_dino_gym.publish import push
+    from rewarding_dino_gym.hub.publish import push
 
     monkeypatch.delenv("HF_HUB_OFFLINE", raising=False)
     monkeypatch.setattr(huggingface_hub, "get_token", lambda: None)
@@ -137,7 +138,7 @@ def test_publish_refuses_a_head_that_does_not_beat_the_baselines(tmp_path, tiny_
 
 
 def test_model_card_lists_per_task_accuracy():
-    from rewarding_dino_gym.publish import model_card
+    from rewarding_dino_gym.hub.publish import model_card
 
     reg = json.loads((REPO_WEIGHTS / "registry.json").read_text())
     card = model_card(REPO_WEIGHTS, reg["default"])
@@ -157,8 +158,8 @@ def test_shipped_head_loads_and_scores_under_other_cpu_kernels():
         "import warnings, numpy as np\n"
         "warnings.simplefilter('ignore')\n"
         "from rewarding_dino_gym.model.reward_model import RewardModel\n"
-        "from rewarding_dino_gym.registration import default_weights\n"
-        "m = RewardModel.from_pretrained(default_weights())\n"
+        "from rewarding_dino_gym.hub.registry import default_head\n"
+        "m = RewardModel.from_pretrained(default_head())\n"
         "n = m.config.image_size\n"
         "v = [np.random.default_rng(0).integers(0, 256, (2, n, n, 3), dtype=np.uint8)] * 2\n"
         "s = m.score(v, 'open the drawer')\n"
@@ -174,17 +175,17 @@ def test_shipped_head_loads_and_scores_under_other_cpu_kernels():
 
 
 def test_publish_cli_registers_a_head_in_a_root(tmp_path, tiny_encoder, text_encoder, capsys):
+    from rewarding_dino_gym.cli.heads import run
     from rewarding_dino_gym.cli.main import build_parser
-    from rewarding_dino_gym.cli.weights import run
     from rewarding_dino_gym.hub.registry import read_registry
 
     model = RewardModel.from_config(tiny_config(), image_encoder=tiny_encoder, text_encoder=text_encoder)
     model.save_pretrained(tmp_path / "m")
     root = tmp_path / "heads"
-    args = build_parser().parse_args(["weights", "publish", "tiny", "--model", str(tmp_path / "m"), "--root",
+    args = build_parser().parse_args(["heads", "publish", "tiny", "--model", str(tmp_path / "m"), "--root",
                                       str(root)])
     assert run(args) == 0 and read_registry(root)["default"] == "tiny"
-    assert run(build_parser().parse_args(["weights", "verify", "--root", str(root)])) == 0
+    assert run(build_parser().parse_args(["heads", "verify", "--root", str(root)])) == 0
     assert "all checksums match" in capsys.readouterr().out
     with pytest.raises(ValueError, match="--model are required"):
-        run(build_parser().parse_args(["weights", "publish", "tiny", "--root", str(root)]))
+        run(build_parser().parse_args(["heads", "publish", "tiny", "--root", str(root)]))

@@ -9,10 +9,23 @@ from rewarding_dino_gym.features.compress import CompressConfig, compress
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Add ``rdino compress``'s arguments: one per :class:`CompressConfig` field, ``features`` positional.
+
+    Args:
+        p: the subcommand's parser.
+    """
     add_config_arguments(p, CompressConfig, positional=("features",))
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run ``rdino compress``: write the compressed cache, then print what it kept.
+
+    Args:
+        args: the parsed flags.
+
+    Returns:
+        0, the exit status.
+    """
     cache = compress(config_from_args(CompressConfig, args))
     c = cache.meta["compression"]
     print(f"compressed cache {cache.root}: {c['k']} of {c['full_dim']} dims per token, slots {c['slots']}, "

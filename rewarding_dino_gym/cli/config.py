@@ -4,7 +4,9 @@ The flag is ``--field-name`` (``positional=`` fields are positional arguments; f
 required); the help text is the field's entry in the class docstring's ``Attributes:`` section, with the default
 shown; ``Literal[...]`` types become ``choices``, ``bool`` a ``--x/--no-x`` pair, ``tuple``/``list`` types
 ``nargs="+"``, ``dict`` a JSON object, ``X | None`` an optional ``X``. A field's ``metadata`` may add ``flags``
-(extra spellings, e.g. ``("--weights",)``), ``choices`` (computed ones, e.g. the preset names) or ``help``. A
+(extra spellings, e.g. ``("--encoder",)``), ``deprecated_flags`` (old spellings, accepted with a note on
+stderr and a ``DeprecationWarning``; hidden from ``--help``), ``choices`` (computed ones, e.g. the preset names) or
+``help``. A default of None is not shown (the help says what None means). A
 nested dataclass field (``render``) is flattened: its own fields become flags (their defaults taken from the outer
 default), and :func:`config_from_args` rebuilds it.
 
@@ -28,7 +30,9 @@ import argparse
 import dataclasses
 import json
 import re
+import sys
 import types
+import warnings
 from pathlib import Path
 from typing import Any, Literal, Union, get_args, get_origin, get_type_hints
 
@@ -36,7 +40,33 @@ _MISSING = dataclasses.MISSING
 
 
 def field_docs(cls: type) -> dict[str, str]:
-    """``name -> text`` from a Google-style ``Attributes:`` section (``a / b: text`` documents both)."""
+    """A config dataclass's field help, from its docstring's Google-style ``Attributes:`` section.
+
+    One ``name: text`` entry per field (continuation lines indented deeper); ``a / b: text`` documents both. The
+    section ends at the first line indented less than its entries (the next section's header).
+
+    Args:
+        cls: the dataclass.
+
+    Returns:
+        Field name -> its help text, its reST markup (double backquotes, cross-reference roles) made plain text;
+        ``{}`` without the section.
+
+    Example:
+        >>> from dataclasses import dataclass
+        >>> @dataclass
+        ... class Cfg:
+        ...     '''Attributes:
+        ...         k: components
+        ...             kept.
+        ...         lo / hi: the ``range``.
+        ...     '''
+        ...     k: int = 32
+        ...     lo: int = 0
+        ...     hi: int = 1
+        >>> field_docs(Cfg)
+        {'k': 'components kept.', 'lo': 'the range.', 'hi': 'the range.'}
+    """
     doc = cls.__doc__ or ""
     m = re.search(r"^\s*Attributes:\s*$(.*)", doc, flags=re.M | re.S)
     if not m:
@@ -112,14 +142,42 @@ def _argparse_kwargs(tp: Any) -> dict[str, Any]:
     raise TypeError(f"config_cli cannot make a flag for type {tp!r}")
 
 
+class _DeprecatedFlag(argparse.Action):
+    """An old spelling of a flag: stores into the new one's ``dest``, saying on stderr (and as a
+    ``DeprecationWarning``) which flag replaces it."""
+
+    def __init__(self, option_strings: list[str], dest: str, new: str = "", **kwargs: Any) -> None:
+        self.new = new
+        super().__init__(option_strings, dest, **kwargs)
+
+    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace, values: Any,
+                 option_string: str | None = None) -> None:
+        text = f"{option_string} is deprecated and will be removed in 0.4: use {self.new}"
+        print(f"{parser.prog}: {text}", file=sys.stderr)
+        warnings.warn(text, DeprecationWarning, stacklevel=2)
+        setattr(namespace, self.dest, values)
+
+
 def _is_config(tp: Any) -> bool:
     return dataclasses.is_dataclass(_strip_optional(tp)) and isinstance(_strip_optional(tp), type)
 
 
 def add_config_arguments(p: argparse.ArgumentParser, cls: type, positional: tuple[str, ...] = (),
                          skip: tuple[str, ...] = (), defaults: Any = None) -> None:
-    """One argument per field of ``cls`` (see the module doc); ``defaults``: an instance whose values are shown
-    and used as defaults (a nested config's outer default), else the fields' own."""
+    """Add one argument per field of a config dataclass to a parser (see the module doc).
+
+    Args:
+        p: the parser.
+        cls: the config dataclass.
+        positional: fields that become positional arguments (optional ones when they have a default).
+        skip: fields that get no argument (they keep their defaults).
+        defaults: an instance whose values are shown and used as defaults (a nested config's outer default);
+            None: the fields' own.
+
+    Raises:
+        TypeError: a field's type has no flag form, or a ``deprecated_flags`` field is a switch (only flags that
+            take a value can be renamed).
+    """
     hints, docs = get_type_hints(cls), field_docs(cls)
     for f in dataclasses.fields(cls):
         if f.name in skip or not f.init:
@@ -144,14 +202,30 @@ def add_config_arguments(p: argparse.ArgumentParser, cls: type, positional: tupl
             kw["required"] = True
         else:
             kw["default"] = default
-            help_text += " (default: %(default)s)"
+            if default is not None:  # None's meaning is the help text's to say ("None: the preset's")
+                help_text += " (default: %(default)s)"
         p.add_argument(*flags, dest=f.name, help=help_text.replace("%", "%%").replace("%%(default)s", "%(default)s"),
                        **kw)
+        for old in f.metadata.get("deprecated_flags", ()):
+            if kw.get("action") is not None:
+                raise TypeError(f"deprecated_flags of {f.name!r}: only flags that take a value can be renamed")
+            extra = {k: v for k, v in kw.items() if k in ("type", "nargs", "choices")}
+            p.add_argument(old, dest=f.name, action=_DeprecatedFlag, new=flags[0], help=argparse.SUPPRESS,
+                           default=argparse.SUPPRESS, **extra)
 
 
 def config_from_args(cls: type, args: argparse.Namespace, defaults: Any = None, **overrides: Any) -> Any:
-    """``cls`` built from the parsed flags (nested configs rebuilt; lists become tuples where the type says so);
-    a field with no flag keeps ``defaults``' value (else its own default); ``overrides`` win over the flags."""
+    """A config dataclass built from parsed flags.
+
+    Args:
+        cls: the config dataclass.
+        args: the parsed flags (:func:`add_config_arguments`' arguments).
+        defaults: an instance whose values fields without a flag keep (else their own defaults).
+        **overrides: field values that win over the flags.
+
+    Returns:
+        The config (nested configs rebuilt; lists become tuples where the type says so).
+    """
     hints = get_type_hints(cls)
     values: dict[str, Any] = {}
     for f in dataclasses.fields(cls):

@@ -26,10 +26,23 @@ class DataConfig:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Add ``rdino data``'s arguments: one per :class:`DataConfig` field, ``root`` positional.
+
+    Args:
+        p: the subcommand's parser.
+    """
     add_config_arguments(p, DataConfig, positional=("root",))
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run ``rdino data``: rebuild the index when asked, print the summary and write the coverage plots.
+
+    Args:
+        args: the parsed flags.
+
+    Returns:
+        0, the exit status.
+    """
     cfg = config_from_args(DataConfig, args)
     if cfg.reindex:
         build_index(cfg.root)

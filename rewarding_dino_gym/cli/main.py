@@ -33,9 +33,13 @@ HELP: dict[str, str] = {
     "train": "train the reward head with the RankNet loss on a feature cache",
     "evaluate": "pairwise accuracy, Kendall tau, VOC, calibration and plots on an evaluation dataset",
     "score": "score recorded frames/videos offline: CSV + reward-curve PNG",
-    "weights": "the shipped reward heads: list, verify checksums, path, model card; publish or push a head",
+    "gallery": "pictures of what a head sees: its views of each task's states with their potential (PNGs + Markdown)",
+    "episode": "an episode (a policy's rollout or recorded views) as a GIF of the views over phi and shaped reward",
+    "heads": "the shipped reward heads: list, verify checksums, path, model card; publish or push a head",
 }
 SUBCOMMANDS: tuple[str, ...] = tuple(HELP)
+# 0.2's subcommand names that 0.3 renamed: still accepted (with a note on stderr) until 0.4
+RENAMED_SUBCOMMANDS: dict[str, str] = {"weights": "heads"}
 
 
 def _module(name: str) -> ModuleType:
@@ -43,8 +47,19 @@ def _module(name: str) -> ModuleType:
 
 
 def build_parser(commands: Sequence[str] | None = None) -> argparse.ArgumentParser:
-    """The ``rdino`` parser; only the subcommands in ``commands`` (default: all) get their arguments, so only
-    their modules are imported."""
+    """The ``rdino`` parser.
+
+    Args:
+        commands: the subcommands that get their arguments (only their modules are imported); None: all. The
+            others are listed (``rdino --help``) without arguments.
+
+    Returns:
+        The parser.
+
+    Example:
+        >>> build_parser(["data"]).parse_args(["data", "runs/data", "--reindex"]).reindex
+        True
+    """
     parser = argparse.ArgumentParser(prog="rdino", description="Rewarding DINO: learned image+language rewards")
     parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
@@ -56,7 +71,25 @@ def build_parser(commands: Sequence[str] | None = None) -> argparse.ArgumentPars
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    argv = list(sys.argv[1:] if argv is None else argv)
+    """The ``rdino`` command: parse, then run the subcommand named (only its module is imported).
+
+    A user error (``ValueError``, ``FileNotFoundError``, ``TypeError``, ``UntrustedCodeError``) is one line on
+    stderr and exit status 2, its traceback only with ``--verbose``. 0.2's subcommand names (``rdino weights``)
+    still work, with a note on stderr.
+
+    Args:
+        argv: the arguments; None: ``sys.argv[1:]``.
+
+    Returns:
+        The exit status: the subcommand's, 2 for a user error or when no subcommand is named (the help is
+        printed).
+
+    Example:
+        >>> main(["heads", "path", "rdino-surrogate-v2-s16d4-64m02-24task"])  # doctest: +ELLIPSIS
+        /.../rdino-surrogate-v2-s16d4-64m02-24task
+        0
+    """
+    argv = _renamed_subcommand(list(sys.argv[1:] if argv is None else argv))
     named = [a for a in argv if a in SUBCOMMANDS][:1]  # the first subcommand named (flags may come first)
     parser = build_parser(named)
     args = parser.parse_args(argv)
@@ -73,6 +106,16 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise
         print(f"rdino {args.command}: error: {e}", file=sys.stderr)
         return 2
+
+
+def _renamed_subcommand(argv: list[str]) -> list[str]:
+    """``argv`` with a 0.2 subcommand name (the first word that names a subcommand) replaced by its 0.3 name."""
+    first = next((i for i, a in enumerate(argv) if a in SUBCOMMANDS or a in RENAMED_SUBCOMMANDS), None)
+    if first is None or argv[first] not in RENAMED_SUBCOMMANDS:
+        return argv
+    new = RENAMED_SUBCOMMANDS[argv[first]]
+    print(f"rdino: `rdino {argv[first]}` is deprecated and will be removed in 0.4: use `rdino {new}`", file=sys.stderr)
+    return [*argv[:first], new, *argv[first + 1:]]
 
 
 if __name__ == "__main__":

@@ -9,10 +9,23 @@ from rewarding_dino_gym.evaluation.score import ScoreConfig, score_trajectory
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Add ``rdino score``'s arguments: one per :class:`ScoreConfig` field, ``model`` and ``views`` positional.
+
+    Args:
+        p: the subcommand's parser.
+    """
     add_config_arguments(p, ScoreConfig, positional=("model", "views"))
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run ``rdino score``: score the recorded frames (CSV and reward-curve PNG) and print their range.
+
+    Args:
+        args: the parsed flags.
+
+    Returns:
+        0, the exit status.
+    """
     cfg = config_from_args(ScoreConfig, args)
     scores = score_trajectory(cfg)
     print(f"scored {len(scores)} frames: min {scores.min():.3f} max {scores.max():.3f}; wrote {cfg.out} and "

@@ -1,6 +1,6 @@
 """``rdino collect``: trajectories of any task (Meta-World, pick-cube, a user's own env given by a
-:class:`~.task_spec.TaskSpec`) from random and expert policies, and from saved policies (:mod:`.policies`: the
-states a learning policy visits), rendered from cameras.
+:class:`~rewarding_dino_gym.tasks.spec.TaskSpec`) from random and expert policies, and from saved policies
+(:mod:`.policies`: the states a learning policy visits), rendered from cameras.
 
 Collection is split into chunks of episodes, one shard each. A chunk's content depends only on (seed, task,
 chunk number): its env, policy and camera-jitter RNGs are seeded from those, so a killed run resumes by redoing
@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
+from rewarding_dino_gym.collect.behaviour import ExpertSwitchPolicy, RandomRepeatPolicy  # noqa: F401  (re-exported)
 from rewarding_dino_gym.collect.dataset import (
     FORMAT_VERSION,
     META_NAME,
@@ -46,55 +47,6 @@ use_headless_gl()
 
 
 # ------------------------------------------------------------------------------------------------- policies
-class RandomRepeatPolicy:
-    """A uniformly random action, repeated ``n`` times (the paper's collection hyperparameter).
-
-    A naive random policy barely moves the arm; repeating an action for ``n`` steps covers more space.
-    """
-
-    kind = "random"
-
-    def __init__(self, low: np.ndarray, high: np.ndarray, n: int, rng: np.random.Generator) -> None:
-        if n < 1:
-            raise ValueError(f"action repeat n must be >= 1, got {n}")
-        self.low, self.high, self.n, self.rng = np.asarray(low), np.asarray(high), int(n), rng
-        self._action: np.ndarray | None = None
-        self._left = 0
-
-    def reset(self) -> None:
-        self._left = 0
-
-    def __call__(self, obs: np.ndarray, info: dict[str, Any]) -> tuple[np.ndarray, int]:
-        if self._left == 0:
-            self._action = self.rng.uniform(self.low, self.high).astype(np.float32)
-            self._left = self.n
-        self._left -= 1
-        return self._action.copy(), 0
-
-
-class ExpertSwitchPolicy:
-    """Scripted expert that hands over to a random policy while the task is solved, and back when it is not.
-
-    ``expert`` is any object with ``get_action(obs)`` (Meta-World's scripted policies, or a task spec's expert:
-    :meth:`~.task_spec.TaskSpec.make_expert`). ``info["success"]`` of
-    the last step decides who acts; the second return value says who did (1 expert, 0 random).
-    """
-
-    kind = "expert"
-
-    def __init__(self, expert: Any, fallback: RandomRepeatPolicy, low: np.ndarray, high: np.ndarray) -> None:
-        self.expert, self.fallback, self.low, self.high = expert, fallback, low, high
-
-    def reset(self) -> None:
-        self.fallback.reset()
-
-    def __call__(self, obs: np.ndarray, info: dict[str, Any]) -> tuple[np.ndarray, int]:
-        if bool(info.get("success", False)):
-            return self.fallback(obs, info)[0], 0
-        self.fallback.reset()  # a fresh random action next time the task is solved
-        return np.clip(self.expert.get_action(obs), self.low, self.high).astype(np.float32), 1
-
-
 # ------------------------------------------------------------------------------------------------- config
 @dataclass
 class CollectConfig:
@@ -105,7 +57,7 @@ class CollectConfig:
         tasks: Meta-World v3 task names and/or ``pick-cube``, tasks registered in this process
             (:func:`~.registration.register_task`), or ``paper`` (the paper's 25 training tasks and the held-out
             drawer-close).
-        task_files: task files (JSON :class:`~.task_spec.TaskSpec`, a user's own env); their tasks are collected
+        task_files: task files (JSON :class:`~.spec.TaskSpec`, a user's own env); their tasks are collected
             after ``tasks``, and their specs recorded in ``dataset.json``. A task's views (``cameras`` ...) replace
             the render's; all tasks of one dataset must agree on them.
         random_episodes / expert_episodes: per task.
@@ -123,8 +75,17 @@ class CollectConfig:
         ray / ray_address: run the chunks as Ray tasks instead (``ray_address`` None: a local cluster; see
             :mod:`.ray_jobs`); the shards' bytes equal a local run's.
         eps_c / eps_r: dedup bin sizes for TCP position (m) and normalised reward.
-        specs: every task's :class:`~.task_spec.TaskSpec`, resolved from ``tasks`` and ``task_files`` (no flag:
+        specs: every task's :class:`~.spec.TaskSpec`, resolved from ``tasks`` and ``task_files`` (no flag:
             given here, e.g. to worker processes, they are used as they are).
+
+    Raises:
+        ValueError: no tasks, nothing to collect, a negative episode count, ``max_steps``, ``episodes_per_chunk``
+            or ``workers`` below 1, tasks whose views differ, or malformed ``policies``.
+
+    Example:
+        >>> config = CollectConfig(out="data/doc", random_episodes=1, expert_episodes=1, episodes_per_chunk=1)
+        >>> config.num_chunks(), config.episode_kind(0), config.episode_kind(1), config.repeat_for("drawer-open-v3")
+        (2, 0, 1, 10)
     """
 
     out: Path
@@ -175,32 +136,82 @@ class CollectConfig:
             raise ValueError("max_steps, episodes_per_chunk and workers must be >= 1")
 
     def spec(self, task: str) -> TaskSpec:
-        """The spec ``task`` is collected with."""
+        """The spec ``task`` is collected with.
+
+        Args:
+            task: one of ``tasks``.
+
+        Returns:
+            Its spec.
+        """
         return self.specs[task]
 
     def repeat_for(self, task: str) -> int:
+        """The random policy's action repeat for ``task``.
+
+        Args:
+            task: one of ``tasks``.
+
+        Returns:
+            ``action_repeat``, or the task's own.
+        """
         return self.action_repeat if self.action_repeat is not None else self.spec(task).action_repeat
 
     def episodes(self, task: str) -> int:
-        """Episodes of ``task``: random, then expert, then (if it has policies) saved-policy ones."""
+        """Episodes of ``task``: random, then expert, then (if it has policies) saved-policy ones.
+
+        Args:
+            task: one of ``tasks``.
+
+        Returns:
+            Their number.
+        """
         return self.random_episodes + self.expert_episodes + (self.policy_episodes if task in self.policy_sources
                                                               else 0)
 
     def episode_kind(self, ep: int) -> int:
-        """0 random, 1 expert, 2 policy (``dataset.POLICY_KINDS``) for episode ``ep`` of a task."""
+        """The kind of episode ``ep`` of a task.
+
+        Args:
+            ep: the episode number within the task.
+
+        Returns:
+            0 random, 1 expert, 2 policy (``dataset.POLICY_KINDS``).
+        """
         return 0 if ep < self.random_episodes else 1 if ep < self.random_episodes + self.expert_episodes else 2
 
     def policy_for(self, task: str, ep: int) -> PolicySource:
-        """The source policy episode ``ep`` of ``task`` rolls out (the task's sources take turns)."""
+        """The source policy episode ``ep`` of ``task`` rolls out (the task's sources take turns).
+
+        Args:
+            task: a task with policies.
+            ep: a policy episode's number within the task.
+
+        Returns:
+            The source.
+        """
         sources = self.policy_sources[task]
         return sources[(ep - self.random_episodes - self.expert_episodes) % len(sources)]
 
     def num_chunks(self, task: str | None = None) -> int:
-        """Chunks of ``task`` (None: of the task with the most episodes)."""
+        """Chunks of ``task``.
+
+        Args:
+            task: one of ``tasks``; None: the task with the most episodes.
+
+        Returns:
+            The number of chunks (shards).
+        """
         n = max(self.episodes(t) for t in self.tasks) if task is None else self.episodes(task)
         return -(-n // self.episodes_per_chunk)
 
     def meta(self) -> dict[str, Any]:
+        """What ``dataset.json`` records: a resumed run must have the same.
+
+        Returns:
+            The JSON-able settings (format version, tasks, render, episode counts, chunks, seeds, dedup bins; a
+            user's own task specs and the saved policies when there are any).
+        """
         return {"format_version": FORMAT_VERSION, "tasks": list(self.tasks), "render": self.render.to_dict(),
                 "random_episodes": self.random_episodes, "expert_episodes": self.expert_episodes,
                 "max_steps": self.max_steps, "episodes_per_chunk": self.episodes_per_chunk, "seed": self.seed,
@@ -220,7 +231,8 @@ class CollectConfig:
 
 
 def _task_views(render: RenderSpec, specs: list[TaskSpec]) -> RenderSpec:
-    """``render`` with the views the tasks fix (:meth:`~.task_spec.TaskSpec.render_overrides`); they must agree."""
+    """``render`` with the views the tasks fix (:meth:`~rewarding_dino_gym.tasks.spec.TaskSpec.render_overrides`);
+    they must agree."""
     views = {s.name: s.render_overrides() for s in specs if s.render_overrides()}
     if not views:
         return render
@@ -231,6 +243,16 @@ def _task_views(render: RenderSpec, specs: list[TaskSpec]) -> RenderSpec:
 
 
 def chunk_seed(seed: int, task: str, chunk: int) -> int:
+    """The seed of one chunk's RNGs: a function of the dataset seed, the task and the chunk number only.
+
+    Args:
+        seed: the dataset seed.
+        task: the task.
+        chunk: the chunk number.
+
+    Returns:
+        A 32-bit seed.
+    """
     return int(np.random.SeedSequence([seed, zlib.crc32(task.encode()), chunk]).generate_state(1)[0])
 
 
@@ -239,7 +261,18 @@ def run_episode(env: Any, policy: Callable, renderer: MultiViewRenderer | None, 
                 tcp_fn: Callable[[Any], np.ndarray]) -> dict[str, list]:
     """Roll one episode; record the state after every step (reward, success, TCP, action, state, images).
 
-    ``renderer`` None: no images (``research/action_repeat_probe.py`` reads the labels alone)."""
+    Args:
+        env: the task's env (reset here).
+        policy: ``policy(obs, info) -> (action, acting)``, with a ``reset()``.
+        renderer: renders each state; None: no images (``research/action_repeat_probe.py`` reads the labels
+            alone).
+        max_steps: the most steps (the episode also ends when the env ends it).
+        tcp_fn: ``f(env) -> xyz``, the tool-centre point.
+
+    Returns:
+        One list per record: ``reward`` (the spec's label where it has one), ``success``, ``tcp``, ``action``,
+        ``state``, ``acting``, ``images`` (each step's views).
+    """
     rec: dict[str, list] = {k: [] for k in ("reward", "success", "tcp", "action", "state", "acting", "images")}
     obs, info = env.reset()
     policy.reset()
@@ -260,7 +293,19 @@ def run_episode(env: Any, policy: Callable, renderer: MultiViewRenderer | None, 
 
 
 def collect_chunk(config: CollectConfig, task: str, chunk: int) -> int:
-    """Collect one chunk of episodes of ``task`` and write its shard; returns the number of frames."""
+    """Collect one chunk of episodes of ``task`` and write its shard.
+
+    Args:
+        config: the collection.
+        task: one of its tasks.
+        chunk: the chunk number.
+
+    Returns:
+        The number of frames written.
+
+    Raises:
+        ValueError: the env lacks a camera of the render.
+    """
 
     c = config
     spec = c.spec(task)
@@ -295,7 +340,7 @@ def collect_chunk(config: CollectConfig, task: str, chunk: int) -> int:
                     images[cam].append(img)
     finally:
         env.close()
-        release_renderers()  # the next chunk has a new MuJoCo model; free all renderers together (see render.py)
+        release_renderers()  # the next chunk has a new MuJoCo model: free all renderers at once (rendering/renderer.py)
     dtypes = {"reward": np.float32, "success": bool, "tcp": np.float32, "action": np.float32, "state": np.float32,
               "acting": np.int8, "episode": np.int32, "step": np.int32, "policy": np.int8, "ep_cam_jitter": np.float32}
     arrays = {k: np.asarray(v, dtypes[k]) for k, v in cols.items()}
@@ -317,7 +362,17 @@ def _worker(job: tuple[dict, str, int]) -> tuple[str, int, int]:
 
 # ------------------------------------------------------------------------------------------------- orchestration
 def prepare(config: CollectConfig) -> list[tuple[str, int]]:
-    """Write/verify dataset.json, remove partial shards, and list the chunks still to collect."""
+    """Write/verify dataset.json, remove partial shards, and list the chunks still to collect.
+
+    Args:
+        config: the collection.
+
+    Returns:
+        ``(task, chunk)`` of every chunk without a complete shard.
+
+    Raises:
+        ValueError: ``config.out`` holds a dataset collected with other settings.
+    """
     out = config.out
     out.mkdir(parents=True, exist_ok=True)
     meta_path = out / META_NAME
@@ -337,7 +392,27 @@ def prepare(config: CollectConfig) -> list[tuple[str, int]]:
 
 
 def collect(config: CollectConfig, progress: bool = True) -> dict[str, Any]:
-    """Collect every missing chunk (in ``workers`` processes), then rebuild the index; returns the stats."""
+    """Collect every missing chunk (in ``workers`` processes, or as Ray tasks), then rebuild the index.
+
+    Args:
+        config: the collection (re-running it resumes).
+        progress: show a progress bar.
+
+    Returns:
+        The stats (``stats.json``'s: per task, frames, kept, shards) with ``collected_frames`` and ``seconds``.
+
+    Raises:
+        ValueError: ``config.out`` holds a dataset collected with other settings.
+
+    Example:
+        >>> import tempfile
+        >>> from rewarding_dino_gym.rendering.spec import RenderSpec
+        >>> config = CollectConfig(out=Path(tempfile.mkdtemp()) / "data", random_episodes=1, expert_episodes=1,
+        ...                        max_steps=5, render=RenderSpec(width=32, height=32))
+        >>> stats = collect(config, progress=False)
+        >>> stats["collected_frames"], stats["tasks"]["drawer-open-v3"]["episodes"]
+        (10, {'random': 1, 'expert': 1})
+    """
     todo = prepare(config)
     total = sum(config.num_chunks(t) for t in config.tasks)
     t0, frames = time.perf_counter(), 0

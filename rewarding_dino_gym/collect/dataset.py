@@ -45,12 +45,39 @@ SCALAR_KEYS = ("reward", "success", "tcp", "episode", "step", "policy", "acting"
 
 def run_relative(path: str | os.PathLike, start: str | os.PathLike) -> str:
     """``path`` relative to ``start`` (POSIX separators): what artifacts record instead of absolute paths, so a
-    shipped file names nothing of the machine that made it."""
+    shipped file names nothing of the machine that made it.
+
+    Args:
+        path: the path to record.
+        start: the artefact's folder.
+
+    Returns:
+        The relative path (``..`` where it lies outside ``start``).
+
+    Example:
+        >>> run_relative("runs/a/data", "runs/b")
+        '../a/data'
+    """
     rel = os.path.relpath(Path(path).resolve(), Path(start).resolve())
     return Path(rel).as_posix()
 
 
 def shard_path(root: Path, task: str, chunk: int, tmp: bool = False) -> Path:
+    """Where a shard lives.
+
+    Args:
+        root: the dataset directory.
+        task: the shard's task.
+        chunk: its chunk number.
+        tmp: the name it is written under before it is complete.
+
+    Returns:
+        ``root/shards/<task>/<chunk>.npz`` (``.tmp.npz``).
+
+    Example:
+        >>> shard_path(Path("data"), "drawer-open-v3", 3).as_posix()
+        'data/shards/drawer-open-v3/00003.npz'
+    """
     return Path(root) / "shards" / task / (f"{chunk:05d}.tmp.npz" if tmp else f"{chunk:05d}.npz")
 
 
@@ -58,7 +85,10 @@ def write_npz(path: Path, arrays: dict[str, np.ndarray], compresslevel: int | No
     """An ``.npz`` whose bytes depend only on the arrays: fixed member timestamps (``np.savez`` stamps the time of
     writing), so a dataset collected on Ray, in other processes or another day is byte-identical.
 
-    ``compresslevel``: deflate level (1: ~3x faster than ``np.savez_compressed``'s fixed default); None: stored.
+    Args:
+        path: the file to write.
+        arrays: member name -> array (no object arrays).
+        compresslevel: deflate level (1: ~3x faster than ``np.savez_compressed``'s fixed default); None: stored.
     """
     with zipfile.ZipFile(path, "w") as zf:
         for name, value in arrays.items():
@@ -72,7 +102,17 @@ def write_npz(path: Path, arrays: dict[str, np.ndarray], compresslevel: int | No
 
 
 def write_shard(root: Path, task: str, chunk: int, arrays: dict[str, np.ndarray]) -> Path:
-    """Write atomically: to the ``.tmp`` name, then rename (a crash leaves no complete-looking shard)."""
+    """Write a shard atomically: to the ``.tmp`` name, then rename (a crash leaves no complete-looking shard).
+
+    Args:
+        root: the dataset directory.
+        task: the shard's task.
+        chunk: its chunk number.
+        arrays: its arrays (the module doc lists them).
+
+    Returns:
+        The complete shard's path.
+    """
     final, tmp = shard_path(root, task, chunk), shard_path(root, task, chunk, tmp=True)
     final.parent.mkdir(parents=True, exist_ok=True)
     write_npz(tmp, arrays)
@@ -82,7 +122,23 @@ def write_shard(root: Path, task: str, chunk: int, arrays: dict[str, np.ndarray]
 
 def dedup_mask(tcp: np.ndarray, reward_norm: np.ndarray, eps_c: float = 0.01, eps_r: float = 0.01,
                seed: int = 0) -> np.ndarray:
-    """Boolean mask keeping one (seeded random) sample per bin of TCP position and normalised reward."""
+    """Boolean mask keeping one (seeded random) sample per bin of TCP position and normalised reward.
+
+    Args:
+        tcp: ``(N, 3)`` TCP positions (m).
+        reward_norm: ``(N,)`` normalised rewards.
+        eps_c: the TCP bin size (m).
+        eps_r: the reward bin size.
+        seed: picks which sample of a bin is kept.
+
+    Returns:
+        ``(N,)`` bool, True for the kept samples.
+
+    Example:
+        >>> tcp = np.array([[0.0, 0.0, 0.0], [0.001, 0.0, 0.0], [0.5, 0.0, 0.0]])
+        >>> dedup_mask(tcp, np.zeros(3)).sum()  # the first two share a bin
+        np.int64(2)
+    """
     if len(tcp) == 0:
         return np.zeros(0, bool)
     keys = np.concatenate([np.floor(tcp / eps_c), np.floor(reward_norm / eps_r)[:, None]], axis=1).astype(np.int64)
@@ -95,6 +151,15 @@ def dedup_mask(tcp: np.ndarray, reward_norm: np.ndarray, eps_c: float = 0.01, ep
 
 @dataclass
 class ShardInfo:
+    """One complete shard, as ``stats.json`` lists it.
+
+    Attributes:
+        task: its task.
+        chunk: its chunk number.
+        path: its file.
+        num_frames: its frames.
+    """
+
     task: str
     chunk: int
     path: Path
@@ -104,9 +169,27 @@ class ShardInfo:
 class Dataset:
     """Read access to a collected dataset: metadata, the per-frame index, and images per shard.
 
+    Args:
+        root: the dataset directory (its index is built if missing).
+        trust_remote_code: let the task specs it records resolve code outside this package
+            (:mod:`rewarding_dino_gym.common.trust`).
+
+    Raises:
+        FileNotFoundError: ``root`` has no ``dataset.json``.
+        ValueError: ``stats.json`` names a shard outside ``root``.
+
     Example:
-        >>> ds = Dataset("data/train")  # doctest: +SKIP
-        >>> ds.index["reward_norm"].shape, ds.tasks, ds.render.cameras  # doctest: +SKIP
+        >>> import tempfile
+        >>> from rewarding_dino_gym.collect.collector import CollectConfig, collect
+        >>> from rewarding_dino_gym.rendering.spec import RenderSpec
+        >>> root = Path(tempfile.mkdtemp()) / "data"
+        >>> _ = collect(CollectConfig(out=root, random_episodes=1, expert_episodes=0, max_steps=4,
+        ...                           render=RenderSpec(width=32, height=32)), progress=False)
+        >>> ds = Dataset(root)
+        >>> ds.num_frames, ds.tasks, ds.cameras
+        (4, ['drawer-open-v3'], ('gripperPOV', 'corner'))
+        >>> ds.frame_images(ds.task_rows("drawer-open-v3"), "corner").shape
+        (4, 32, 32, 3)
     """
 
     def __init__(self, root: str | Path, trust_remote_code: bool = False) -> None:
@@ -127,11 +210,20 @@ class Dataset:
 
     @property
     def cameras(self) -> tuple[str, ...]:
+        """The dataset's cameras, in view order."""
         return self.render.cameras
 
     def task_spec(self, task: str) -> TaskSpec:
         """The spec ``task`` was collected with: recorded in ``dataset.json`` for a user's own task, else the
-        catalogue's (:func:`~.tasks.get_task`)."""
+        catalogue's (:func:`~rewarding_dino_gym.tasks.catalogue.get_task`).
+
+        Args:
+            task: one of the dataset's tasks.
+
+        Returns:
+            The spec (a recorded one carries the dataset as its origin: it resolves only this package's code
+            unless ``trust_remote_code``).
+        """
         recorded = self.meta.get("task_specs", {})
         if task not in recorded:
             return get_task(task)
@@ -140,16 +232,37 @@ class Dataset:
 
     @property
     def num_frames(self) -> int:
+        """Frames of all complete shards."""
         return len(self.index["reward"])
 
     def load_images(self, shard_id: int, camera: str) -> np.ndarray:
+        """One shard's frames of one camera.
+
+        Args:
+            shard_id: the shard's position in ``shards``.
+            camera: one of ``cameras``.
+
+        Returns:
+            uint8 ``(T, H, W, 3)``.
+
+        Raises:
+            ValueError: an unknown camera.
+        """
         if camera not in self.cameras:
             raise ValueError(f"camera {camera!r} not in this dataset; it has {list(self.cameras)}")
         with np.load(self.shards[shard_id].path, allow_pickle=False) as z:
             return z[f"img_{camera}"]
 
     def frame_images(self, rows: np.ndarray, camera: str) -> np.ndarray:
-        """Images for index rows (any order), loading each shard once."""
+        """The images of index rows (any order), loading each shard once.
+
+        Args:
+            rows: rows of ``index``.
+            camera: one of ``cameras``.
+
+        Returns:
+            uint8 ``(len(rows), H, W, 3)``, in the rows' order.
+        """
         rows = np.asarray(rows)
         out = np.empty((len(rows), self.render.height, self.render.width, 3), np.uint8)
         shard, frame = self.index["shard"][rows], self.index["frame"][rows]
@@ -159,6 +272,15 @@ class Dataset:
         return out
 
     def task_rows(self, task: str, kept_only: bool = False) -> np.ndarray:
+        """The index rows of one task.
+
+        Args:
+            task: one of ``tasks``.
+            kept_only: only the rows dedup kept.
+
+        Returns:
+            The rows, increasing.
+        """
         sel = self.index["task"] == self.tasks.index(task)
         if kept_only:
             sel &= self.index["kept"]
@@ -166,6 +288,14 @@ class Dataset:
 
 
 def complete_shards(root: Path) -> list[tuple[str, int, Path]]:
+    """The complete shards of a dataset directory (``.tmp.npz`` ones left out).
+
+    Args:
+        root: the dataset directory.
+
+    Returns:
+        ``(task, chunk, path)`` of each, sorted by path.
+    """
     out = []
     for p in sorted((Path(root) / "shards").glob("*/*.npz")):
         if not p.name.endswith(".tmp.npz"):
@@ -174,7 +304,15 @@ def complete_shards(root: Path) -> list[tuple[str, int, Path]]:
 
 
 def build_index(root: str | Path) -> dict[str, Any]:
-    """(Re)build index.npz and stats.json from the complete shards; returns the stats."""
+    """(Re)build index.npz and stats.json from the complete shards: normalised rewards, dedup, per-task numbers.
+
+    Args:
+        root: the dataset directory.
+
+    Returns:
+        The stats, as ``stats.json`` holds them (``tasks``: per task frames, kept, reward range, episodes, expert
+        success rate; ``frames``; ``kept``; ``shards``).
+    """
     root = Path(root)
     meta = json.loads((root / META_NAME).read_text())
     tasks = list(meta["tasks"])
@@ -235,6 +373,14 @@ def _success_rate(index: dict[str, np.ndarray], sel: np.ndarray, pol: np.ndarray
 
 
 def summary_text(root: str | Path) -> str:
+    """What ``rdino data`` prints: the dataset's render, frames and dedup, and a row per task.
+
+    Args:
+        root: the dataset directory.
+
+    Returns:
+        The text.
+    """
     ds = Dataset(root)
     stats = json.loads((ds.root / STATS_NAME).read_text())
     r = ds.render
@@ -255,7 +401,15 @@ def summary_text(root: str | Path) -> str:
 
 
 def coverage_plots(root: str | Path, out_dir: str | Path) -> list[Path]:
-    """Per task: TCP positions after binning (three projections, coloured by reward) and the reward histogram."""
+    """Per task: TCP positions after binning (three projections, coloured by reward) and the reward histogram.
+
+    Args:
+        root: the dataset directory.
+        out_dir: where the PNGs go (made if missing).
+
+    Returns:
+        The figures written, ``coverage_<task>.png`` each.
+    """
     ds = Dataset(root)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)

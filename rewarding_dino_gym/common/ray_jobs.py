@@ -19,11 +19,21 @@ from collections.abc import Callable, Iterable, Iterator
 from typing import Any
 
 # Environment every worker needs as the driver has it (offscreen GL, offline hubs, local DINOv3 weights).
-FORWARDED_ENV = ("MUJOCO_GL", "HF_HUB_OFFLINE", "PYOPENGL_PLATFORM", "RDINO_DINOV3_WEIGHTS")
+FORWARDED_ENV = ("MUJOCO_GL", "HF_HUB_OFFLINE", "PYOPENGL_PLATFORM", "RDINO_DINOV3_WEIGHTS", "RDINO_DINOV2_WEIGHTS")
 
 
 def init_ray(address: str | None = None) -> Any:
-    """``ray`` initialised (local cluster when ``address`` is None), with the driver's rendering/hub env forwarded."""
+    """``ray`` initialised (local cluster when ``address`` is None), with the driver's rendering/hub env forwarded.
+
+    Args:
+        address: a cluster to join (``"auto"``, ``"ray://host:10001"``); None: start a local one.
+
+    Returns:
+        The ``ray`` module (already initialised: left as it is).
+
+    Raises:
+        ImportError: Ray is not installed.
+    """
     try:
         import ray  # the optional [distributed] extra, imported only for --ray
     except ImportError as e:
@@ -37,7 +47,17 @@ def init_ray(address: str | None = None) -> Any:
 
 def ray_imap_unordered(fn: Callable[[Any], Any], jobs: Iterable[Any], address: str | None = None,
                        num_cpus: float = 1) -> Iterator[Any]:
-    """``fn(job)`` for every job as Ray tasks; results in completion order (like ``Pool.imap_unordered``)."""
+    """``fn(job)`` for every job as Ray tasks; results in completion order (like ``Pool.imap_unordered``).
+
+    Args:
+        fn: the unit of work (picklable).
+        jobs: its arguments, one task each.
+        address: as for :func:`init_ray`.
+        num_cpus: CPUs each task reserves.
+
+    Yields:
+        Each job's result, as it completes.
+    """
     ray = init_ray(address)
     remote = ray.remote(num_cpus=num_cpus, max_retries=2)(fn)
     pending = [remote.remote(job) for job in jobs]
@@ -48,8 +68,20 @@ def ray_imap_unordered(fn: Callable[[Any], Any], jobs: Iterable[Any], address: s
 
 def ray_actor_map(actor_cls: type, init_args: tuple, jobs: list[Any], address: str | None, workers: int,
                   threads: int, method: str = "run") -> Iterator[Any]:
-    """``actor.<method>(job)`` for every job on up to ``workers`` Ray actors of ``actor_cls(*init_args)`` (``threads``
-    CPUs each), each fed its next job as it finishes; yields results in completion order."""
+    """``actor.<method>(job)`` for every job on up to ``workers`` Ray actors, each fed its next job as it finishes.
+
+    Args:
+        actor_cls: the actor class (it holds the state, e.g. an encoder).
+        init_args: ``actor_cls(*init_args)`` builds each actor.
+        jobs: the jobs.
+        address: as for :func:`init_ray`.
+        workers: the most actors to start.
+        threads: CPUs each actor reserves.
+        method: the actor method each job is passed to.
+
+    Yields:
+        Each job's result, in completion order (the actors are killed after the last).
+    """
     ray = init_ray(address)
     remote_cls = ray.remote(num_cpus=threads)(actor_cls)
     actors = [remote_cls.remote(*init_args) for _ in range(max(1, min(workers, len(jobs))))]

@@ -21,25 +21,29 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from rewarding_dino_gym.collect.dataset import POLICY_KINDS, Dataset, run_relative
+from rewarding_dino_gym.collect.dataset import Dataset, run_relative
 from rewarding_dino_gym.common.defaults import DEFAULT_TAU
 from rewarding_dino_gym.evaluation.metrics import (
     Calibrator,
     expected_calibration_error,
-    kendall_tau_b,
-    overrating,
     pairwise_accuracy,
     sample_pairs,
     stratified_accuracy,
-    value_order_correlation,
 )
 from rewarding_dino_gym.evaluation.report import write_plots, write_report
+from rewarding_dino_gym.evaluation.trajectory import (  # noqa: F401  (re-exported: evaluate was their home)
+    BASELINES,
+    KIND_RANK,
+    baseline_scores,
+    expert_vocs,
+    mean_or_none,
+    policy_states,
+    trajectory_taus,
+)
 from rewarding_dino_gym.features.embed import EmbedConfig, FeatureCache, embed
 from rewarding_dino_gym.hub.resolve import head_repo
-from rewarding_dino_gym.model.precision import Precision, check_precision
+from rewarding_dino_gym.model.precision import Precision, cache_precision, check_cache_precision, check_precision
 from rewarding_dino_gym.model.reward_model import CALIBRATION_NAME, RewardModel
-
-BASELINES = ("policy_kind", "step_index", "policy_then_step")
 
 
 @dataclass
@@ -47,7 +51,7 @@ class EvalConfig:
     """What ``rdino evaluate`` evaluates.
 
     Attributes:
-        model: model directory (save_pretrained format) or a hub repo pushed by rdino weights push.
+        model: model directory (save_pretrained format) or a hub repo pushed by rdino heads push.
         dataset: evaluation dataset (collected with another seed than training).
         out: report directory.
         features: the dataset's feature cache; made with the model's encoder when missing.
@@ -58,8 +62,13 @@ class EvalConfig:
         curves: trajectories per task drawn in the reward-curve plot.
         save_calibration: also write ``calibration.json`` into the model directory (always written to ``out``).
             Off by default: a shipped model directory has checksums that a write would break.
-        precision: the evaluation set's embedding (:mod:`.precision`; ``auto``: bf16 where native). The head
+        precision: the evaluation set's embedding (:mod:`.precision`; ``auto``: bf16 where native, else int8 for
+            the surrogate encoder on a CPU with the fast extra, else fp32; an existing ``features`` cache is taken
+            in its own precision). A named one (``fp32``, ``bf16``, ``int8``) refuses a cache of another. The head
             scores in float32 from the cache's float16 tokens, as deployed. The report records both.
+
+    Raises:
+        ValueError: an unknown precision.
     """
 
     model: Path
@@ -80,8 +89,22 @@ class EvalConfig:
         self.features = Path(self.features) if self.features else None
 
 
-def ensure_features(config: EvalConfig, model: Any, ds: Any) -> Any:
-    """The evaluation set's feature cache for this model's encoder (embedded here if missing)."""
+def ensure_features(config: EvalConfig, model: RewardModel, ds: Dataset) -> FeatureCache:
+    """The evaluation set's feature cache for this model's encoder, embedded here with the model's encoder when
+    missing (default ``<dataset>/features_<fingerprint>``: the cameras the head reads).
+
+    Args:
+        config: the evaluation's config (``features``, ``precision``).
+        model: the model evaluated.
+        ds: the evaluation dataset.
+
+    Returns:
+        The cache.
+
+    Raises:
+        ValueError: the dataset was rendered differently from the model's training data, or the cache was made
+            with another encoder (fingerprint) or in another precision than a named one.
+    """
 
     differ = model.config.render.pixels_match(ds.render)
     if differ:
@@ -94,6 +117,7 @@ def ensure_features(config: EvalConfig, model: Any, ds: Any) -> Any:
                         or model.config.render.cameras[1:])] if c in ds.cameras]
     if (path / "cache.json").is_file():
         cache = FeatureCache(path)
+        check_cache_precision(cache, config.precision)
     else:
         enc = model.image_encoder
         cache = embed(EmbedConfig(dataset=ds.root, out=path, encoder_weights=enc.weights, seed=enc.seed,
@@ -106,14 +130,41 @@ def ensure_features(config: EvalConfig, model: Any, ds: Any) -> Any:
     return cache
 
 
-def cache_precision(meta: dict[str, Any]) -> str:
-    """What a feature cache was embedded in (caches from before the precision rule record only ``bf16``)."""
-    return str(meta.get("precision") or ("bf16" if meta.get("bf16") else "fp32"))
+def precision_section(cache: FeatureCache, model: RewardModel) -> dict[str, Any]:
+    """The report's ``precision``: what the evaluation set's tokens were computed in, the head's (fp32), and what
+    the head's training tokens were (``metadata.embedding_precision``; None for heads from before it).
+
+    Args:
+        cache: the evaluation set's cache.
+        model: the model evaluated.
+
+    Returns:
+        ``{"embedding", "head", "training_embedding"}``, and ``encoder_path`` (the int8 backend's record) for an
+        int8 cache.
+    """
+    out = {"embedding": cache_precision(cache.meta), "head": "fp32",
+           "training_embedding": model.config.metadata.get("embedding_precision")}
+    return {**out, "encoder_path": cache.meta["encoder_path"]} if cache.meta.get("encoder_path") else out
 
 
-def score_rows(model: Any, cache: Any, rows: np.ndarray, second: str, prompts: list[str],
+def score_rows(model: RewardModel, cache: FeatureCache, rows: np.ndarray, second: str, prompts: list[str],
                batch: int = 256) -> dict[str, np.ndarray]:
-    """Scores of dataset rows under each prompt, views (gripper, second), from cached tokens."""
+    """Scores of dataset rows under each prompt, from cached tokens (the head alone runs, float32, eval mode).
+
+    Args:
+        model: the model (its head and text encoder).
+        cache: the evaluation set's feature cache.
+        rows: dataset index rows (all in the cache).
+        second: the camera of view slot 1 (slot 0 is the model's gripper camera).
+        prompts: the goal texts.
+        batch: rows per head pass.
+
+    Returns:
+        Prompt -> float32 scores ``(len(rows),)``.
+
+    Raises:
+        ValueError: rows that are not in the cache.
+    """
     grip = model.config.render.gripper_camera
     goals = {p: model.goal_embedding(p) for p in prompts}
     out = {p: np.empty(len(rows), np.float32) for p in prompts}
@@ -129,70 +180,22 @@ def score_rows(model: Any, cache: Any, rows: np.ndarray, second: str, prompts: l
     return out
 
 
-# the policy-kind baseline ranks random < saved policy < expert (a learning policy's states lie between)
-KIND_RANK = np.array([0.0, 2.0, 1.0])
-
-
-def baseline_scores(ix: dict[str, np.ndarray], rows: np.ndarray) -> dict[str, np.ndarray]:
-    pol, step = KIND_RANK[ix["policy"][rows].astype(int)], ix["step"][rows].astype(float)
-    return {"policy_kind": pol, "step_index": step, "policy_then_step": pol * 1e6 + step}
-
-
-def trajectory_taus(ix: dict[str, np.ndarray], rows: np.ndarray, scores: np.ndarray) -> dict[str, list[float]]:
-    """Kendall tau-b per trajectory, split by policy kind (``policy``: saved-policy episodes, when any)."""
-    out: dict[str, list[float]] = {"random": [], "expert": []}
-    traj = ix["traj"][rows]
-    for t in np.unique(traj):
-        m = traj == t
-        kind = POLICY_KINDS[int(ix["policy"][rows][m][0])]
-        out.setdefault(kind, [])
-        order = np.argsort(ix["step"][rows][m])
-        tau = kendall_tau_b(scores[m][order], ix["reward_norm"][rows][m][order])
-        if np.isfinite(tau):
-            out[kind].append(tau)
-    return out
-
-
-def _mean(x: list[float]) -> float | None:
-    return float(np.mean(x)) if len(x) else None
-
-
-def expert_vocs(ix: dict[str, np.ndarray], rows: np.ndarray, scores: np.ndarray) -> list[float]:
-    """VOC per successful expert trajectory, up to its first success (after it, collection hands over to random
-    actions, which is no longer a demonstration)."""
-    out = []
-    traj, pol = ix["traj"][rows], ix["policy"][rows]
-    for t in np.unique(traj[pol == 1]):
-        m = np.flatnonzero(traj == t)
-        m = m[np.argsort(ix["step"][rows][m])]
-        hit = np.flatnonzero(ix["success"][rows][m])
-        if len(hit):
-            voc = value_order_correlation(scores[m[: hit[0] + 1]], ix["step"][rows][m[: hit[0] + 1]])
-            if np.isfinite(voc):
-                out.append(voc)
-    return out
-
-
-def policy_states(ix: dict[str, np.ndarray], rows: np.ndarray, s: np.ndarray, base: dict[str, np.ndarray],
-                  n_pairs: int, rng: np.random.Generator) -> dict[str, Any] | None:
-    """The head on saved-policy states (collected with ``--policies``; hold out the policies it trained on):
-    pairwise accuracy among them (model and baselines), and how much it overrates them against the task's random
-    and expert states. None when the dataset has none."""
-    mine = ix["policy"][rows] == 2
-    if not mine.any():
-        return None
-    r = ix["reward_norm"][rows]
-    a, b = sample_pairs(np.zeros(int(mine.sum())), r[mine], n_pairs, rng, oriented=True)
-    a, b = np.flatnonzero(mine)[a], np.flatnonzero(mine)[b]
-    return {"frames": int(mine.sum()), "episodes": int(len(np.unique(ix["traj"][rows][mine]))), "pairs": int(len(a)),
-            "accuracy": pairwise_accuracy(s[a], s[b], r[a], r[b]) if len(a) else None,
-            "baselines": {k: pairwise_accuracy(v[a], v[b], r[a], r[b]) for k, v in base.items()} if len(a) else {},
-            "overrating": overrating(s, r, mine), "_pairs": (s[a], s[b], r[a], r[b])}
-
-
-def evaluate_task(model: Any, cache: Any, ds: Any, task: str, config: EvalConfig,
+def evaluate_task(model: RewardModel, cache: FeatureCache, ds: Dataset, task: str, config: EvalConfig,
                   rng: np.random.Generator) -> dict[str, Any]:
-    """Accuracy (model and baselines), taus, prompt generalisation for one task; plus its pairs for pooling."""
+    """One task's numbers: accuracy (model and baselines), taus, VOC, saved-policy states, prompt generalisation.
+
+    Args:
+        model: the model evaluated.
+        cache: the evaluation set's feature cache.
+        ds: the evaluation dataset.
+        task: the task.
+        config: the evaluation's config (``pairs_per_task``, ``best_config``).
+        rng: the pair sampling's generator.
+
+    Returns:
+        The task's result as ``report.json`` lists it, plus ``_pairs`` and ``_curves`` (arrays for pooling and
+        the plots, left out of the report).
+    """
 
     ix = ds.index
     rows = ds.task_rows(task)
@@ -215,8 +218,8 @@ def evaluate_task(model: Any, cache: Any, ds: Any, task: str, config: EvalConfig
     for split, plist in (("train_prompts", info.prompts), ("held_out_prompts", info.held_out_prompts)):
         taus = [trajectory_taus(ix, rows, scores[cam][p]) for p in plist]
         gen[split] = {"accuracy": float(np.mean([acc[cam, p] for p in plist])),
-                      "tau_expert": _mean([t for d in taus for t in d["expert"]]),
-                      "tau_random": _mean([t for d in taus for t in d["random"]])}
+                      "tau_expert": mean_or_none([t for d in taus for t in d["expert"]]),
+                      "tau_random": mean_or_none([t for d in taus for t in d["random"]])}
     taus = trajectory_taus(ix, rows, s)
     vocs = expert_vocs(ix, rows, s)
     return {
@@ -224,9 +227,9 @@ def evaluate_task(model: Any, cache: Any, ds: Any, task: str, config: EvalConfig
         "accuracy": acc[cam, prompt],
         "baselines": {k: pairwise_accuracy(v[a], v[b], r[a], r[b]) for k, v in base.items()},
         "stratified": stratified_accuracy(s[a], s[b], r[a], r[b]),
-        "tau": taus, "tau_mean": {k: _mean(v) for k, v in taus.items()},
-        "tau_step_baseline": {k: _mean(v) for k, v in trajectory_taus(ix, rows, base["step_index"]).items()},
-        "voc": {"mean": _mean(vocs), "trajectories": len(vocs)},
+        "tau": taus, "tau_mean": {k: mean_or_none(v) for k, v in taus.items()},
+        "tau_step_baseline": {k: mean_or_none(v) for k, v in trajectory_taus(ix, rows, base["step_index"]).items()},
+        "voc": {"mean": mean_or_none(vocs), "trajectories": len(vocs)},
         "policy_states": policy_states(ix, rows, s, base, config.pairs_per_task, rng),
         "prompt_generalisation": gen,
         "_pairs": (s[a], s[b], r[a], r[b], {k: (v[a], v[b]) for k, v in base.items()}),
@@ -234,18 +237,37 @@ def evaluate_task(model: Any, cache: Any, ds: Any, task: str, config: EvalConfig
     }
 
 
-def training_tau(model: Any) -> tuple[float, bool]:
-    """The RankNet temperature the model was trained with (its recorded recipe), and whether it was recorded;
-    models without a recipe (not made by rdino train) get the paper's 2.0."""
+def training_tau(model: RewardModel) -> tuple[float, bool]:
+    """The RankNet temperature the model was trained with.
+
+    Args:
+        model: the model.
+
+    Returns:
+        Its recorded recipe's ``tau`` and True; for models without one (not made by rdino train), the paper's 2.0
+        and False.
+    """
     tau = model.config.training.recipe.tau
     return (float(tau), True) if tau is not None else (DEFAULT_TAU, False)
 
 
 def calibrate(results: list[dict[str, Any]], config: EvalConfig, rng: np.random.Generator,
-              tau_train: float = DEFAULT_TAU) -> tuple[Calibrator, dict]:
+              tau_train: float = DEFAULT_TAU) -> tuple[Calibrator, dict[str, Any]]:
     """Fit temperature + isotonic on a calibration split of (randomly oriented) pairs; ECE on the test split.
 
-    The uncalibrated reference is the model's own training probability, ``sigmoid(ds / tau_train)``."""
+    The uncalibrated reference is the model's own training probability, ``sigmoid(ds / tau_train)``.
+
+    Args:
+        results: the tasks' results (:func:`evaluate_task`; their ``_pairs``).
+        config: the evaluation's config (``calibration_fraction``).
+        rng: draws the orientations and the split.
+        tau_train: the training temperature.
+
+    Returns:
+        The fitted calibrator, and the report's ``calibration`` section (split sizes, temperature, ECE and
+        reliability tables of the raw, temperature and isotonic probabilities; ECE on saved-policy states when
+        there are any).
+    """
     sa, sb, ra, rb = (np.concatenate([res["_pairs"][k] for res in results]) for k in range(4))
     flip = rng.random(len(sa)) < 0.5  # pairs were sampled oriented; calibration needs both labels
     ds_ = np.where(flip, sb - sa, sa - sb)
@@ -273,6 +295,15 @@ def calibrate(results: list[dict[str, Any]], config: EvalConfig, rng: np.random.
 
 
 def pooled(results: list[dict[str, Any]]) -> dict[str, Any]:
+    """The tasks' pairs pooled: the report's ``overall`` (or ``held_out``) section.
+
+    Args:
+        results: the tasks' results (:func:`evaluate_task`).
+
+    Returns:
+        Accuracy, pairs, |dr|-stratified accuracy, the baselines (overall and stratified), mean taus, the step
+        baseline's taus, mean VOC, and ``policy_states`` when any task has saved-policy states.
+    """
     sa, sb, ra, rb = (np.concatenate([res["_pairs"][k] for res in results]) for k in range(4))
     base = {k: (np.concatenate([res["_pairs"][4][k][0] for res in results]),
                 np.concatenate([res["_pairs"][4][k][1] for res in results])) for k in BASELINES}
@@ -280,20 +311,27 @@ def pooled(results: list[dict[str, Any]]) -> dict[str, Any]:
             "stratified": stratified_accuracy(sa, sb, ra, rb),
             "baselines": {k: pairwise_accuracy(a, b, ra, rb) for k, (a, b) in base.items()},
             "baselines_stratified": {k: stratified_accuracy(a, b, ra, rb) for k, (a, b) in base.items()},
-            "tau_mean": {k: _mean([t for res in results for t in res["tau"][k]]) for k in ("expert", "random")},
-            "tau_step_baseline": {k: _mean([res["tau_step_baseline"][k] for res in results
+            "tau_mean": {k: mean_or_none([t for res in results for t in res["tau"][k]]) for k in ("expert", "random")},
+            "tau_step_baseline": {k: mean_or_none([res["tau_step_baseline"][k] for res in results
                                             if res["tau_step_baseline"][k] is not None]) for k in ("expert", "random")},
-            "voc": _mean([res["voc"]["mean"] for res in results if res["voc"]["mean"] is not None]),
+            "voc": mean_or_none([res["voc"]["mean"] for res in results if res["voc"]["mean"] is not None]),
             **({"policy_states": pooled_policy_states(results)} if any(r["policy_states"] for r in results) else {})}
 
 
 def pooled_policy_states(results: list[dict[str, Any]]) -> dict[str, Any]:
-    """The saved-policy states of every task that has them: pooled accuracy, mean tau and overrating."""
+    """The saved-policy states of every task that has them, pooled.
+
+    Args:
+        results: the tasks' results (at least one with ``policy_states``).
+
+    Returns:
+        ``tasks``, ``pairs``, ``accuracy``, ``tau_mean`` and mean ``overrating``.
+    """
     mine = [r for r in results if r["policy_states"]]
     sa, sb, ra, rb = (np.concatenate([r["policy_states"]["_pairs"][k] for r in mine]) for k in range(4))
     return {"tasks": [r["task"] for r in mine], "pairs": int(len(sa)), "accuracy": pairwise_accuracy(sa, sb, ra, rb),
-            "tau_mean": _mean([t for r in mine for t in r["tau"].get("policy", [])]),
-            "overrating": _mean([r["policy_states"]["overrating"] for r in mine])}
+            "tau_mean": mean_or_none([t for r in mine for t in r["tau"].get("policy", [])]),
+            "overrating": mean_or_none([r["policy_states"]["overrating"] for r in mine])}
 
 
 QUALITY_GOALS = {"margin": 0.05, "small_bins_below": 0.1, "tau_random": 0.3, "tau_expert": 0.6}
@@ -302,7 +340,16 @@ best baseline in every |dr| bin below ``small_bins_below``, and these mean Kenda
 
 
 def verdict(overall: dict[str, Any], goals: dict[str, float] = QUALITY_GOALS) -> dict[str, Any]:
-    """Whether the model beats every trivial baseline, and where it does not (the report's first section)."""
+    """Whether the model beats every trivial baseline, and where it does not (the report's first section).
+
+    Args:
+        overall: the pooled numbers (:func:`pooled`).
+        goals: the thresholds (:data:`QUALITY_GOALS`).
+
+    Returns:
+        ``beats_baselines``, the ``checks`` behind it, the ``goals``, the best baseline and the margin over it,
+        the small |dr| bins (model against the best baseline) and the failing ones.
+    """
     best_name = max(BASELINES, key=lambda k: overall["baselines"][k])
     margin = overall["accuracy"] - overall["baselines"][best_name]
     bins, failing = [], []
@@ -322,8 +369,21 @@ def verdict(overall: dict[str, Any], goals: dict[str, float] = QUALITY_GOALS) ->
             "best_baseline": best_name, "margin": float(margin), "small_bins": bins, "failing_bins": failing}
 
 
-def evaluate(config: EvalConfig, model: Any | None = None, progress: bool = True) -> dict[str, Any]:
-    """Run the whole evaluation; writes report.json, report.md, plots and the model's calibration.json."""
+def evaluate(config: EvalConfig, model: RewardModel | None = None, progress: bool = True) -> dict[str, Any]:
+    """Run the whole evaluation: ``report.json``, ``report.md``, the plots and ``calibration.json`` into
+    ``config.out`` (and into the model directory with ``save_calibration``); the model's calibrator is set.
+
+    Args:
+        config: what to evaluate.
+        model: the model, already loaded; None: loaded from ``config.model``.
+        progress: a progress bar over the tasks.
+
+    Returns:
+        The report (``report.json``'s content).
+
+    Raises:
+        ValueError: ``save_calibration`` with a hub repo as the model (and :func:`ensure_features`' errors).
+    """
     model = model or RewardModel.from_pretrained(config.model)
     ds = Dataset(config.dataset)
     cache = ensure_features(config, model, ds)
@@ -349,12 +409,13 @@ def evaluate(config: EvalConfig, model: Any | None = None, progress: bool = True
         "model": (str(config.model) if head_repo(config.model) or not config.model.exists()  # a repo or registry name
                   else run_relative(config.model, config.out)),
         "dataset": run_relative(ds.root, config.out),
-        "encoder": {k: model.config.__dict__[k] for k in ("encoder_name", "encoder_weights", "encoder_fingerprint",
-                                                          "surrogate", "image_size")},
+        "encoder": {**{k: getattr(model.config, k) for k in ("encoder_name", "encoder_weights", "encoder_fingerprint",
+                                                             "surrogate", "image_size")},
+                    "encoder_family": model.config.encoder.family, "encoder_format": model.config.encoder.format},
         "selection": ("best camera configuration and prompt per task (selected on these pairs, as in the paper)"
                       if config.best_config else "default camera configuration, first training prompt"),
         "cameras": list(model.config.render.cameras),
-        "precision": {"embedding": cache_precision(cache.meta), "head": "fp32"},
+        "precision": precision_section(cache, model),
         "trained_tasks": sorted(trained), "held_out_tasks": [r["task"] for r in held],
         "overall": pooled(known) if known else None, "held_out": pooled(held) if held else None,
         "verdict": verdict(pooled(known)) if known else None,

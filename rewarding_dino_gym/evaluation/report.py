@@ -3,12 +3,16 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from rewarding_dino_gym.common.defaults import DEFAULT_TAU
 from rewarding_dino_gym.common.plotting import subplots
+from rewarding_dino_gym.model.families import LEGACY_FAMILY, get_family
+
+if TYPE_CHECKING:
+    from rewarding_dino_gym.collect.dataset import Dataset
 
 
 def _f(x: float | None, digits: int = 3) -> str:
@@ -20,17 +24,96 @@ def _raw_key(cal: dict[str, Any]) -> str:
     return "raw_sigmoid_training_tau" if "raw_sigmoid_training_tau" in cal else "raw_sigmoid_ds_over_2"
 
 
+def table_head(*columns: str) -> list[str]:
+    """A Markdown table's header and delimiter rows, one delimiter per column: a ``|`` inside a column's name
+    (``|dr|``) is escaped, so it does not split the cell (a delimiter row with another count than the header's
+    makes Markdown show the table as text).
+
+    Args:
+        *columns: the column names.
+
+    Returns:
+        The two lines.
+    """
+    names = [c.replace("|", "\\|") for c in columns]
+    return ["| " + " | ".join(names) + " |", "|" + "---|" * len(names)]
+
+
+def model_line(report: dict[str, Any], out: Path) -> str:
+    """The report's ``- model:`` line: the recorded model (a path relative to the report, a registry name or a hub
+    repo); ``.`` (a report inside its model's folder, as a published head's is) is named by that folder.
+
+    Args:
+        report: the report (``report["model"]``).
+        out: the folder the report is written to.
+
+    Returns:
+        The line.
+    """
+    model = str(report["model"])
+    if model in ("", "."):
+        return f"- model: `{Path(out).resolve().name}` (the folder of this report)"
+    return f"- model: `{model}`"
+
+
 def encoder_banner(enc: dict[str, Any]) -> str:
+    """The report's first line: which encoder made the numbers, in bold capitals when it is the surrogate.
+
+    Args:
+        enc: the report's ``encoder`` section (``surrogate``, ``encoder_name``, ``encoder_weights``,
+            ``encoder_fingerprint``, ``encoder_family``; reports from before families have no family: DINOv3).
+
+    Returns:
+        The Markdown line.
+
+    Example:
+        >>> encoder_banner({"surrogate": False, "encoder_name": "vit_small_patch14_dinov2.lvd142m",
+        ...                 "encoder_weights": "hub", "encoder_fingerprint": "0123abcd"})
+        'Encoder `vit_small_patch14_dinov2.lvd142m` weights `hub` (fingerprint `0123abcd`).'
+    """
     if enc["surrogate"]:
+        # reports made before encoder families were recorded are DINOv3's
+        title = get_family(enc.get("encoder_family") or LEGACY_FAMILY).title
         return (f"**SURROGATE ENCODER**: seeded random-init `{enc['encoder_name']}` (fingerprint "
-                f"`{enc['encoder_fingerprint']}`), *not* pretrained DINOv3. These numbers check the pipeline, "
-                "not the value of DINO features.")
+                f"`{enc['encoder_fingerprint']}`), *not* pretrained {title}. These numbers check the pipeline, "
+                "not the value of its features.")
     return (f"Encoder `{enc['encoder_name']}` weights `{enc['encoder_weights']}` "
             f"(fingerprint `{enc['encoder_fingerprint']}`).")
 
 
+def precision_line(p: dict[str, Any] | None) -> str:
+    """The report's ``- precision:`` line: what the evaluation tokens (and the head's training tokens) were computed
+    in; reports from before it say nothing, and an int8 one names its backend.
+
+    Args:
+        p: the report's ``precision`` section (:func:`~.evaluate.precision_section`); None: not recorded.
+
+    Returns:
+        The Markdown line.
+
+    Example:
+        >>> precision_line({"embedding": "int8", "head": "fp32", "training_embedding": "fp32",
+        ...                 "encoder_path": {"path": "ort-int8", "recipe": 1}})
+        '- precision: encoder tokens int8 (ort-int8, recipe r1), head fp32; the head was trained on fp32 tokens'
+    """
+    if not p:
+        return "- precision: not recorded"
+    path = p.get("encoder_path")
+    line = f"- precision: encoder tokens {p['embedding']}" + (f" ({path['path']}, recipe r{path['recipe']})"
+                                                              if path else "") + f", head {p['head']}"
+    trained = p.get("training_embedding")
+    return line + (f"; the head was trained on {trained} tokens" if trained else "")
+
+
 def verdict_lines(v: dict[str, Any] | None) -> list[str]:
-    """The report's first finding: does the model beat every trivial baseline, and where not."""
+    """The report's first finding: does the model beat every trivial baseline, and where not.
+
+    Args:
+        v: the report's ``verdict`` (:func:`~.evaluate.verdict`); None: no trained task was evaluated.
+
+    Returns:
+        The ``## Verdict`` section's lines; none without a verdict.
+    """
     if not v:
         return []
     g, c = v["goals"], v["checks"]
@@ -55,16 +138,27 @@ def verdict_lines(v: dict[str, Any] | None) -> list[str]:
 
 
 def write_report(report: dict[str, Any], out: Path) -> Path:
+    """Write ``report.md``: the encoder banner, the verdict, the informative figures (small |dr| bins, taus),
+    saved-policy states, per-task accuracy, calibration and prompt generalisation.
+
+    Args:
+        report: the report (:func:`~.evaluate.evaluate`'s, ``report.json``'s content).
+        out: the report directory.
+
+    Returns:
+        The ``report.md`` path.
+    """
     o, cal = report["overall"] or report["held_out"], report["calibration"]
     lines = ["# Reward model evaluation", "", encoder_banner(report["encoder"]), "",
-             f"- model: `{report['model']}`", f"- dataset: `{report['dataset']}`",
+             model_line(report, out), f"- dataset: `{report['dataset']}`",
              f"- cameras: {report['cameras']}; selection: {report['selection']}",
+             precision_line(report.get("precision")),
              f"- trained tasks: {', '.join(report['trained_tasks'])}; held-out tasks: "
              f"{', '.join(report['held_out_tasks']) or 'none'}", "", *verdict_lines(report.get("verdict")),
              "## The informative figures", "",
              "Accuracy on the smallest reward differences, and Kendall tau on random trajectories (model vs the "
              "trivial baselines on the same pairs):", "",
-             "| |dr| bin | pairs | model | policy kind | step index | policy+step |", "|---|---|---|---|---|---|---|"]
+             *table_head("|dr| bin", "pairs", "model", "policy kind", "step index", "policy+step")]
     for k, row in enumerate(o["stratified"][:4]):
         b = [o["baselines_stratified"][n][k]["accuracy"] for n in ("policy_kind", "step_index", "policy_then_step")]
         lines.append(f"| [{row['lo']:.2f}, {row['hi']:.2f}) | {row['pairs']} | {_f(row['accuracy'])} | "
@@ -75,8 +169,8 @@ def write_report(report: dict[str, Any], out: Path) -> Path:
               f"along successful expert trajectories, up to success; as GVL, ReWiND and Robometer report it): "
               f"{_f(o.get('voc'))}.", "", *policy_state_lines(report, o),
               "## Pairwise accuracy per task (|dr| >= 0.01)", "",
-              "| task | pairs | model | policy kind | step index | policy+step | tau random | tau expert |",
-              "|---|---|---|---|---|---|---|---|"]
+              *table_head("task", "pairs", "model", "policy kind", "step index", "policy+step", "tau random",
+                          "tau expert")]
     for t in report["tasks"]:
         b = t["baselines"]
         lines.append(f"| {t['task']} | {t['pairs']} | {_f(t['accuracy'])} | {_f(b['policy_kind'])} | "
@@ -90,7 +184,7 @@ def write_report(report: dict[str, Any], out: Path) -> Path:
                          f"{_f(block['tau_mean']['expert'])} |")
     lines += ["", "## Calibration of P(s0 > s1)", "",
               f"{cal['fit_pairs']} pairs to fit, {cal['test_pairs']} to test; ECE over {cal['ece_binning']}.", "",
-              "| method | ECE |", "|---|---|",
+              *table_head("method", "ECE"),
               f"| sigmoid(ds / {cal.get('training_tau', DEFAULT_TAU):g}) (training temperature"
               f"{'' if cal.get('training_tau_recorded', True) else ', not recorded: paper value'}) | "
               f"{_f(cal[_raw_key(cal)]['ece'], 4)} |",
@@ -98,8 +192,8 @@ def write_report(report: dict[str, Any], out: Path) -> Path:
               f"| isotonic regression | {_f(cal['isotonic']['ece'], 4)} |", ""]
     g = report.get("prompt_generalisation") or {}
     if g:
-        lines += ["## Generalisation to held-out prompt paraphrases", "", "| metric | training prompts | held-out "
-                  "prompts | delta |", "|---|---|---|---|"]
+        lines += ["## Generalisation to held-out prompt paraphrases", "",
+                  *table_head("metric", "training prompts", "held-out prompts", "delta")]
         lines += [f"| {k} | {_f(v['train_prompts'])} | {_f(v['held_out_prompts'])} | {_f(v['delta'])} |"
                   for k, v in g.items()]
     lines += ["", "Plots: `stratified_accuracy.png`, `tau_distributions.png`, `reliability.png`, `reward_curves.png`."]
@@ -109,7 +203,15 @@ def write_report(report: dict[str, Any], out: Path) -> Path:
 
 
 def policy_state_lines(report: dict[str, Any], o: dict[str, Any]) -> list[str]:
-    """The section on saved-policy states (the states a learning policy visits), when the dataset has them."""
+    """The section on saved-policy states (the states a learning policy visits), when the dataset has them.
+
+    Args:
+        report: the report (its ``tasks`` and ``calibration``).
+        o: the pooled block the section sums up (``overall``, else ``held_out``).
+
+    Returns:
+        The section's lines; none when ``o`` has no saved-policy states.
+    """
     ps = o.get("policy_states")
     if not ps:
         return []
@@ -119,8 +221,8 @@ def policy_state_lines(report: dict[str, Any], o: dict[str, Any]) -> list[str]:
              "to say anything about a learning policy): pairwise accuracy among them, Kendall tau per rollout, the "
              "calibration fitted above applied to their pairs, and overrating (mean score percentile minus reward "
              "percentile of these states among all of the task's states; > 0: the head overrates them).", "",
-             "| task | frames | pairs | model | policy kind | step index | policy+step | tau | overrating |",
-             "|---|---|---|---|---|---|---|---|---|"]
+             *table_head("task", "frames", "pairs", "model", "policy kind", "step index", "policy+step", "tau",
+                         "overrating")]
     for t in report["tasks"]:
         p = t.get("policy_states")
         if p:
@@ -135,7 +237,17 @@ def policy_state_lines(report: dict[str, Any], o: dict[str, Any]) -> list[str]:
     return lines
 
 
-def write_plots(report: dict[str, Any], results: list[dict[str, Any]], ds: Any, out: Path, curves: int) -> None:
+def write_plots(report: dict[str, Any], results: list[dict[str, Any]], ds: Dataset, out: Path, curves: int) -> None:
+    """Write the report's PNG plots: ``stratified_accuracy.png``, ``tau_distributions.png``, ``reliability.png``
+    and ``reward_curves.png``.
+
+    Args:
+        report: the report.
+        results: the tasks' results, with their arrays (``_curves``: rows and scores).
+        ds: the evaluation dataset (its index: trajectories, steps, rewards).
+        out: the report directory.
+        curves: trajectories per task and policy kind drawn in the reward-curve plot.
+    """
     _stratified_plot(report, out)
     _tau_plot(results, out)
     _reliability_plot(report["calibration"], out)
@@ -203,7 +315,7 @@ def _reliability_plot(cal: dict[str, Any], out: Path) -> None:
     fig.savefig(out / "reliability.png", dpi=100)
 
 
-def _curves_plot(results: list[dict[str, Any]], ds: Any, out: Path, curves: int) -> None:
+def _curves_plot(results: list[dict[str, Any]], ds: Dataset, out: Path, curves: int) -> None:
     ix = ds.index
     fig, axes = subplots(len(results), 2, figsize=(11, 2.6 * len(results)), squeeze=False)
     for row, r in zip(axes, results):

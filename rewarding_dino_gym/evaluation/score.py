@@ -19,7 +19,7 @@ import numpy as np
 from PIL import Image
 
 from rewarding_dino_gym.common.plotting import subplots
-from rewarding_dino_gym.model.precision import Precision, uses_bf16
+from rewarding_dino_gym.model.precision import Precision
 from rewarding_dino_gym.model.reward_model import RewardModel
 
 IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".bmp", ".webp"}
@@ -30,12 +30,17 @@ class ScoreConfig:
     """What ``rdino score`` scores.
 
     Attributes:
-        model: model directory, or a hub repo pushed by rdino weights push.
+        model: the head: a model directory, a shipped head's name (``rdino heads list``) or a hub repo pushed by
+            ``rdino heads push``.
         prompt: the goal text, e.g. "open the drawer".
         views: one folder of images or one video per camera view (the model's camera order), or a single .npz.
         out: the CSV of scores; the reward-curve PNG goes beside it.
         batch_size: frames per encoder pass.
-        precision: the encoder's (:mod:`.precision`; auto: bf16 autocast where the device runs it natively).
+        precision: the encoder's (``auto``: :func:`~.precision.resolve_encoder_numerics`: bf16 where native, else
+            int8 for the surrogate with the fast extra, else fp32), ``bf16``, ``fp32`` or ``int8``.
+
+    Raises:
+        ValueError: an empty prompt.
     """
 
     model: Path
@@ -53,7 +58,19 @@ class ScoreConfig:
 
 
 def to_model_size(frames: np.ndarray, size: int) -> np.ndarray:
-    """Centre-crop each frame to a square and resize it to ``size`` (uint8 in, uint8 out)."""
+    """Centre-crop each frame to a square and resize it to ``size`` (bilinear).
+
+    Args:
+        frames: uint8 ``(N, H, W, 3)``.
+        size: the model's image side.
+
+    Returns:
+        uint8 ``(N, size, size, 3)`` (``frames`` itself when already that size).
+
+    Example:
+        >>> to_model_size(np.zeros((2, 48, 64, 3), np.uint8), 32).shape
+        (2, 32, 32, 3)
+    """
     n, h, w = frames.shape[:3]
     if (h, w) == (size, size):
         return frames
@@ -74,7 +91,18 @@ def _rgb(img: np.ndarray, where: str) -> np.ndarray:
 
 
 def load_view(path: Path) -> np.ndarray:
-    """Frames ``(N, H, W, 3)`` uint8 from a folder of images or a video file."""
+    """The frames of one view: a folder of images (sorted by name) or a video file.
+
+    Args:
+        path: the folder or file.
+
+    Returns:
+        uint8 ``(N, H, W, 3)`` (grey and RGBA frames made RGB).
+
+    Raises:
+        FileNotFoundError: ``path`` does not exist.
+        ValueError: an empty folder, an unreadable frame or video, or frames of different sizes.
+    """
     if path.is_dir():
         files = sorted(p for p in path.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
         if not files:
@@ -102,6 +130,19 @@ def load_view(path: Path) -> np.ndarray:
 
 
 def load_views(paths: Sequence[Path], cameras: Sequence[str]) -> list[np.ndarray]:
+    """Every view of a recorded trajectory, one per camera in the model's order.
+
+    Args:
+        paths: one folder or video per camera, or a single ``.npz`` (arrays named by camera, or ``view0``...).
+        cameras: the model's cameras.
+
+    Returns:
+        One uint8 ``(N, H, W, 3)`` array per camera, all with the same N.
+
+    Raises:
+        ValueError: the wrong number of views, different frame counts, or arrays that are not uint8 RGB.
+        FileNotFoundError: a view does not exist.
+    """
     if len(paths) == 1 and paths[0].suffix == ".npz":
         with np.load(paths[0]) as z:
             keys = [c for c in cameras if c in z.files] or [f"view{i}" for i in range(len(cameras)) if f"view{i}" in z]
@@ -123,9 +164,35 @@ def load_views(paths: Sequence[Path], cameras: Sequence[str]) -> list[np.ndarray
 
 
 def score_trajectory(config: ScoreConfig, model: Any | None = None) -> np.ndarray:
-    """Score every frame; write the CSV and PNG; return the scores ``(N,)``."""
+    """Score every frame; write the CSV (``frame,score``) and the reward curve (``out`` as ``.png``).
 
-    model = model or RewardModel.from_pretrained(config.model, bf16=uses_bf16(config.precision, "cpu"))
+    Args:
+        config: what to score.
+        model: the model to score with; None: ``config.model`` is loaded.
+
+    Returns:
+        The scores ``(N,)``.
+
+    Raises:
+        ValueError: the views do not fit the model (:func:`load_views`).
+        FileNotFoundError: a view does not exist.
+
+    Example:
+        >>> import tempfile
+        >>> from rewarding_dino_gym.hub.load import load_head
+        >>> head = "rdino-surrogate-v2-s16d4-64m02-24task"
+        >>> views = Path(tempfile.mkdtemp()) / "views.npz"
+        >>> frames = np.random.default_rng(0).integers(0, 255, (3, 80, 80, 3), dtype=np.uint8)
+        >>> np.savez(views, view0=frames, view1=frames)
+        >>> config = ScoreConfig(model=head, prompt="open the drawer", views=[views], out=views.with_name("s.csv"))
+        >>> score_trajectory(config, load_head(head)).shape, config.out.with_suffix(".png").is_file()
+        ((3,), True)
+    """
+
+    if model is None:
+        model = RewardModel.from_pretrained(config.model)
+        # the one rule (precision.resolve_encoder_numerics): auto may pick int8 or bf16 on this CPU
+        model.image_encoder.precision = config.precision
     cams = model.config.render.cameras
     views = [to_model_size(v, model.config.image_size) for v in load_views(config.views, cams)]
     scores = model.score(views, config.prompt, batch_size=config.batch_size)

@@ -17,10 +17,21 @@ projection is applied in float64 and stored in float16. Surrogate tokens may com
 DINOv3's: measure the accuracy cost on real features before trusting a ``k``.
 
 Example:
-    >>> cfg = CompressConfig(features="data/train/features", k=32)  # doctest: +SKIP
-    >>> cache = compress(cfg)  # doctest: +SKIP
-    >>> cache.tokens["gripperPOV"].shape[-1]  # doctest: +SKIP
-    32
+    A tiny cache (4 frames, a 1-block random encoder at 32 px) compressed to 8 dims:
+
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> from rewarding_dino_gym.collect.collector import CollectConfig, collect
+    >>> from rewarding_dino_gym.features.compress import CompressConfig, compress
+    >>> from rewarding_dino_gym.features.embed import EmbedConfig, embed
+    >>> from rewarding_dino_gym.rendering.spec import RenderSpec
+    >>> root = Path(tempfile.mkdtemp()) / "data"
+    >>> _ = collect(CollectConfig(out=root, random_episodes=1, expert_episodes=0, max_steps=4,
+    ...                           render=RenderSpec(width=32, height=32)), progress=False)
+    >>> full = embed(EmbedConfig(dataset=root, encoder_weights="random", encoder_kwargs={"depth": 1}), progress=False)
+    >>> cache = compress(CompressConfig(features=full.root, k=8, sample_rows=4), progress=False)
+    >>> full.tokens["gripperPOV"].shape[-1], cache.tokens["gripperPOV"].shape[-1]
+    (384, 8)
 """
 
 from __future__ import annotations
@@ -37,7 +48,8 @@ from safetensors.numpy import save_file
 from tqdm import tqdm
 
 from rewarding_dino_gym.collect.dataset import run_relative
-from rewarding_dino_gym.features.embed import CACHE_NAME, FeatureCache, _open_tokens, _save_atomic, check_disk
+from rewarding_dino_gym.features.cache_files import CACHE_NAME, check_disk, open_tokens, save_atomic
+from rewarding_dino_gym.features.embed import FeatureCache
 from rewarding_dino_gym.model.head import HeadConfig, RewardHead
 from rewarding_dino_gym.rendering.spec import RenderSpec
 
@@ -56,6 +68,9 @@ class CompressConfig:
         seed: seeds the row sample.
         gripper_camera: the camera of view slot 0 (default: the dataset's); all other cameras share slot 1.
         chunk_rows: rows read per step (bounds memory).
+
+    Raises:
+        ValueError: ``k``, ``sample_rows`` or ``chunk_rows`` below 1.
     """
 
     features: Path
@@ -81,8 +96,16 @@ class PCAProjection:
 
     Attributes:
         slots: cameras of each view slot (slot 0: the gripper camera).
-        mean: ``(V, D)`` float64. components: ``(V, k, D)`` float64, orthonormal rows, by decreasing variance.
+        mean: ``(V, D)`` float64.
+        components: ``(V, k, D)`` float64, orthonormal rows, by decreasing variance.
         explained: ``(V,)`` fraction of the token variance the ``k`` components keep.
+
+    Example:
+        >>> tokens = {"gripperPOV": np.random.default_rng(0).normal(size=(6, 4, 16)),
+        ...           "corner": np.random.default_rng(1).normal(size=(6, 4, 16))}
+        >>> pca = fit_pca(tokens, [["gripperPOV"], ["corner"]], k=3, sample_rows=6, seed=0)
+        >>> pca.k, pca.full_dim, pca.slot_of("corner"), pca.project(tokens["corner"], "corner").shape
+        (3, 16, 1, (6, 4, 3))
     """
 
     slots: list[list[str]]
@@ -92,35 +115,88 @@ class PCAProjection:
 
     @property
     def k(self) -> int:
+        """The compressed token dimension."""
         return int(self.components.shape[1])
 
     @property
     def full_dim(self) -> int:
+        """The encoder's token dimension D."""
         return int(self.components.shape[2])
 
     def slot_of(self, camera: str) -> int:
+        """The view slot a camera's tokens are projected in.
+
+        Args:
+            camera: a camera of the cache.
+
+        Returns:
+            The slot index.
+
+        Raises:
+            ValueError: the camera is in no slot.
+        """
         for v, cams in enumerate(self.slots):
             if camera in cams:
                 return v
         raise ValueError(f"camera {camera!r} is in no view slot of this PCA ({self.slots})")
 
     def project(self, tokens: np.ndarray, camera: str) -> np.ndarray:
-        """``(..., D)`` tokens of ``camera`` to ``(..., k)`` float64."""
+        """Project tokens onto their slot's components.
+
+        Args:
+            tokens: ``(..., D)`` tokens of ``camera``.
+            camera: their camera.
+
+        Returns:
+            ``(..., k)`` float64.
+
+        Raises:
+            ValueError: the camera is in no slot.
+        """
         v = self.slot_of(camera)
         return (np.asarray(tokens, np.float64) - self.mean[v]) @ self.components[v].T
 
     def save(self, path: Path) -> None:
+        """Write the projection as safetensors (the slots in its metadata).
+
+        Args:
+            path: the file (``pca.safetensors`` in a compressed cache).
+        """
         save_file({"mean": self.mean, "components": self.components, "explained": self.explained}, str(path),
                   metadata={"slots": json.dumps(self.slots)})
 
     @classmethod
     def load(cls, path: Path) -> PCAProjection:
+        """Read a projection :meth:`save` wrote.
+
+        Args:
+            path: the file.
+
+        Returns:
+            The projection.
+        """
         with safe_open(str(path), framework="numpy") as f:
             slots = json.loads(f.metadata()["slots"])
             return cls(slots, f.get_tensor("mean"), f.get_tensor("components"), f.get_tensor("explained"))
 
 
 def view_slots(cameras: list[str], gripper_camera: str) -> list[list[str]]:
+    """The head's view slots over a cache's cameras: the gripper camera, then every other camera.
+
+    Args:
+        cameras: the cache's cameras.
+        gripper_camera: view slot 0's camera.
+
+    Returns:
+        ``[[gripper_camera], others]``.
+
+    Raises:
+        ValueError: the gripper camera is not among them, or there is no other camera.
+
+    Example:
+        >>> view_slots(["gripperPOV", "corner", "corner2"], "gripperPOV")
+        [['gripperPOV'], ['corner', 'corner2']]
+    """
     if gripper_camera not in cameras:
         raise ValueError(f"gripper camera {gripper_camera!r} is not in the cache's cameras {cameras}")
     others = [c for c in cameras if c != gripper_camera]
@@ -131,7 +207,22 @@ def view_slots(cameras: list[str], gripper_camera: str) -> list[list[str]]:
 
 def fit_pca(tokens: dict[str, Any], slots: list[list[str]], k: int, sample_rows: int, seed: int,
             chunk_rows: int = 512) -> PCAProjection:
-    """Exact PCA per view slot from the covariance of a seeded row sample (every token of each sampled row)."""
+    """Exact PCA per view slot from the covariance of a seeded row sample (every token of each sampled row).
+
+    Args:
+        tokens: camera -> ``(R, T, D)`` token array (a memmap is read in chunks).
+        slots: the cameras of each view slot (:func:`view_slots`).
+        k: components kept per slot.
+        sample_rows: rows sampled per camera.
+        seed: seeds the sample.
+        chunk_rows: rows read per step.
+
+    Returns:
+        The projection (each component's sign fixed: its largest entry positive).
+
+    Raises:
+        ValueError: the cameras' token dimensions differ, or ``k`` exceeds it.
+    """
     dims = {a.shape[-1] for a in tokens.values()}
     if len(dims) != 1:
         raise ValueError(f"cameras have different token dims {dims}")
@@ -166,7 +257,19 @@ def fit_pca(tokens: dict[str, Any], slots: list[list[str]], k: int, sample_rows:
 
 
 def compress(config: CompressConfig, progress: bool = True) -> Any:
-    """Fit the PCA and write the compressed cache (same rows and layout, ``k``-dim tokens); returns it."""
+    """Fit the PCA and write the compressed cache (same rows and layout, ``k``-dim tokens).
+
+    Args:
+        config: what to compress, and how.
+        progress: show a progress bar.
+
+    Returns:
+        The compressed :class:`~rewarding_dino_gym.features.embed.FeatureCache`.
+
+    Raises:
+        ValueError: the source is already compressed, or its cameras do not give two view slots.
+        OSError: the disk lacks room for the compressed tokens.
+    """
     src = FeatureCache(config.features)
     if src.meta.get("compression"):
         raise ValueError(f"{src.root} is already compressed (k={src.meta['compression']['k']}); compress a full cache")
@@ -186,14 +289,14 @@ def compress(config: CompressConfig, progress: bool = True) -> Any:
     pca.save(out / PCA_NAME)
     bar = tqdm(total=len(src.rows) * len(src.cameras), unit="row", desc="compress", disable=not progress)
     for cam in src.cameras:
-        dst = _open_tokens(out / f"tokens_{cam}.npy", shape)
+        dst = open_tokens(out / f"tokens_{cam}.npy", shape)
         for i in range(0, len(src.rows), config.chunk_rows):
             part = src.tokens[cam][i : i + config.chunk_rows]
             dst[i : i + len(part)] = pca.project(part, cam).astype(np.float16)
             bar.update(len(part))
         dst.flush()
     bar.close()
-    _save_atomic(out / "done.npy", np.ones(1, bool))  # written last: an interrupted run is an incomplete cache
+    save_atomic(out / "done.npy", np.ones(1, bool))  # written last: an interrupted run is an incomplete cache
     return FeatureCache(out)
 
 
@@ -204,6 +307,10 @@ class TrainingHead:
     On a full cache they are the same head. On a PCA-compressed cache training updates a ``k``-dim head (its
     ``head_config`` has ``token_dim = k``) and ships it folded with ``projection`` into a full-token head
     (:func:`fold_into_head`), so a saved model always consumes full tokens.
+
+    Attributes:
+        head: the head training updates.
+        projection: the cache's PCA; None on a full cache.
     """
 
     head: RewardHead
@@ -211,10 +318,15 @@ class TrainingHead:
 
     @property
     def compressed(self) -> bool:
+        """Whether training runs on a PCA-compressed cache."""
         return self.projection is not None
 
     def deployable(self) -> Any:
-        """The full-token head to save and ship."""
+        """The full-token head to save and ship.
+
+        Returns:
+            ``head`` itself, or it folded with ``projection``.
+        """
         return self.head if self.projection is None else fold_into_head(self.head, self.projection)
 
 
@@ -222,6 +334,27 @@ def fold_into_head(head: Any, pca: PCAProjection) -> Any:
     """The head trained on ``k``-dim PCA tokens as a head on full ``D``-dim tokens computing the same scores.
 
     ``W z + b`` with ``z = P (x - mu)`` is ``(W P) x + (b - W P mu)``; the fold is computed in float64.
+
+    Args:
+        head: a :class:`~rewarding_dino_gym.model.head.RewardHead` on ``k``-dim tokens.
+        pca: the projection its tokens were made with.
+
+    Returns:
+        A new head on full tokens (same device and train/eval mode as ``head``).
+
+    Raises:
+        ValueError: the head's views or token dimension do not match the PCA.
+
+    Example:
+        >>> tokens = {c: np.random.default_rng(i).normal(size=(6, 4, 16)) for i, c in enumerate(["g", "c"])}
+        >>> pca = fit_pca(tokens, [["g"], ["c"]], k=3, sample_rows=6, seed=0)
+        >>> small = RewardHead(HeadConfig(num_views=2, num_tokens=4, token_dim=3, goal_dim=5, hidden=(8, 4),
+        ...                                   film_layers=1))
+        >>> full, goal = fold_into_head(small, pca), torch.randn(5)
+        >>> z = torch.from_numpy(np.stack([pca.project(tokens["g"], "g"), pca.project(tokens["c"], "c")], 1))
+        >>> x = torch.from_numpy(np.stack([tokens["g"], tokens["c"]], 1))
+        >>> torch.allclose(small(z.float(), goal), full(x.float(), goal), atol=1e-4)
+        True
     """
     c = head.config
     if c.token_dim != pca.k or c.num_views != len(pca.slots):
@@ -241,7 +374,14 @@ def fold_into_head(head: Any, pca: PCAProjection) -> Any:
 
 
 def cache_projection(cache: Any) -> PCAProjection | None:
-    """The PCA of a compressed cache, or None for a full one."""
+    """The PCA of a compressed cache.
+
+    Args:
+        cache: a :class:`~rewarding_dino_gym.features.embed.FeatureCache`.
+
+    Returns:
+        Its projection; None for a full cache.
+    """
     if not cache.meta.get("compression"):
         return None
     return PCAProjection.load(Path(cache.root) / PCA_NAME)

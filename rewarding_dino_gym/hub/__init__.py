@@ -1,7 +1,7 @@
-"""Where heads come from: the shipped heads' registry and the resolution of a head name, folder or Hub repo to a
-folder."""
+"""Where heads come from and go to.
 
-from rewarding_dino_gym._deprecated import forward_names
-
-# the 0.1 module hub.py's names (resolve_head, head_repo, ...), for one release
-__getattr__ = forward_names(__name__)
+The low side, which the model code itself uses: the shipped heads' registry (:mod:`.registry`), the resolution of a
+head's name, folder or Hub repo to a folder (:mod:`.resolve`, :mod:`.repo_ids`). The high side, which builds and
+writes models: a task's head loaded once per process with its warnings (:mod:`.load`), and publishing a trained head
+into a heads folder or onto the Hub (:mod:`.publish`, ``rdino heads publish/push``).
+"""

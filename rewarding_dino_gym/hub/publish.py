@@ -23,15 +23,29 @@ from rewarding_dino_gym.evaluation.evaluate import verdict
 from rewarding_dino_gym.evaluation.report import write_report
 from rewarding_dino_gym.hub.registry import REGISTRY_NAME, entry_dir, read_registry
 from rewarding_dino_gym.model.calibration import Calibrator
-from rewarding_dino_gym.model.encoders import DEFAULT_ENCODER
+from rewarding_dino_gym.model.families import family_of
 from rewarding_dino_gym.model.reward_model import CALIBRATION_NAME, RewardModel, RewardModelConfig, recorded_recipe
-from rewarding_dino_gym.model.surrogate import SURROGATE_RECIPE
-
-DINOV3_HUB_ID = "timm/" + DEFAULT_ENCODER
 
 
 def registry_entry(root: Path, name: str) -> dict[str, Any]:
-    """The registry entry of head ``name``, or a ValueError naming the registered heads."""
+    """A registered head's registry entry.
+
+    Args:
+        root: the heads folder (its ``registry.json``).
+        name: the head's registry name.
+
+    Returns:
+        The entry: path, encoder, tasks, sha256 of each file, ...
+
+    Raises:
+        ValueError: no head of that name is registered (the message names those that are).
+        FileNotFoundError: ``root`` has no ``registry.json``.
+
+    Example:
+        >>> from rewarding_dino_gym.hub.registry import PACKAGE_WEIGHTS
+        >>> registry_entry(PACKAGE_WEIGHTS, "rdino-surrogate-v2-s16d4-64m02-24task")["image_size"]
+        64
+    """
     models = read_registry(root)["models"]
     if name not in models:
         raise ValueError(f"no registered head {name!r}; registered: {sorted(models)}")
@@ -50,7 +64,19 @@ def _portable(value: Any, start: Path) -> Any:
 
 
 def absolute_paths(obj: Any, where: str = "") -> list[str]:
-    """Every string in a JSON-like object that is an absolute path (``where`` names its key path)."""
+    """Every string in a JSON-like object that is an absolute path (POSIX, or a Windows drive path).
+
+    Args:
+        obj: the object (dicts, lists, strings, other values).
+        where: the key path of ``obj`` itself, prefixed to each finding.
+
+    Returns:
+        ``"<key path>: <path>"`` per absolute path found.
+
+    Example:
+        >>> absolute_paths({"dataset": "/home/me/data", "runs": ["best", "C:\\\\runs"], "epochs": 3})
+        ['.dataset: /home/me/data', '.runs[1]: C:\\\\runs']
+    """
     if isinstance(obj, dict):
         return [x for k, v in obj.items() for x in absolute_paths(v, f"{where}.{k}")]
     if isinstance(obj, list):
@@ -102,6 +128,20 @@ def publish(model_dir: Path, report_dir: Path | None, root: Path, name: str, mak
     A head whose report's verdict says it does not beat the trivial baselines is refused.
     Paths recorded by training and evaluation are made relative, and the result is checked to name no absolute
     path of this machine.
+
+    Args:
+        model_dir: the trained model directory (``rdino train``'s ``best/``).
+        report_dir: its evaluation report directory (``rdino evaluate --out``); None: no report is shipped.
+        root: the heads folder (``weights/``); its ``registry.json`` is created or updated.
+        name: the head's registry name (its folder under ``root``).
+        make_default: make it the registry's default head (a registry without a default gets it anyway).
+
+    Returns:
+        The published folder, ``root/name``.
+
+    Raises:
+        ValueError: the report's verdict says the model does not beat the trivial baselines, or a published
+            JSON file would hold an absolute path.
     """
     _check_beats_baselines(report_dir)
     model = RewardModel.from_pretrained(model_dir)
@@ -122,16 +162,16 @@ def publish(model_dir: Path, report_dir: Path | None, root: Path, name: str, mak
             raise ValueError(f"{f} would ship absolute paths of this machine: {bad}; record paths relative to the run")
     reg_path = root / REGISTRY_NAME
     reg: dict[str, Any] = read_registry(root) if reg_path.is_file() else {"models": {}}
-    cfg = model.config
+    cfg, enc = model.config, model.config.encoder
     reg["models"][name] = {
-        "path": name, "encoder": cfg.encoder_name, "encoder_weights": cfg.encoder_weights,
-        "encoder_fingerprint": cfg.encoder_fingerprint, "surrogate": bool(cfg.surrogate),
+        "path": name, "encoder": enc.name, "encoder_family": enc.family,
+        "encoder_hub_id": enc.encoder_family.hub_ids(enc.name)["timm"], "encoder_weights": enc.weights,
+        "encoder_format": enc.format, "encoder_fingerprint": enc.fingerprint, "surrogate": bool(enc.surrogate),
         "surrogate_recipe": recorded_recipe(cfg),
-        "image_size": cfg.image_size, "cameras": list(cfg.render.cameras),
+        "image_size": enc.image_size, "cameras": list(cfg.render.cameras),
         "tasks": list(cfg.training.tasks),
         "sha256": {p.name: sha256(p) for p in sorted(dest.iterdir()) if p.suffix in (".json", ".safetensors")},
     }
-    reg["dinov3_hub_id"] = DINOV3_HUB_ID
     if make_default or "default" not in reg:
         reg["default"] = name
     reg_path.write_text(json.dumps(reg, indent=1) + "\n")
@@ -139,32 +179,66 @@ def publish(model_dir: Path, report_dir: Path | None, root: Path, name: str, mak
 
 
 def verify(root: Path) -> list[str]:
-    """Names of registered files whose checksum does not match (empty when all match)."""
+    """Check every registered head's files against their recorded sha256.
+
+    Args:
+        root: the heads folder.
+
+    Returns:
+        ``"<head>/<file>"`` for each file whose checksum does not match (or that is missing); empty when all match.
+
+    Raises:
+        FileNotFoundError: ``root`` has no ``registry.json``.
+
+    Example:
+        >>> from rewarding_dino_gym.hub.registry import PACKAGE_WEIGHTS
+        >>> verify(PACKAGE_WEIGHTS)
+        []
+    """
     reg = read_registry(root)
     return [f"{name}/{fname}" for name, entry in reg["models"].items()
             for fname in mismatched(entry_dir(root, entry), entry["sha256"])]
 
 
 def model_card(root: Path, name: str) -> str:
-    """A markdown model card for a registered checkpoint, from its config, metadata and report."""
+    """A Markdown model card for a registered head, from its config, metadata and report.
+
+    Args:
+        root: the heads folder.
+        name: the head's registry name.
+
+    Returns:
+        The card: encoder (surrogate said in bold), views, tasks, prompts, data, recipe, validation and evaluation
+        numbers, limitations.
+
+    Raises:
+        ValueError: no head of that name is registered.
+
+    Example:
+        >>> from rewarding_dino_gym.hub.registry import PACKAGE_WEIGHTS
+        >>> model_card(PACKAGE_WEIGHTS, "rdino-surrogate-v2-s16d4-64m02-24task").splitlines()[0]
+        '## `rdino-surrogate-v2-s16d4-64m02-24task`'
+    """
 
     entry = registry_entry(root, name)
     typed = RewardModelConfig.from_dict(json.loads((entry_dir(root, entry) / "config.json").read_text()))
     cfg, train, rep_path = typed.to_dict(), typed.training, entry_dir(root, entry) / "report.json"
     meta, rec = cfg["metadata"], cfg["training"]["recipe"]
     rep = json.loads(rep_path.read_text()) if rep_path.is_file() else None
-    recipe = recorded_recipe(typed)
-    kind = "portable recipe" if recipe == SURROGATE_RECIPE else "withdrawn CPU-dependent recipe"
-    enc = (f"**SURROGATE**: seeded random-init (seed {cfg['seed']}, {kind} v{recipe}), not pretrained DINOv3"
-           if cfg["surrogate"] else f"pretrained ({cfg['encoder_weights']})")
-    if cfg.get("encoder_kwargs"):
-        enc += f"; timm build arguments {cfg['encoder_kwargs']} (e.g. fewer blocks: a reduced surrogate)"
+    recipe, spec = recorded_recipe(typed), typed.encoder
+    family = spec.encoder_family
+    kind = ("portable recipe" if recipe == family.surrogate_recipe
+            else "withdrawn recipe" if recipe in family.withdrawn_recipes else "another recipe than this library's")
+    enc = (f"**SURROGATE**: seeded random-init (seed {spec.seed}, {kind} v{recipe}), not pretrained {family.title}"
+           if spec.surrogate else f"pretrained {family.title} ({spec.weights}, {spec.format or 'format not recorded'})")
+    if spec.model_kwargs:
+        enc += f"; timm build arguments {spec.model_kwargs} (e.g. fewer blocks: a reduced surrogate)"
     keep = float(cfg["render"].get("mesh_keep", 1.0))
     meshes = "" if keep == 1.0 else f"; visual meshes simplified to {keep:g} of their triangles (RenderSpec.mesh_keep)"
     lines = [f"## `{name}`", "",
-             f"- encoder: `{cfg['encoder_name']}`, {enc}; fingerprint `{cfg['encoder_fingerprint']}`",
+             f"- encoder: `{spec.name}`, {enc}; fingerprint `{spec.fingerprint}`",
              f"- text encoder: `{cfg['text_encoder']}`",
-             f"- resolution {cfg['image_size']} px; views {cfg['render']['cameras']} (second view trained on "
+             f"- resolution {spec.image_size} px; views {cfg['render']['cameras']} (second view trained on "
              f"{train.second_view_choices}); fast render {cfg['render']['fast']}{meshes}; corner cameras rotated 180°; "
              f"gripper-camera jitter during collection ±{cfg['render']['jitter_pos']} m / "
              f"±{cfg['render']['jitter_rot_deg']}°",
@@ -194,18 +268,32 @@ def model_card(root: Path, name: str) -> str:
                   f"{max(t['baselines'].values()):.3f} | {t['tau_mean']['random']:.3f} | "
                   f"{t['tau_mean']['expert']:.3f} |" for t in rep.get("tasks", [])]
         lines += ["", "- full report: `report.md` beside the weights"]
-    lines += ["- limitations: " + ("trained on the random-init surrogate encoder, so it says nothing about DINOv3 "
-                                   "features; " if cfg["surrogate"] else "")
+    lines += ["- limitations: " + (f"trained on the random-init surrogate encoder, so it says nothing about "
+                                   f"{family.title} features; " if spec.surrogate else "")
               + "small CPU-scale dataset; image-based, so partially observable; not a success detector.", ""]
     return "\n".join(lines)
 
 
 def push(root: Path, name: str, repo_id: str, token: str | None = None, private: bool = False,
-         api: Any = None) -> str:
-    """Upload a registered head (its files, checksums verified, and its model card as README.md) to a Hub repo.
+         api: huggingface_hub.HfApi | None = None) -> str:
+    """Upload a registered head (its files, checksums verified, its model card as ``README.md`` and its
+    ``registry_entry.json``) to a Hub model repo, created when missing. Nothing is uploaded when a checksum does
+    not match.
 
-    ``token`` None: the login of ``hf auth login`` / ``$HF_TOKEN``. ``api``: an ``huggingface_hub.HfApi``
-    (tests pass a stand-in). Returns the commit URL. Nothing is uploaded when a checksum does not match.
+    Args:
+        root: the heads folder.
+        name: the head's registry name.
+        repo_id: the Hub repo (``user/repo``).
+        token: the Hugging Face token; None: the login of ``hf auth login`` / ``$HF_TOKEN``.
+        private: create the repo private.
+        api: an ``huggingface_hub.HfApi`` (tests pass a stand-in); None: one made with ``token``.
+
+    Returns:
+        The commit URL.
+
+    Raises:
+        ValueError: a checksum of the head's files does not match, or no head of that name is registered.
+        RuntimeError: ``HF_HUB_OFFLINE`` is set, or (no ``api``) there are no Hugging Face credentials.
     """
     entry = registry_entry(root, name)
     bad = [b for b in verify(root) if b.startswith(f"{name}/")]
@@ -229,9 +317,10 @@ def push(root: Path, name: str, repo_id: str, token: str | None = None, private:
 
 
 def _hub_card(root: Path, name: str, entry: dict[str, Any]) -> str:
+    family = entry.get("encoder_family") or family_of(entry["encoder"]).name  # older entries: the name's family
     tags = ["reward-model", "robotics", "gymnasium", "rewarding-dino"] + (["surrogate-encoder"] if entry["surrogate"]
-                                                                          else ["dinov3"])
+                                                                          else [str(family)])
     front = "---\nlicense: mit\nlibrary_name: rewarding_dino_gym\ntags:\n" + "".join(f"- {t}\n" for t in tags)
     usage = ("\nLoad it with `RewardModel.from_pretrained(DIR)` after `huggingface_hub.snapshot_download"
-             "(REPO_ID)`; checksums of the files are in `registry_entry.json` (`rdino weights verify`).\n")
+             "(REPO_ID)`; checksums of the files are in `registry_entry.json` (`rdino heads verify`).\n")
     return front + "---\n\n" + model_card(root, name) + usage

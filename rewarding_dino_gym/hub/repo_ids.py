@@ -12,7 +12,22 @@ class HubRepoIdError(ValueError):
 
 
 def hub_repo(source: str) -> tuple[str, str | None] | None:
-    """``("owner/name", revision)`` for ``hf-hub:owner/name[@revision]``, else None."""
+    """Parse a hub repo id.
+
+    Args:
+        source: a weights or head source.
+
+    Returns:
+        ``("owner/name", revision)`` for ``hf-hub:owner/name[@revision]`` (revision None when not pinned); None
+        for a source without the ``hf-hub:`` prefix.
+
+    Raises:
+        HubRepoIdError: the source starts with ``hf-hub:`` but names no ``owner/name`` repo.
+
+    Example:
+        >>> hub_repo("hf-hub:facebook/dinov2-small@main"), hub_repo("weights/model.safetensors")
+        (('facebook/dinov2-small', 'main'), None)
+    """
     if not source.startswith(HUB_PREFIX):
         return None
     repo, _, rev = source[len(HUB_PREFIX):].partition("@")

@@ -41,9 +41,14 @@ class HeadConfig:
         film_hidden: width of the FiLM generator's hidden layer.
         negative_slope: LeakyReLU slope.
 
+    Raises:
+        ValueError: ``film_layers`` exceeds the hidden layers, or a size is below 1.
+
     Example:
         >>> HeadConfig(num_tokens=196).hidden
         (4096, 512, 64, 8)
+        >>> HeadConfig(**HeadConfig(num_tokens=16).to_dict()) == HeadConfig(num_tokens=16)
+        True
     """
 
     num_views: int = 2
@@ -65,6 +70,11 @@ class HeadConfig:
                 raise ValueError(f"HeadConfig.{name} must be >= 1, got {getattr(self, name)}")
 
     def to_dict(self) -> dict:
+        """The config as a JSON-able dict (``config.json``'s ``head``).
+
+        Returns:
+            Field name -> value (``hidden`` as a list).
+        """
         d = asdict(self)
         d["hidden"] = list(self.hidden)
         return d
@@ -75,6 +85,11 @@ class FiLMGenerator(nn.Module):
 
     The output layer starts at zero, so at initialisation gamma = 1 and beta = 0: the head begins as an
     unconditioned MLP and learns how the goal should modulate it.
+
+    Args:
+        goal_dim: the goal embedding's size.
+        hidden: the generator's hidden width.
+        widths: the width of each modulated layer.
     """
 
     def __init__(self, goal_dim: int, hidden: int, widths: tuple[int, ...]) -> None:
@@ -85,6 +100,14 @@ class FiLMGenerator(nn.Module):
         nn.init.zeros_(self.net[-1].bias)
 
     def forward(self, goal: torch.Tensor) -> list[tuple[torch.Tensor, torch.Tensor]]:
+        """The FiLM parameters of each goal.
+
+        Args:
+            goal: ``(U, G)`` goal embeddings.
+
+        Returns:
+            One ``(gamma, beta)`` per modulated layer, each ``(U, width)``.
+        """
         out = self.net(goal)
         params, start = [], 0
         for w in self.widths:
@@ -104,11 +127,16 @@ class RewardHead(nn.Module):
     then runs once per distinct goal instead of once per row (in training, a batch of 1,024 states has a handful of
     prompts, and the generator is a third of the head's multiply-adds).
 
+    Args:
+        config: the head's shape.
+
     Example:
         >>> import torch
         >>> from rewarding_dino_gym.model.head import HeadConfig, RewardHead
         >>> head = RewardHead(HeadConfig(num_views=2, num_tokens=4, token_dim=8, goal_dim=6))
         >>> head(torch.randn(3, 2, 4, 8), torch.randn(6)).shape
+        torch.Size([3])
+        >>> head(torch.randn(3, 2, 4, 8), torch.randn(2, 6), goal_index=torch.tensor([0, 1, 0])).shape
         torch.Size([3])
     """
 
@@ -128,6 +156,19 @@ class RewardHead(nn.Module):
         self.out = nn.Linear(c.hidden[-1], 1)
 
     def forward(self, tokens: torch.Tensor, goal: torch.Tensor, goal_index: torch.Tensor | None = None) -> torch.Tensor:
+        """Score N states under their goals.
+
+        Args:
+            tokens: ``(N, V, T, D)`` patch tokens.
+            goal: ``(N, G)``, ``(G,)`` (every row's), or with ``goal_index`` a table ``(U, G)``.
+            goal_index: ``(N,)`` row -> goal table index; None: ``goal`` is per row or shared.
+
+        Returns:
+            Scores ``(N,)``.
+
+        Raises:
+            ValueError: a shape differs from the config's.
+        """
         c = self.config
         if tokens.ndim != 4 or tuple(tokens.shape[1:]) != (c.num_views, c.num_tokens, c.token_dim):
             raise ValueError(
@@ -164,12 +205,18 @@ class RewardHead(nn.Module):
         return goal
 
     def project(self, tokens: torch.Tensor) -> torch.Tensor:
-        """The per-view 1x1 convolutions of every token, flattened per view and concatenated: ``(N, V*K*T)``.
+        """The per-view 1x1 convolutions of every token, flattened per view and concatenated.
 
         One batched matmul over all views instead of a ``Conv1d`` per view over transposed (non-contiguous)
         tokens: the same function and parameters (``proj.<v>.weight`` ``(K, D, 1)``, ``proj.<v>.bias``), so saved
         heads load unchanged, at a fraction of the cost. Under autocast the 16-bit tokens are used as they are;
         outside it they are promoted to the head's dtype.
+
+        Args:
+            tokens: ``(N, V, T, D)`` patch tokens.
+
+        Returns:
+            ``(N, V*K*T)``, each view's ``(K, T)`` flattened in ``Conv1d``'s order.
         """
         w = torch.stack([p.weight[..., 0] for p in self.proj])  # (V, K, D)
         b = torch.stack([p.bias for p in self.proj])  # (V, K)
@@ -184,6 +231,14 @@ def conv1d_reference_forward(head: RewardHead, tokens: torch.Tensor, goal: torch
 
     The reference :meth:`RewardHead.project` must equal (tests), and the "previous loop" of
     ``benchmarks/bench_train.py``. Not for use: it is several times slower.
+
+    Args:
+        head: the head whose parameters are used.
+        tokens: ``(N, V, T, D)`` patch tokens.
+        goal: ``(N, G)`` goal embeddings.
+
+    Returns:
+        Scores ``(N,)``, equal to ``head(tokens, goal)`` up to float rounding.
     """
     x = torch.cat([p(tokens[:, v].transpose(1, 2)).flatten(1) for v, p in enumerate(head.proj)], dim=1)
     film = head.film(goal)

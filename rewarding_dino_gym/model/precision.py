@@ -1,10 +1,21 @@
 """One precision rule for every stage that computes (embed, train, evaluate, score, shaping).
 
-``auto`` (the default everywhere) runs bfloat16 autocast where the device runs it natively (CUDA; CPUs with
-AVX512-BF16 or AMX) and float32 elsewhere: on a CPU without native bf16, autocast emulates it and is 2-3.4x
-*slower* than float32 for a ViT-S forward (``benchmarks/bench_precision.py`` measures both here and under an
-emulated such CPU). ``bf16`` and ``fp32`` force one. The CPU is probed once per process; what a stage
-ran in is recorded (feature caches: ``precision``; reports: ``precision``).
+Two functions apply it, and are the only places it is decided:
+
+* the image encoder's (:func:`resolve_encoder_numerics`): ``auto`` (the default everywhere) runs bfloat16 autocast
+  where the device runs it natively (CUDA; CPUs with AVX512-BF16 or AMX); on a CPU without it, ONNX Runtime
+  dynamic int8 (:mod:`.fast_inference`, 0.51-0.59x of float32 eager's time at the RL configuration,
+  ``benchmarks/results/encoder_floor/``) when ``onnxruntime`` imports (the ``fast`` extra) *and* the weights are the
+  surrogate (``weights="random"``), else float32. Real DINOv3/DINOv2 weights stay float32 under ``auto``: trained
+  ViTs have activation outliers random weights lack, and int8 has been checked only on the surrogate (and a
+  stress copy of it) so far; ``precision="int8"`` opts them in. On a CPU without native bf16, autocast emulates it
+  and is 2-3.4x *slower* than float32 for a ViT-S forward (``benchmarks/bench_precision.py``).
+* a head's (:func:`resolve_precision`): ``auto`` is bf16 where native, else fp32; int8 is the encoder's only, so
+  for a head it means fp32.
+
+``bf16``, ``fp32`` and ``int8`` force one; ``fp32`` is the exact float32 eager path (today's tokens). The CPU and
+``onnxruntime`` are probed once per process; what a stage ran in is recorded (feature caches: ``precision`` and,
+for int8, ``encoder_path``; reports: ``precision``; heads trained on a cache: ``metadata.embedding_precision``).
 
 Example:
     >>> import torch  # torch off the import path: registration (import rewarding_dino_gym) imports this module
@@ -12,10 +23,15 @@ Example:
     ('fp32', 'bf16')
     >>> resolve_precision("auto", torch.device("cpu")) == ("bf16" if cpu_has_fast_bf16() else "fp32")
     True
+    >>> resolve_precision("int8", "cpu"), resolve_encoder_numerics("fp32", "cpu", "random")
+    ('fp32', 'fp32')
+    >>> resolve_encoder_numerics("auto", "cpu", "hub") == resolve_precision("auto", "cpu")  # real weights: no int8
+    True
 """
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import re
 import subprocess
@@ -23,9 +39,12 @@ import sys
 from functools import cache
 from typing import Any, Literal, get_args
 
-Precision = Literal["auto", "bf16", "fp32"]
-Precision = Literal["auto", "bf16", "fp32"]
+Precision = Literal["auto", "bf16", "fp32", "int8"]
 PRECISIONS: tuple[str, ...] = get_args(Precision)
+#: what an image encoder can run in (:func:`resolve_encoder_numerics`); old records without one read as fp32
+ENCODER_NUMERICS: tuple[str, ...] = ("fp32", "bf16", "int8")
+#: the optional extra that brings the int8 path's libraries
+FAST_EXTRA = "pip install 'rewarding_dino_gym[fast]'"
 
 
 # oneDNN ISAs with native bf16 dot products (DNNL_MAX_CPU_ISA names); a cap below them means emulated bf16.
@@ -34,8 +53,21 @@ NATIVE_BF16_ISAS = ("AVX512_CORE_BF16", "AVX512_CORE_FP16", "AVX512_CORE_AMX", "
 
 
 def isa_caps_allow_native_bf16(environ: dict[str, str] | None = None) -> bool:
-    """False when ``DNNL_MAX_CPU_ISA`` caps oneDNN below its bf16 ISAs, or ``ATEN_CPU_CAPABILITY`` caps ATen to
-    ``default``/``avx2``: then bf16 runs emulated even on a CPU that has it (the way to feel a CPU without it)."""
+    """Whether the ISA caps of an environment leave native bf16 possible.
+
+    They do not when ``DNNL_MAX_CPU_ISA`` caps oneDNN below its bf16 ISAs, or ``ATEN_CPU_CAPABILITY`` caps ATen to
+    ``default``/``avx2``: then bf16 runs emulated even on a CPU that has it (the way to feel a CPU without it).
+
+    Args:
+        environ: the environment to read; None: ``os.environ``.
+
+    Returns:
+        False when a cap rules native bf16 out, else True.
+
+    Example:
+        >>> isa_caps_allow_native_bf16({"DNNL_MAX_CPU_ISA": "AVX2"}), isa_caps_allow_native_bf16({})
+        (False, True)
+    """
     env = os.environ if environ is None else environ
     dnnl = env.get("DNNL_MAX_CPU_ISA", "").strip().upper()
     aten = env.get("ATEN_CPU_CAPABILITY", "").strip().lower()
@@ -48,6 +80,9 @@ def cpu_has_fast_bf16() -> bool:
 
     oneDNN's own probe says whether it will use bf16 kernels at all; the CPU flags then say whether they are native
     or emulated, and the ISA caps (:func:`isa_caps_allow_native_bf16`) whether this process may use them.
+
+    Returns:
+        True when bf16 is native here and not capped off.
     """
     import torch  # torch off the import path: registration (import rewarding_dino_gym) imports this module
 
@@ -63,22 +98,151 @@ def cpu_has_fast_bf16() -> bool:
 
 
 def check_precision(precision: str) -> str:
+    """Check a precision name.
+
+    Args:
+        precision: ``auto``, ``bf16``, ``fp32`` or ``int8``.
+
+    Returns:
+        ``precision``, unchanged.
+
+    Raises:
+        ValueError: it is none of :data:`PRECISIONS`.
+    """
     if precision not in PRECISIONS:
-        raise ValueError(f"unknown precision {precision!r}; use one of {PRECISIONS} (auto: bf16 where native)")
+        raise ValueError(f"unknown precision {precision!r}; use one of {PRECISIONS} (auto: bf16 where native, else "
+                         "int8 for the surrogate encoder on a CPU with onnxruntime, else fp32)")
     return precision
 
 
+def _device_kind(device: Any) -> str:
+    return str(getattr(device, "type", str(device).split(":")[0]))
+
+
 def resolve_precision(precision: str, device: Any) -> str:
-    """``"bf16"`` or ``"fp32"``: what ``precision`` means on ``device`` (a ``torch.device`` or its name)."""
+    """What a precision means for a head (training, scoring) on a device; the image encoder's is
+    :func:`resolve_encoder_numerics`.
+
+    Args:
+        precision: ``auto`` (bf16 on CUDA and on CPUs with native bf16, else fp32), ``bf16``, ``fp32``, or ``int8``
+            (the encoder's only: a head computes in fp32).
+        device: a ``torch.device`` or its name (``"cpu"``, ``"cuda:0"``).
+
+    Returns:
+        ``"bf16"`` or ``"fp32"``.
+
+    Raises:
+        ValueError: an unknown precision.
+    """
     check_precision(precision)
+    if precision == "int8":
+        return "fp32"
     if precision != "auto":
         return precision
-    kind = getattr(device, "type", str(device).split(":")[0])
+    kind = _device_kind(device)
     return "bf16" if kind == "cuda" or (kind == "cpu" and cpu_has_fast_bf16()) else "fp32"
 
 
+@cache
+def int8_available() -> bool:
+    """Whether the int8 encoder path can run here: ``onnxruntime`` imports, and ``onnx`` and ``onnxscript`` (the
+    export's) are installed (the ``fast`` extra); probed once per process.
+
+    Returns:
+        True when all three are there.
+    """
+    try:
+        import onnxruntime  # noqa: F401  (optional: the fast extra)
+    except Exception:  # ImportError, or a broken wheel that fails to load its library
+        return False
+    return all(importlib.util.find_spec(m) is not None for m in ("onnx", "onnxscript"))
+
+
+def resolve_encoder_numerics(precision: str, device: Any, weights: str | os.PathLike | None) -> str:
+    """What the image encoder runs in: the one place this is decided (embedding, scoring, shaping, evaluation).
+
+    Args:
+        precision: ``auto``: bf16 where the device runs it natively (CUDA, CPUs with AVX512-BF16/AMX); else, on a
+            CPU, ``int8`` when :func:`int8_available` and the weights are the surrogate (``"random"``); else
+            ``fp32``. Real weights stay fp32 under ``auto`` until a real-weights head has been checked in int8
+            (trained ViTs have activation outliers the surrogate lacks). ``bf16``, ``fp32`` (float32 eager:
+            exact tokens) and ``int8`` (ONNX Runtime dynamic int8, :mod:`.fast_inference`) force one.
+        device: a ``torch.device`` or its name.
+        weights: the encoder's weights source (``"random"``: the surrogate; a file, ``hub``, ...).
+
+    Returns:
+        ``"bf16"``, ``"int8"`` or ``"fp32"``.
+
+    Raises:
+        ValueError: an unknown precision, or ``int8`` asked for on a device that is not a CPU or without the
+            ``fast`` extra (the message names the fix).
+    """
+    check_precision(precision)
+    kind = _device_kind(device)
+    if precision == "int8":
+        if kind != "cpu":
+            raise ValueError(f"precision 'int8' is a CPU path (ONNX Runtime), not for device {str(device)!r}: use "
+                             "precision='bf16' or 'fp32' there, or device='cpu'")
+        if not int8_available():
+            raise ValueError(f"precision 'int8' needs onnxruntime, onnx and onnxscript: {FAST_EXTRA} "
+                             "(or use precision='fp32')")
+        return "int8"
+    if precision != "auto":
+        return precision
+    if resolve_precision("auto", device) == "bf16":
+        return "bf16"
+    surrogate = weights is not None and str(weights) == "random"
+    return "int8" if kind == "cpu" and surrogate and int8_available() else "fp32"
+
+
 def uses_bf16(precision: str, device: Any) -> bool:
+    """Whether a precision runs bf16 autocast on a device.
+
+    Args:
+        precision: ``auto``, ``bf16``, ``fp32`` or ``int8``.
+        device: a ``torch.device`` or its name.
+
+    Returns:
+        True when :func:`resolve_precision` says ``bf16`` (bf16 there is the same for a head and an encoder).
+
+    Raises:
+        ValueError: an unknown precision.
+    """
     return resolve_precision(precision, device) == "bf16"
+
+
+def cache_precision(meta: dict[str, Any]) -> str:
+    """What a feature cache's tokens were computed in.
+
+    Args:
+        meta: the cache's ``cache.json``.
+
+    Returns:
+        ``fp32``, ``bf16`` or ``int8``; a cache from before the precision rule records only ``bf16`` (a bool), one
+        from before that nothing: fp32.
+
+    Example:
+        >>> cache_precision({"precision": "int8"}), cache_precision({"bf16": True}), cache_precision({})
+        ('int8', 'bf16', 'fp32')
+    """
+    return str(meta.get("precision") or ("bf16" if meta.get("bf16") else "fp32"))
+
+
+def check_cache_precision(cache: Any, precision: str) -> None:
+    """Refuse a cache whose tokens were computed in another precision than one asked for by name.
+
+    Args:
+        cache: the cache (a :class:`~rewarding_dino_gym.features.embed.FeatureCache`: ``root``, ``precision``).
+        precision: a :mod:`.precision` name; ``auto`` takes the cache as it is (its precision is reported).
+
+    Raises:
+        ValueError: ``precision`` names another precision than the cache's (the message names both and the fix).
+    """
+    check_precision(precision)
+    if precision != "auto" and cache.precision != precision:
+        raise ValueError(f"feature cache {cache.root} holds {cache.precision} tokens, but precision={precision!r} "
+                         f"asks for {precision} tokens: embed into another --features/--out in {precision}, or "
+                         f"pass --precision {cache.precision} (or auto) to use this cache")
 
 
 # the three libraries in torch that pick their kernels by CPU, and the variable that caps each (AVX2-only emulation:
@@ -94,7 +258,12 @@ torch.randn(64, 64) @ torch.randn(64, 64)  # an SGEMM through MKL
 
 
 def library_isas() -> dict[str, str]:
-    """What oneDNN and MKL report they run on in a fresh process with this environment (their verbose modes)."""
+    """What oneDNN and MKL report they run on in a fresh process with this environment (their verbose modes).
+
+    Returns:
+        ``{"onednn": ISA, "mkl": version and processors}``; ``"not reported"`` for one that printed nothing,
+        ``"probe failed (...)"`` when the subprocess could not run or took over 120 s.
+    """
     env = {**os.environ, "ONEDNN_VERBOSE": "1", "MKL_VERBOSE": "1"}
     try:
         out = subprocess.run([sys.executable, "-c", _LIBRARY_PROBE], env=env, capture_output=True, text=True,
@@ -110,7 +279,16 @@ def library_isas() -> dict[str, str]:
 def describe_cpu(probe_libraries: bool = True) -> dict[str, str]:
     """The CPU kind a run measured: the CPU and its vector flags, the ISA caps set, what ATen, oneDNN and MKL use,
     and what ``precision="auto"`` picks. :func:`cpu_kind_line` is it in one line (CI's log and the benchmarks print
-    it)."""
+    it).
+
+    Args:
+        probe_libraries: also ask oneDNN and MKL (:func:`library_isas`: a subprocess, seconds).
+
+    Returns:
+        ``cpu``, ``flags``, ``caps``, ``aten``, ``threads``, ``native_bf16``, ``precision_auto`` (a head's),
+        ``encoder_auto`` (the surrogate encoder's; real weights get ``precision_auto``), and ``onednn``, ``mkl``
+        when probed; each a string.
+    """
     import torch  # torch off the import path: registration (import rewarding_dino_gym) imports this module
 
     info = open("/proc/cpuinfo").read() if os.path.exists("/proc/cpuinfo") else ""
@@ -121,9 +299,22 @@ def describe_cpu(probe_libraries: bool = True) -> dict[str, str]:
          "flags": " ".join(f for f in CPU_FLAGS if f in flags) or "none of " + " ".join(CPU_FLAGS),
          "caps": " ".join(f"{k}={os.environ[k]}" for k in ISA_CAPS if k in os.environ) or "none",
          "aten": torch.backends.cpu.get_cpu_capability(), "threads": str(torch.get_num_threads()),
-         "native_bf16": str(cpu_has_fast_bf16()), "precision_auto": resolve_precision("auto", "cpu")}
+         "native_bf16": str(cpu_has_fast_bf16()), "precision_auto": resolve_precision("auto", "cpu"),
+         "encoder_auto": resolve_encoder_numerics("auto", "cpu", "random")}
     return {**d, **(library_isas() if probe_libraries else {})}
 
 
 def cpu_kind_line(probe_libraries: bool = True) -> str:
+    """:func:`describe_cpu` in one line, as CI's log and the benchmarks print it.
+
+    Args:
+        probe_libraries: also ask oneDNN and MKL (a subprocess).
+
+    Returns:
+        ``"CPU kind: cpu ...; flags ...; ..."``.
+
+    Example:
+        >>> cpu_kind_line(probe_libraries=False).startswith("CPU kind: cpu ")
+        True
+    """
     return "CPU kind: " + "; ".join(f"{k} {v}" for k, v in describe_cpu(probe_libraries).items())

@@ -33,6 +33,12 @@ def bounding_radii(model: Any) -> tuple[np.ndarray, np.ndarray]:
 
     Mesh geoms are bounded by their vertices as this model holds them (a simplified render copy's vertices may
     move outside the original mesh's ``geom_rbound``); planes (``rbound`` 0, infinite) are never culled.
+
+    Args:
+        model: a ``mujoco.MjModel`` (the one the renderer draws).
+
+    Returns:
+        ``(geom radii, site radii)`` in metres, grown by a safety margin.
     """
     geom = np.asarray(model.geom_rbound, np.float64).copy()
     for g in np.flatnonzero(np.asarray(model.geom_type) == int(mujoco.mjtGeom.mjGEOM_MESH)):
@@ -52,6 +58,12 @@ class SceneGeoms:
 
     The layout is read off the bindings (field addresses of the first two geoms) and checked against them, so a
     MuJoCo whose ``mjvGeom`` differs raises here, at renderer creation, not silently in a frame.
+
+    Args:
+        scene: a ``mujoco.MjvScene`` (a renderer's ``scene``); the views point into its memory.
+
+    Raises:
+        RuntimeError: this MuJoCo lays ``mjvGeom`` out otherwise.
     """
 
     def __init__(self, scene: Any) -> None:
@@ -74,10 +86,25 @@ class SceneGeoms:
             raise RuntimeError("unexpected mjvGeom layout: type/objtype/objid/pos not at the offsets assumed")
 
     def kinds(self, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(type, objtype, objid)`` of the first ``n`` geoms (views)."""
+        """The kinds of the scene's first geoms.
+
+        Args:
+            n: how many geoms.
+
+        Returns:
+            ``(type, objtype, objid)``, int32 views (writing ``type`` writes the scene).
+        """
         return self.ints[:n, 0], self.ints[:n, 2], self.ints[:n, 3]
 
     def positions(self, n: int) -> np.ndarray:
+        """The world positions of the scene's first geoms.
+
+        Args:
+            n: how many geoms.
+
+        Returns:
+            float32 ``(n, 3)``, a view.
+        """
         return self.floats[:n, 11:14]
 
 
@@ -88,6 +115,9 @@ def cull_outside_frustum(geoms: SceneGeoms, radii: tuple[np.ndarray, np.ndarray]
         geoms: :class:`SceneGeoms` of an ``MjvScene`` just filled by ``mjv_updateScene`` (its camera set).
         radii: :func:`bounding_radii` of the model the scene was made from.
         aspect: the viewport's width / height (the frustum's horizontal extent follows it, as in ``mjr_render``).
+
+    Returns:
+        How many geoms were marked (0 for an orthographic camera or an empty scene).
     """
     scene = geoms.scene
     n = int(scene.ngeom)

@@ -15,6 +15,9 @@ def keep_triton_out() -> bool:
     triton when installed (the CUDA build of torch installs it). Triton only serves GPU ``torch.compile``, so on
     a CPU machine nothing is lost. ``RDINO_ALLOW_TRITON=1`` turns this off; it is also off when an NVIDIA
     device node exists (NVIDIA's EGL has no llvmpipe).
+
+    Returns:
+        Whether it blocked triton now (False: allowed, or imported already).
     """
     if os.environ.get("RDINO_ALLOW_TRITON") == "1" or os.path.exists("/dev/nvidiactl"):
         return False

@@ -7,7 +7,7 @@ of more than ``min_faces`` triangles are decimated (quadric edge collapse, ``fas
 addresses, counts shrink, everything else (bodies, geoms, cameras, materials) is the model's own. So the copy
 renders the sim model's ``MjData`` as it is (``Renderer(copy).update_scene(data)``) and physics never sees the
 simplified meshes. Decimation is deterministic (same input bytes, same output), cached per process by the
-mesh's bytes. :class:`~.render.RenderSpec` ``mesh_keep`` selects it, so collection, training data and shaping
+mesh's bytes. :class:`~.spec.RenderSpec` ``mesh_keep`` selects it, so collection, training data and shaping
 agree and heads record it.
 
 Example:
@@ -35,13 +35,36 @@ MIN_FACES = 200
 
 
 def check_keep(keep: float) -> float:
+    """The fraction of triangles to keep, validated.
+
+    Args:
+        keep: the fraction.
+
+    Returns:
+        ``keep`` as a float.
+
+    Raises:
+        ValueError: ``keep`` is not in (0, 1].
+    """
     if not 0.0 < float(keep) <= 1.0:
         raise ValueError(f"mesh_keep must be in (0, 1] (the fraction of each mesh's triangles kept), got {keep}")
     return float(keep)
 
 
 def simplified_model(model: Any, keep: float, min_faces: int = MIN_FACES) -> Any:
-    """A copy of ``model`` with every mesh over ``min_faces`` triangles decimated to ``keep`` of its faces."""
+    """A copy of ``model`` with every mesh over ``min_faces`` triangles decimated to ``keep`` of its faces.
+
+    Args:
+        model: a ``mujoco.MjModel`` (not changed).
+        keep: the fraction of each mesh's faces kept, in (0, 1] (1: an unchanged copy).
+        min_faces: meshes with at most this many triangles are left as they are.
+
+    Returns:
+        The copy (render it with the original model's ``MjData``).
+
+    Raises:
+        ValueError: ``keep`` is not in (0, 1].
+    """
     keep = check_keep(keep)
     out = copy.deepcopy(model)
     if keep == 1.0:
@@ -88,7 +111,14 @@ def _decimate(vert_bytes: bytes, face_bytes: bytes, keep: float) -> tuple[np.nda
 
 def mesh_digest(model: Any) -> str:
     """sha256 of the model's visual-mesh arrays as rendered (vertices, faces, normals, counts): tests and
-    benchmarks use it to show two processes simplified the same meshes to the same bytes."""
+    benchmarks use it to show two processes simplified the same meshes to the same bytes.
+
+    Args:
+        model: a ``mujoco.MjModel``.
+
+    Returns:
+        The hex digest.
+    """
     h = hashlib.sha256()
     for i in range(model.nmesh):
         va, vn = int(model.mesh_vertadr[i]), int(model.mesh_vertnum[i])
@@ -100,4 +130,12 @@ def mesh_digest(model: Any) -> str:
 
 
 def triangle_count(model: Any) -> int:
+    """The model's mesh triangles, all meshes together.
+
+    Args:
+        model: a ``mujoco.MjModel``.
+
+    Returns:
+        The count.
+    """
     return int(np.asarray(model.mesh_facenum).sum())

@@ -63,7 +63,17 @@ def _body_id(model: Any, name: str, what: str) -> int:
 
 def place_virtual_camera(self: VirtualCamera, scene: Any, model: Any, data: Any) -> None:
     """Put a body-fixed camera's pose into ``scene`` (after ``update_scene``): its world position, forward
-    (-z) and up (+y) axes from the body's current pose, and the headlight with it."""
+    (-z) and up (+y) axes from the body's current pose, and the headlight with it.
+
+    Args:
+        self: the camera (nothing is done unless it has a ``body``).
+        scene: the renderer's ``mujoco.MjvScene``.
+        model: the ``mujoco.MjModel``.
+        data: the ``mujoco.MjData`` of the state being rendered.
+
+    Raises:
+        ValueError: the camera's body is not one of the model's.
+    """
     if self.body is None:
         return
     b = _body_id(model, self.body, "body")
@@ -78,7 +88,18 @@ def place_virtual_camera(self: VirtualCamera, scene: Any, model: Any, data: Any)
             scene.lights[i].pos[:], scene.lights[i].dir[:] = pos, -xmat[:, 2]
 
 def virtual_mjv_camera(self: VirtualCamera, model: Any) -> Any:
-    """The ``mujoco.MjvCamera`` for ``model`` (a clear error when ``track_body`` is not one of its bodies)."""
+    """The ``mujoco.MjvCamera`` of a virtual camera.
+
+    Args:
+        self: the camera.
+        model: the ``mujoco.MjModel`` it looks into.
+
+    Returns:
+        A free or tracking ``MjvCamera`` (a body-fixed camera is posed per frame by :func:`place_virtual_camera`).
+
+    Raises:
+        ValueError: ``track_body`` or ``body`` is not one of the model's bodies.
+    """
     cam = mujoco.MjvCamera()
     cam.distance, cam.azimuth, cam.elevation = self.distance, self.azimuth, self.elevation
     cam.lookat[:] = self.lookat
@@ -171,7 +192,17 @@ def release_renderers() -> None:
 _ATEXIT_REGISTERED = False
 
 def mujoco_handles(env: Any) -> tuple[Any, Any]:
-    """``(model, data)`` of a gymnasium MuJoCo env (through wrappers), or a clear error."""
+    """The MuJoCo model and data of a gymnasium MuJoCo env (through wrappers).
+
+    Args:
+        env: the env (``env.unwrapped.model`` and ``env.unwrapped.data`` are read).
+
+    Returns:
+        ``(model, data)``.
+
+    Raises:
+        TypeError: it is not a MuJoCo env.
+    """
     base = getattr(env, "unwrapped", env)
     model, data = getattr(base, "model", None), getattr(base, "data", None)
     if model is None or data is None or not hasattr(model, "ncam"):
@@ -182,6 +213,14 @@ def mujoco_handles(env: Any) -> tuple[Any, Any]:
 
 
 def camera_names(model: Any) -> list[str]:
+    """The model's named cameras.
+
+    Args:
+        model: a ``mujoco.MjModel``.
+
+    Returns:
+        Their names, in the model's order.
+    """
     return [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_CAMERA, i) for i in range(model.ncam)]
 
 
@@ -191,13 +230,25 @@ class MultiViewRenderer:
     Works for any gymnasium MuJoCo env exposing ``model``/``data`` (Meta-World included). Frames are uint8
     ``(H, W, 3)``, upright. Constant frames raise :class:`BlankFrameError`.
 
+    Args:
+        spec: the cameras and pixel settings.
+        cull: skip the geoms outside each camera's view frustum (fast specs only; the same frame bytes); None: on
+            unless ``RDINO_FRUSTUM_CULL=0``.
+
     Example:
+        gymnasium's Hopper names one camera, ``track``; a virtual camera adds a side view:
+
         >>> import gymnasium as gym
-        >>> env = gym.make("InvertedPendulum-v5")
+        >>> from rewarding_dino_gym import MultiViewRenderer, RenderSpec
+        >>> env = gym.make("Hopper-v5")
         >>> _ = env.reset(seed=0)
-        >>> r = MultiViewRenderer(RenderSpec(cameras=("track",), width=32, height=32))  # doctest: +SKIP
-        >>> [f.shape for f in r.render(env)]  # doctest: +SKIP
-        [(32, 32, 3)]
+        >>> spec = RenderSpec(cameras=("track", "side"), width=32, height=32, rotate180=(),
+        ...                   virtual_cameras={"side": {"track_body": "torso", "distance": 3.0, "elevation": 0.0}})
+        >>> r = MultiViewRenderer(spec)
+        >>> r.check_cameras(env)
+        >>> [f.shape for f in r.render(env)]
+        [(32, 32, 3), (32, 32, 3)]
+        >>> env.close()
     """
 
     def __init__(self, spec: RenderSpec, cull: bool | None = None) -> None:
@@ -208,6 +259,16 @@ class MultiViewRenderer:
         self._nominal: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 
     def check_cameras(self, env: Any) -> None:
+        """Check, before the first frame, that ``env`` has every camera of the spec.
+
+        Args:
+            env: a MuJoCo env.
+
+        Raises:
+            TypeError: it is not a MuJoCo env.
+            ValueError: a camera is neither one of its named cameras nor a virtual one of the spec, or a virtual
+                camera's body is not one of its bodies.
+        """
         model, _ = mujoco_handles(env)
         names = camera_names(model)
         unknown = [c for c in self.spec.cameras if c not in names and c not in self.spec.virtual_cameras]
@@ -218,6 +279,19 @@ class MultiViewRenderer:
             virtual_mjv_camera(v, model)  # a track_body the model lacks fails here, not mid-episode
 
     def render(self, env: Any) -> list[np.ndarray]:
+        """The spec's views of ``env``'s current state.
+
+        Args:
+            env: a MuJoCo env.
+
+        Returns:
+            One uint8 ``(height, width, 3)`` frame per camera, in the spec's order, upright.
+
+        Raises:
+            TypeError: it is not a MuJoCo env.
+            ValueError: an unknown camera.
+            BlankFrameError: a frame came out constant.
+        """
         model, data = mujoco_handles(env)
         s = self.spec
         entry = _get_renderer(model, s.width, s.height, s.fast, s.mesh_keep)
@@ -252,9 +326,19 @@ class MultiViewRenderer:
 
     # ------------------------------------------------------------------------------- gripper-camera jitter
     def jitter_gripper_camera(self, env: Any, rng: np.random.Generator) -> np.ndarray:
-        """Offset the gripper camera's pose within the spec's bounds; returns ``[dx, dy, dz, rx, ry, rz]``.
+        """Offset the gripper camera's pose within the spec's bounds (``jitter_pos``, ``jitter_rot_deg``).
 
         Offsets are applied to the nominal pose (remembered on first use), so they never accumulate.
+
+        Args:
+            env: a MuJoCo env (its model's camera pose is changed).
+            rng: draws the offsets.
+
+        Returns:
+            ``[dx, dy, dz, rx, ry, rz]`` (m, degrees), float32.
+
+        Raises:
+            ValueError: the gripper camera is virtual or not one of the model's.
         """
         model, _ = mujoco_handles(env)
         if self.spec.gripper_camera in self.spec.virtual_cameras:

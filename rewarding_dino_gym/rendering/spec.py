@@ -37,10 +37,16 @@ class VirtualCamera:
     Attributes:
         lookat: the point looked at, world frame (m); free cameras only.
         distance: from ``lookat`` (m).
-        azimuth / elevation: viewing angles (degrees, MuJoCo's free-camera convention).
+        azimuth: viewing angle about the vertical (degrees, MuJoCo's free-camera convention).
+        elevation: viewing angle above the horizontal (degrees; negative looks down).
         track_body: follow this body's position (MuJoCo's tracking camera), keeping the viewing angles.
         body: fix the camera to this body (position and orientation).
-        body_pos / body_quat: the camera's pose in the body's frame (m; w, x, y, z).
+        body_pos: the camera's position in the body's frame (m).
+        body_quat: the camera's orientation in the body's frame (w, x, y, z).
+
+    Raises:
+        ValueError: ``lookat``/``body_pos`` not 3-d, ``body_quat`` not 4-d, ``distance <= 0``, or both ``body``
+            and ``track_body``.
 
     Example:
         >>> VirtualCamera(lookat=(0.0, 0.6, 0.1), distance=1.2, azimuth=90, elevation=-30).lookat
@@ -71,8 +77,9 @@ class RenderSpec:
     """How frames are rendered. Stored in datasets and model configs.
 
     Attributes:
-        cameras: named MuJoCo cameras, in view order.
-        width, height: pixels.
+        cameras: named MuJoCo cameras (or :attr:`virtual_cameras`), in view order.
+        width: pixels.
+        height: pixels.
         fast: shadows, reflections and MSAA off (~10x faster; a model must be scored with what it was trained on).
         rotate180: cameras whose frames are turned 180 degrees (Meta-World's corner cameras are upside down).
         gripper_camera: the camera whose pose is jittered per episode during collection.
@@ -84,6 +91,10 @@ class RenderSpec:
         virtual_cameras: camera name -> :class:`VirtualCamera`, for cameras the model does not name (a JSON
             object on the command line, e.g. {"front": {"lookat": [0, 0.6, 0.1], "distance": 1.2}}); left out of
             ``to_dict`` when empty, so older records stay equal.
+
+    Raises:
+        ValueError: no camera, a camera twice, a non-positive size, a negative jitter bound or ``mesh_keep``
+            outside (0, 1].
 
     Example:
         >>> spec = RenderSpec(cameras=("gripperPOV", "corner2"), width=512, height=512)
@@ -119,6 +130,11 @@ class RenderSpec:
         self.mesh_keep = check_keep(self.mesh_keep)
 
     def to_dict(self) -> dict[str, Any]:
+        """The spec as a JSON-able dict (what datasets and heads record).
+
+        Returns:
+            Field name -> value (tuples as lists; ``mesh_keep`` 1 and empty ``virtual_cameras`` left out).
+        """
         d = asdict(self)
         d["cameras"], d["rotate180"] = list(self.cameras), list(self.rotate180)
         if d["mesh_keep"] == 1.0:  # the field's default: records from before it existed stay byte-equal
@@ -132,13 +148,36 @@ class RenderSpec:
         return d
 
     def pixels_match(self, other: RenderSpec) -> list[str]:
-        """Fields (other than camera choice and jitter bounds) whose values differ: [] if pixels agree."""
+        """The pixel settings (all but camera choice and jitter bounds) in which two specs differ.
+
+        Args:
+            other: the other spec.
+
+        Returns:
+            The fields whose values differ; [] when the pixels agree.
+        """
         keys = ("width", "height", "fast", "rotate180", "mesh_keep", "virtual_cameras")
         return [k for k in keys if getattr(self, k) != getattr(other, k)]
 
     def with_cameras(self, cameras: tuple[str, ...] | list[str]) -> RenderSpec:
+        """The same pixels from other cameras.
+
+        Args:
+            cameras: the cameras, in view order.
+
+        Returns:
+            A new spec.
+
+        Example:
+            >>> RenderSpec().with_cameras(["corner2"]).cameras
+            ('corner2',)
+        """
         return RenderSpec(**{**self.to_dict(), "cameras": tuple(cameras)})
 
     def nominal(self) -> RenderSpec:
-        """The same pixels without camera-pose jitter (jitter is training-data augmentation, not scoring)."""
+        """The same pixels without camera-pose jitter (jitter is training-data augmentation, not scoring).
+
+        Returns:
+            A new spec, ``jitter_pos`` and ``jitter_rot_deg`` 0.
+        """
         return RenderSpec(**{**self.to_dict(), "jitter_pos": 0.0, "jitter_rot_deg": 0.0})

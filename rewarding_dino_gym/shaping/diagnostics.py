@@ -15,10 +15,6 @@ CSV, stdout, whatever the run configured) and appends one row to its own CSV:
 
 When shaping does not help, a low ``phi_spearman`` says the potential is wrong on the visited states; a high one
 with a small ``phi_std`` says the scale is too small to matter next to the success reward.
-
-Example:
-    >>> from stable_baselines3 import PPO  # doctest: +SKIP
-    >>> PPO("MlpPolicy", venv).learn(100_000, callback=ShapingDiagnostics("runs/diag.csv"))  # doctest: +SKIP
 """
 
 from __future__ import annotations
@@ -40,7 +36,28 @@ FIELDS = ("steps", "states", "phi_mean", "phi_std", "phi_spearman", "shaping_mea
 
 def rollout_statistics(potentials: np.ndarray, env_rewards: np.ndarray, shaping: np.ndarray,
                        success: np.ndarray) -> dict[str, float]:
-    """The diagnostics of one rollout's states (1-d arrays of equal length; ``env_rewards`` may be all NaN)."""
+    """The diagnostics of one rollout's states.
+
+    Args:
+        potentials: phi of each state.
+        env_rewards: the env's analytic reward of each state (NaN where it has none; may be all NaN).
+        shaping: the shaping term of each step.
+        success: 1 where the step succeeded, else 0.
+
+    Returns:
+        ``states``, ``phi_mean``, ``phi_std``, ``phi_spearman`` (pooled), ``shaping_mean``, ``env_reward_mean``,
+        ``success_rate`` (NaN where there is nothing to average).
+
+    Raises:
+        ValueError: the arrays differ in length.
+
+    Example:
+        >>> import numpy as np
+        >>> stats = rollout_statistics(np.array([0.1, 0.2, 0.4]), np.array([1.0, 2.0, 5.0]), np.zeros(3),
+        ...                            np.array([0, 0, 1]))
+        >>> stats["phi_spearman"], round(stats["success_rate"], 3)
+        (1.0, 0.333)
+    """
     n = len(potentials)
     if not (len(env_rewards) == len(shaping) == len(success) == n):
         raise ValueError(f"arrays of unequal length: {n}, {len(env_rewards)}, {len(shaping)}, {len(success)}")
@@ -53,7 +70,15 @@ def rollout_statistics(potentials: np.ndarray, env_rewards: np.ndarray, shaping:
 
 
 def spearman(potentials: np.ndarray, env_rewards: np.ndarray) -> float:
-    """Spearman's rho over the states with a finite analytic reward; NaN with < 3 of them or a constant side."""
+    """Spearman's rho over the states with a finite analytic reward.
+
+    Args:
+        potentials: phi of each state.
+        env_rewards: the analytic reward of each state (NaN: none).
+
+    Returns:
+        Spearman's rho; NaN with fewer than 3 finite rewards, or when either side is constant.
+    """
     finite = np.isfinite(env_rewards)
     if finite.sum() > 2 and np.ptp(potentials[finite]) > 0 and np.ptp(env_rewards[finite]) > 0:
         return float(spearmanr(potentials[finite], env_rewards[finite]).statistic)
@@ -66,15 +91,26 @@ class ShapingDiagnostics(BaseCallback):
     Args:
         csv_path: rows are appended (a resumed run continues the file); ``None``: SB3's logger only.
         analytic_key: info key of the env's analytic reward (``original_env_rew``, kept by every rdino wrapper).
+        verbose: SB3's callback verbosity.
 
     States that ended an episode by termination are skipped (their potential is 0 by the PBRS convention, not
-    a score of the state).
+    a score of the state). ``history`` holds every rollout's statistics (one dict per rollout, the CSV's columns).
 
     Example:
-        >>> callback = ShapingDiagnostics("runs/ppo/diagnostics.csv")
-        >>> PPO("MlpPolicy", shaped_venv).learn(100_000, callback=callback)  # doctest: +SKIP
-        >>> callback.history[-1]["phi_spearman"]  # doctest: +SKIP
-        0.61
+        >>> import tempfile
+        >>> from pathlib import Path
+        >>> import gymnasium as gym
+        >>> from gymnasium.vector import AutoresetMode
+        >>> from stable_baselines3 import PPO
+        >>> from rewarding_dino_gym import SB3VecEnv, ShapingDiagnostics
+        >>> envs = gym.make_vec("RewardingDINO/window-close-v3", num_envs=2, potential="analytic",
+        ...                     autoreset_mode=AutoresetMode.SAME_STEP)
+        >>> csv_path = Path(tempfile.mkdtemp()) / "diagnostics.csv"
+        >>> callback = ShapingDiagnostics(csv_path)
+        >>> _ = PPO("MlpPolicy", SB3VecEnv(envs), n_steps=16, batch_size=32, seed=0).learn(32, callback=callback)
+        >>> callback.history[-1]["states"], read_diagnostics(csv_path)["steps"].tolist()
+        (32.0, [32.0])
+        >>> envs.close()
     """
 
     def __init__(self, csv_path: str | Path | None = None, analytic_key: str = "original_env_rew",
@@ -133,8 +169,18 @@ class ShapingDiagnostics(BaseCallback):
 
 
 def read_diagnostics(path: str | Path) -> dict[str, np.ndarray]:
-    """A diagnostics CSV as columns of floats (the columns it has: older files lack the per-episode ones and
-    their ``phi_spearman`` is the pooled one)."""
+    """A diagnostics CSV (:class:`ShapingDiagnostics`'s) as columns of floats.
+
+    Args:
+        path: the CSV.
+
+    Returns:
+        Column name -> one float per rollout, for the columns it has (older files lack the per-episode ones and
+        their ``phi_spearman`` is the pooled one).
+
+    Raises:
+        ValueError: the file has no rows.
+    """
     with open(path, newline="") as f:
         rows = list(csv.DictReader(f))
     if not rows:

@@ -1,7 +1,7 @@
 """Batched potential-based shaping for gymnasium vector envs (``SyncVectorEnv``/``AsyncVectorEnv``, CleanRL style).
 
 :class:`PBRSVectorWrapper` is a ``gymnasium.vector.VectorWrapper`` that scores every sub-env in **one** encoder
-pass per vector step. Each sub-env renders its own views inside the sub-env (:class:`~.shaping.RenderViews`),
+pass per vector step. Each sub-env renders its own views inside the sub-env (:class:`~.pbrs.RenderViews`),
 so the terminal frame of a finished episode is rendered before gymnasium resets it, and an ``AsyncVectorEnv``
 renders in its worker processes. Both autoreset modes of gymnasium 1.x are handled, read from
 ``metadata["autoreset_mode"]`` as gymnasium's own vector reward wrappers do:
@@ -12,16 +12,14 @@ renders in its worker processes. Both autoreset modes of gymnasium 1.x are handl
 * ``SAME_STEP``: the reset happens inside step t; the reached state's observation and info are in
   ``info["final_obs"]``/``info["final_info"]``, its frames in ``info["final_info"]["rdino/frames"]``.
 
-The reward of every real transition is the one rule :func:`~.shaping.pbrs` that the single-env and SB3 wrappers
-apply, so the results equal N single-env :class:`~.shaping.PBRSRewardWrapper` (tests, both modes, Sync and
+The reward of every real transition is the one rule :func:`~.pbrs.pbrs` that the single-env and SB3 wrappers
+apply, so the results equal N single-env :class:`~.pbrs.PBRSRewardWrapper` (tests, both modes, Sync and
 Async). ``info`` gains the arrays ``original_env_rew``, ``rdino/potential``, ``rdino/shaping``,
 ``rdino/base_reward`` (with gymnasium's ``_key`` masks).
 
-Example:
-    >>> envs = make_shaped_vector_env([lambda: make_metaworld_env("drawer-open-v3")] * 4, model,  # doctest: +SKIP
-    ...                               "open the drawer", vectorization="async")
-    >>> obs, info = envs.reset(seed=0)  # doctest: +SKIP
-    >>> obs, reward, terminated, truncated, info = envs.step(envs.action_space.sample())  # doctest: +SKIP
+A registered id's vector env (``gym.make_vec("RewardingDINO/drawer-open-v3", num_envs=4)``, or
+:func:`rewarding_dino_gym.make.make_shaped_vec`) is this wrapper; :meth:`PBRSVectorWrapper.from_env_fns` shapes
+your own envs.
 """
 
 from __future__ import annotations
@@ -35,7 +33,6 @@ import torch
 from gymnasium.core import ActType, ObsType
 from gymnasium.vector import AsyncVectorEnv, AutoresetMode, SyncVectorEnv, VectorEnv, VectorWrapper
 
-from rewarding_dino_gym._deprecated import renamed
 from rewarding_dino_gym.shaping.overlap import default_overlap, overlapped_step
 from rewarding_dino_gym.shaping.pbrs import (
     DEFAULT_BASE_REWARD,
@@ -61,20 +58,37 @@ class PBRSVectorWrapper(VectorWrapper[ObsType, ActType, ObsType, ActType], gym.u
 
     Args:
         env: a vector env whose sub-envs are wrapped in ``RenderViews(env, model.config.render.nominal())``
-            (:func:`make_shaped_vector_env` builds one).
-        model: the ``RewardModel``; ``prompt``: the goal text.
-        gamma: the learner's discount. ``scale``: multiplies the shaping term (defaults: :mod:`.shaping`'s).
+            (:meth:`from_env_fns` builds one).
+        model: the ``RewardModel``.
+        prompt: the goal text.
+        gamma: the learner's discount (default :data:`~rewarding_dino_gym.common.defaults.DEFAULT_GAMMA`).
+        scale: multiplies the shaping term (default :data:`~rewarding_dino_gym.common.defaults.DEFAULT_SCALE`).
         base_reward: ``"success"`` (``info["success"]``), ``"env"`` or ``f(obs, reward, info)`` per sub-env.
         overlap_groups: on a gymnasium ``AsyncVectorEnv``, step the sub-envs in this many groups and encode each
             group's frames while the next one steps (:mod:`.overlap`: same transitions and rewards; slower on a
             2-core CPU, so 1 by default: one encoder pass after every sub-env stepped).
 
+    Raises:
+        ValueError: ``gamma`` is not in (0, 1], the env's autoreset mode is ``DISABLED``, or ``overlap_groups > 1``
+            on an env that is not an ``AsyncVectorEnv``.
+
+    Warns:
+        OutsideTrainingWarning: ``prompt`` is not one of the model's training prompts.
+
     Example:
-        >>> from gymnasium.vector import AsyncVectorEnv  # doctest: +SKIP
-        >>> spec = model.config.render.nominal()  # doctest: +SKIP
-        >>> envs = AsyncVectorEnv([lambda: RenderViews(make_env(), spec)] * 8)  # doctest: +SKIP
-        >>> envs = PBRSVectorWrapper(envs, model, "open the drawer", scale=10)  # doctest: +SKIP
-        >>> obs, info = envs.reset(seed=0)  # doctest: +SKIP
+        >>> from gymnasium.vector import SyncVectorEnv
+        >>> from rewarding_dino_gym import PBRSVectorWrapper, RenderViews
+        >>> from rewarding_dino_gym.hub.load import load_head
+        >>> from rewarding_dino_gym.make import make_sparse
+        >>> model = load_head("rdino-surrogate-v2-s16d4-64m02-24task")  # a shipped head (rdino heads list)
+        >>> spec = model.config.render.nominal()
+        >>> envs = SyncVectorEnv([lambda: RenderViews(make_sparse("drawer-open-v3"), spec)] * 2)
+        >>> envs = PBRSVectorWrapper(envs, model, "open the drawer", scale=10)
+        >>> obs, info = envs.reset(seed=0)
+        >>> obs, reward, terminated, truncated, info = envs.step(envs.action_space.sample())
+        >>> reward.shape, info["rdino/potential"].shape
+        ((2,), (2,))
+        >>> envs.close()
     """
 
 
@@ -87,8 +101,37 @@ class PBRSVectorWrapper(VectorWrapper[ObsType, ActType, ObsType, ActType], gym.u
         """A gymnasium ``SyncVectorEnv``/``AsyncVectorEnv`` of your own ``env_fns``, each rendering the model's
         views, shaped in one encoder pass per step (``gym.make_vec`` of a registered id builds the same).
 
-        ``context``: the async workers' start method; "spawn" by default, since a forked child inherits the
-        parent's EGL/MuJoCo rendering state (see :mod:`rewarding_dino_gym.rendering.renderer`).
+        Args:
+            env_fns: one function per sub-env, each making a MuJoCo env with the model's cameras.
+            model: the ``RewardModel``.
+            prompt: the goal text.
+            gamma: the learner's discount.
+            scale: multiplies the shaping term.
+            base_reward: ``"success"``, ``"env"`` or ``f(obs, reward, info)``.
+            vectorization: ``"sync"`` (``SyncVectorEnv``) or ``"async"`` (``AsyncVectorEnv``, one worker process
+                per sub-env).
+            autoreset_mode: gymnasium's ``NEXT_STEP`` or ``SAME_STEP``.
+            context: the async workers' start method; "spawn" by default, since a forked child inherits the
+                parent's EGL/MuJoCo rendering state (see :mod:`rewarding_dino_gym.rendering.renderer`).
+            overlap_groups: as for the constructor (async only).
+
+        Returns:
+            The shaped vector env.
+
+        Raises:
+            ValueError: an unknown ``vectorization``, or as the constructor.
+
+        Example:
+            >>> from rewarding_dino_gym import PBRSVectorWrapper
+            >>> from rewarding_dino_gym.hub.load import load_head
+            >>> from rewarding_dino_gym.make import make_sparse
+            >>> model = load_head("rdino-surrogate-v2-s16d4-64m02-24task")
+            >>> envs = PBRSVectorWrapper.from_env_fns([lambda: make_sparse("drawer-open-v3")] * 2, model,
+            ...                                       "open the drawer")
+            >>> obs, info = envs.reset(seed=0)
+            >>> envs.num_envs, envs.prompt
+            (2, 'open the drawer')
+            >>> envs.close()
         """
         spec = model.config.render.nominal()
         venv = vector_env([lambda f=f: RenderViews(f(), spec) for f in env_fns], vectorization, autoreset_mode,
@@ -113,16 +156,43 @@ class PBRSVectorWrapper(VectorWrapper[ObsType, ActType, ObsType, ActType], gym.u
 
     @property
     def prompt(self) -> str:
+        """The current goal text."""
         return self.potential.prompt
 
     def reset(self, *, seed: int | list[int] | None = None,
               options: dict[str, Any] | None = None) -> tuple[ObsType, dict[str, Any]]:
+        """Reset every sub-env and compute phi of their first states (one encoder pass).
+
+        Args:
+            seed: passed to the vector env's ``reset`` (one seed, or one per sub-env).
+            options: passed to the vector env's ``reset``.
+
+        Returns:
+            The vector env's ``(obs, info)``.
+
+        Raises:
+            RuntimeError: a sub-env's info carries no rendered frames (not wrapped in ``RenderViews``).
+            ValueError: a potential is not finite.
+        """
         obs, info = self.env.reset(seed=seed, options=options)
         self._phi = check_finite(self.potential.from_frames(_frames(info, range(self.num_envs), "reset")), "reset")
         self._autoreset[:] = False
         return obs, info
 
     def step(self, actions: ActType) -> tuple[ObsType, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        """Step every sub-env and shape their rewards, all the reached states in one encoder pass.
+
+        Args:
+            actions: one action per sub-env.
+
+        Returns:
+            ``(obs, rewards, terminated, truncated, info)``: ``rewards`` float64 ``(num_envs,)``, 0 for a
+            ``NEXT_STEP`` reset step; ``info`` with the shaping keys (above).
+
+        Raises:
+            RuntimeError: a sub-env's info carries no rendered frames.
+            ValueError: a potential is not finite.
+        """
         (obs, env_rewards, terminated, truncated, info), tokens = self._step_and_encode(actions)
         n, done = self.num_envs, np.logical_or(terminated, truncated)
         everyone = range(n)
@@ -170,7 +240,15 @@ class PBRSVectorWrapper(VectorWrapper[ObsType, ActType, ObsType, ActType], gym.u
         return step, self.potential.encode(frames)
 
     def set_prompt(self, prompt: str) -> None:
-        """New goal for all sub-envs; the current potentials are recomputed from cached tokens (head pass)."""
+        """New goal for all sub-envs; the current potentials are recomputed from cached tokens (head pass).
+
+        Args:
+            prompt: the new goal text.
+
+        Raises:
+            RuntimeError: called before ``reset``.
+            ValueError: ``prompt`` is empty.
+        """
         if prompt != self.potential.prompt:
             self.potential.set_prompt(prompt)
             rescored = self.potential.rescore_cached()
@@ -192,7 +270,20 @@ def _frames(info: dict, envs: Sequence[int] | np.ndarray, where: str) -> list[li
 
 
 def env_info(info: dict, i: int) -> dict[str, Any]:
-    """Sub-env i's own info dict out of gymnasium's batched one (keys its mask marks present)."""
+    """Sub-env i's own info dict out of gymnasium's batched one (keys its mask marks present).
+
+    Args:
+        info: a vector env's batched info (nested dicts are split too; the frames are left out).
+        i: the sub-env.
+
+    Returns:
+        Sub-env i's info.
+
+    Example:
+        >>> import numpy as np
+        >>> env_info({"success": np.array([0.0, 1.0]), "_success": np.array([True, True])}, 1)
+        {'success': np.float64(1.0)}
+    """
     out = {}
     for key, value in info.items():
         if key.startswith("_") or key == FRAMES_KEY:
@@ -204,6 +295,15 @@ def env_info(info: dict, i: int) -> dict[str, Any]:
 
 
 def sub_obs(obs: Any, i: int) -> Any:
+    """Sub-env i's observation out of a batched one (an array, or dicts and tuples of them).
+
+    Args:
+        obs: the batched observation.
+        i: the sub-env.
+
+    Returns:
+        Sub-env i's observation, of the same structure.
+    """
     if isinstance(obs, dict):
         return {k: sub_obs(v, i) for k, v in obs.items()}
     if isinstance(obs, tuple):
@@ -229,14 +329,22 @@ def _record(info: dict, env_rewards: np.ndarray, potential: np.ndarray, shaping:
 
 def vector_env(env_fns: Sequence[Callable[[], gym.Env]], vectorization: str = "sync",
                autoreset_mode: AutoresetMode = AutoresetMode.NEXT_STEP, context: str | None = "spawn") -> VectorEnv:
-    """gymnasium's ``SyncVectorEnv`` (``"sync"``) or ``AsyncVectorEnv`` (``"async"``, workers started with
-    ``context``) of ``env_fns``."""
+    """gymnasium's ``SyncVectorEnv`` (``"sync"``) or ``AsyncVectorEnv`` (``"async"``) of ``env_fns``.
+
+    Args:
+        env_fns: one function per sub-env.
+        vectorization: ``"sync"`` or ``"async"``.
+        autoreset_mode: gymnasium's autoreset mode.
+        context: the async workers' start method.
+
+    Returns:
+        The vector env.
+
+    Raises:
+        ValueError: an unknown ``vectorization``.
+    """
     if vectorization not in ("sync", "async"):
         raise ValueError(f"vectorization must be 'sync' or 'async', got {vectorization!r}")
     if vectorization == "sync":
         return SyncVectorEnv(env_fns, autoreset_mode=autoreset_mode)
     return AsyncVectorEnv(env_fns, autoreset_mode=autoreset_mode, context=context)
-
-
-make_shaped_vector_env = renamed("rewarding_dino_gym.make_shaped_vector_env", PBRSVectorWrapper.from_env_fns,
-                                 "rewarding_dino_gym.PBRSVectorWrapper.from_env_fns")

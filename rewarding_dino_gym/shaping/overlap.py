@@ -1,8 +1,7 @@
 """A gymnasium ``AsyncVectorEnv`` step whose frames are encoded group by group while later groups still step.
 
 A shaped vector step has two phases that, done one after the other, leave part of the machine idle in each: the
-workers render (the main process waits), then the main process encodes every frame (the workers wait). On a
-2-core CPU at the RL configuration they are ~30 ms and ~40 ms of an ~80 ms step (``benchmarks/bench_roofline.py``).
+workers render (the main process waits), then the main process encodes every frame (the workers wait).
 :func:`overlapped_step` sends the actions to the sub-envs in groups: group k+1 starts when group k's results are
 in, and the main process encodes group k's frames (on one thread) while group k+1 steps. Each group's frames are
 encoded once, straight from its sub-envs' own info dicts (they never enter gymnasium's batched info), and the step
@@ -10,12 +9,8 @@ returns what ``AsyncVectorEnv.step`` returns, every sub-env stepped with its own
 transitions, observations and infos, and (up to float rounding of a smaller encoder batch) the same potentials as
 the one-pass path (tested, both autoreset modes).
 
-**Off by default** (``PBRSVectorWrapper(overlap_groups=1)``): on the 2-core AVX2-only EPYC it was slower in every
-form tried (8 envs, 64 px, 4 blocks: one pass 10.1-10.7 ms per env step; 2 / 3 / 4 / 8 groups 11.3-12.3 /
-12.6-12.7 / 12.5-16.3 / 18.9-19.7 ms; encoder on 1 or 2 threads beside the workers; workers niced or not). The
-encoder is compute-bound and scales over both cores, so a core given to the workers is taken from it, and the
-scheduler shares the cores fairly between the main process and the stepping workers (8 frames on one thread took
-43-47 ms beside them against 34 ms alone). It can pay where cores outnumber what the encoder uses; measure with
+**Off by default** (``PBRSVectorWrapper(overlap_groups=1)``): slower on 2 cores in every form measured
+(docs/results/benchmarks.md, "Roofline of a shaped env step"); measure with
 ``benchmarks/bench_roofline.py --overlap N`` before turning it on. It drives ``AsyncVectorEnv``'s own pipes and
 bookkeeping (gymnasium 1.x: ``parent_pipes``, ``_state``, ``_add_info``, ``_raise_if_errors``), so it runs only on
 that exact class.
@@ -49,12 +44,35 @@ Encode = Callable[[list[Frames]], torch.Tensor]
 
 
 def can_overlap(env: Any) -> bool:
-    """Whether :func:`overlapped_step` can drive ``env``: gymnasium's own ``AsyncVectorEnv``, not a subclass."""
+    """Whether :func:`overlapped_step` can drive a vector env.
+
+    Args:
+        env: any vector env.
+
+    Returns:
+        True only for gymnasium's own ``AsyncVectorEnv`` (not a subclass) with the internals the step drives.
+    """
     return type(env) is AsyncVectorEnv and all(hasattr(env, a) for a in ("parent_pipes", "_add_info", "_state"))
 
 
 def default_overlap(env: Any, groups: int | None) -> int:
-    """The overlap groups a wrapper uses: ``groups`` as given (checked), else the default."""
+    """The overlap groups a wrapper uses.
+
+    Args:
+        env: the vector env the wrapper shapes.
+        groups: the ``overlap_groups=`` argument; None: the default (:data:`DEFAULT_OVERLAP_GROUPS` where
+            :func:`can_overlap`, else 1).
+
+    Returns:
+        The number of groups.
+
+    Raises:
+        ValueError: ``groups`` < 1, or > 1 for an env :func:`overlapped_step` cannot drive.
+
+    Example:
+        >>> default_overlap(object(), None), default_overlap(object(), 1)
+        (1, 1)
+    """
     if groups is None:
         return DEFAULT_OVERLAP_GROUPS if can_overlap(env) else 1
     groups_of(1, groups)  # checks groups >= 1
@@ -65,7 +83,22 @@ def default_overlap(env: Any, groups: int | None) -> int:
 
 
 def groups_of(n: int, groups: int) -> list[np.ndarray]:
-    """``n`` sub-env indices in ``groups`` contiguous, near-equal groups (fewer when ``n < groups``)."""
+    """Sub-env indices in contiguous, near-equal groups.
+
+    Args:
+        n: the number of sub-envs.
+        groups: the number of groups (fewer when ``n < groups``).
+
+    Returns:
+        The groups' index arrays, in order.
+
+    Raises:
+        ValueError: ``groups`` < 1.
+
+    Example:
+        >>> [g.tolist() for g in groups_of(5, 2)], len(groups_of(2, 4))
+        ([[0, 1, 2], [3, 4]], 2)
+    """
     if groups < 1:
         raise ValueError(f"overlap_groups must be >= 1 (1: no overlap), got {groups}")
     return [g for g in np.array_split(np.arange(n), min(groups, n)) if len(g)]
@@ -76,11 +109,24 @@ def overlapped_step(env: AsyncVectorEnv, actions: Any, encode: Encode, groups: i
                                dict[int, torch.Tensor]]:
     """``env.step(actions)``, encoding each group's frames while the next group steps.
 
+    Args:
+        env: gymnasium's ``AsyncVectorEnv`` (:func:`can_overlap`), its sub-envs putting their frames in their
+            infos.
+        actions: the batched actions, one per sub-env.
+        encode: one encoder pass over a list of frame sets (one per sub-env state): tokens ``(M, V, T, D)``.
+        groups: the number of groups (1: step every sub-env, then encode once).
+
     Returns:
-        the step's ``(obs, rewards, terminated, truncated, info)`` (``info`` without the frames),
+        The step's ``(obs, rewards, terminated, truncated, info)`` (``info`` without the frames),
         the tokens ``(N, V, T, D)`` of every sub-env's current frames (after an autoreset: the new episode's),
         and, for the sub-envs a ``SAME_STEP`` autoreset reset in this step, the tokens ``(1, V, T, D)`` of the
         state they reached (``info["final_info"]``'s frames).
+
+    Raises:
+        AlreadyPendingCallError: the env is waiting for another call.
+        ValueError: ``groups`` < 1.
+        RuntimeError: a sub-env's info holds no rendered frames (wrap each sub-env in
+            :class:`~rewarding_dino_gym.shaping.views.RenderViews`).
     """
     env._assert_is_running()
     if env._state != AsyncState.DEFAULT:

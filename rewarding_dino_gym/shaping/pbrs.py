@@ -5,159 +5,62 @@ binary success by default (as in the paper). With phi a function of state this k
 learned phi sees only images, a partial observation, so the guarantee holds only as far as the cameras show
 the task-relevant state (docs/concepts/pbrs.md).
 
-Potentials:
-
-* :class:`ModelPotential`: a ``RewardModel`` and a prompt. Renders the model's cameras exactly as its training
-  data was rendered (its ``RenderSpec``, jitter off), one encoder pass per step; the tokens of the current
-  frame are kept, so a prompt change costs one head pass and no encoder pass. Raw scores have an arbitrary
-  scale: they are mapped to ~[0, 1] with the 5th/95th score percentiles stored at training time.
-* :class:`AnalyticPotential`: the env's analytic dense reward normalised to [0, 1] (Meta-World: / 10; an oracle).
-* any callable ``phi(env, obs, info) -> float``.
+The potentials (:mod:`~rewarding_dino_gym.shaping.potentials`: a learned head's, the analytic oracle, any
+callable) and the render-into-info wrapper of the batched paths (:mod:`~rewarding_dino_gym.shaping.views`) have
+modules of their own; their names are importable from here too.
 """
 
 from __future__ import annotations
 
-import warnings
 from collections.abc import Callable
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
-import torch
 from gymnasium.core import ActType, ObsType
 
 # The one set of shaping defaults (gamma, scale, base reward) lives in .defaults; re-exported here.
 from rewarding_dino_gym.common.defaults import DEFAULT_BASE_REWARD, DEFAULT_GAMMA, DEFAULT_SCALE, BaseReward  # noqa: F401
-from rewarding_dino_gym.rendering.renderer import MultiViewRenderer, mujoco_handles
-from rewarding_dino_gym.rendering.spec import RenderSpec
-
-NS = "rdino"  # info keys live under this namespace: rdino/potential, rdino/shaping, ...
-
-
-class OutsideTrainingWarning(UserWarning):
-    """A learned potential is used on a task or prompt its head was not trained on."""
-
-
-_WARNED: set[tuple[str, str]] = set()
-
-
-def warn_outside_training(model: Any, task: str | None = None, prompt: str | None = None,
-                          note: str | None = None) -> bool:
-    """Warn once per (model, task or prompt) when a model potential is used outside its training tasks/prompts.
-
-    A head trained on a few tasks gives untrained noise elsewhere, silently; this says so, naming its tasks.
-    ``note``: a sentence appended to the warning (the registered ids say whether any shipped head covers the task).
-    Returns whether it warned.
-    """
-    rec = model.config.training
-    tasks = list(rec.tasks)
-    key = str(model.config.encoder_fingerprint) + ":" + ",".join(tasks)
-    known = {p for ps in rec.prompts.values() for p in ps} | {p for ps in rec.held_out_prompts.values() for p in ps}
-    problem = None
-    if task is not None and tasks and task not in tasks:
-        problem, what = f"task {task!r}", task
-    elif prompt is not None and known and prompt not in known:
-        problem, what = f"prompt {prompt!r} (not one of its training prompts or their paraphrases)", prompt
-    if problem is None or (key, what) in _WARNED:
-        return False
-    _WARNED.add((key, what))
-    warnings.warn(f"the reward model was trained on tasks {tasks}, not on {problem}: its potential there is "
-                  "untested and may be noise; train a head on this task (rdino collect/embed/train) or pass "
-                  "potential='analytic' for an oracle" + (f". {note}" if note else ""), OutsideTrainingWarning,
-                  stacklevel=3)
-    return True
-
-
-class ModelPotential:
-    """phi(s) from a RewardModel: normalised score of the rendered views under the current prompt."""
-
-    def __init__(self, model: Any, prompt: str, normalise: bool = True) -> None:
-        self.model = model
-        # Score exactly what the model was trained on; camera jitter was augmentation, so the nominal pose here.
-        self.spec = model.config.render.nominal()
-        self.renderer = MultiViewRenderer(self.spec)
-        norm = model.config.training.score_percentiles if normalise else None
-        self.offset, self.span = (float(norm[0]), float(norm[1] - norm[0]) or 1.0) if norm else (0.0, 1.0)
-        self._goal = None
-        self.prompt = ""
-        self.set_prompt(prompt)
-        self._tokens = None
-
-    def set_prompt(self, prompt: str) -> None:
-        if not isinstance(prompt, str) or not prompt.strip():
-            raise ValueError(f"prompt must be a non-empty string, got {prompt!r}")
-        warn_outside_training(self.model, prompt=prompt)
-        self.prompt = prompt
-        self._goal = self.model.goal_embedding(prompt)
-
-    def check_env(self, env: gym.Env) -> None:
-        mujoco_handles(env)
-        self.renderer.check_cameras(env)
-
-    def frames(self, env: gym.Env) -> list[np.ndarray]:
-        return self.renderer.render(env)
-
-    def from_frames(self, frames: list[list[np.ndarray]]) -> np.ndarray:
-        """phi for several states' frames in one encoder pass; caches the tokens of every state given."""
-        return self.score(self.encode(frames))
-
-    def encode(self, frames: list[list[np.ndarray]]) -> torch.Tensor:
-        """Tokens ``(N, V, T, D)`` of N states' frames (each a list of the spec's views), one encoder pass."""
-        return self.model.encode_views([np.stack([f[v] for f in frames]) for v in range(len(self.spec.cameras))])
-
-    def score(self, tokens: torch.Tensor) -> np.ndarray:
-        """phi ``(N,)`` of tokens from :meth:`encode` (one head pass); caches them for :meth:`rescore_cached`."""
-        self._tokens = tokens
-        return self._head(tokens)
-
-    def _head(self, tokens: Any) -> np.ndarray:
-        with torch.inference_mode():
-            s = self.model.head(tokens, self._goal).float().cpu().numpy()
-        return (s - self.offset) / self.span
-
-    def rescore_cached(self) -> np.ndarray:
-        """phi of the last scored state(s) under the current prompt: a head pass, no encoder pass."""
-        if self._tokens is None:
-            raise RuntimeError("no cached frame to rescore; call reset() first")
-        return self._head(self._tokens)
-
-    def __call__(self, env: gym.Env, obs: Any, info: dict) -> float:
-        return float(self.from_frames([self.frames(env)])[0])
-
-
-class AnalyticPotential:
-    """The env's analytic dense reward of the current state, divided by ``reward_max``.
-
-    Works on any env with Meta-World's ``evaluate_state(obs, action) -> (reward, info)`` (Meta-World's and the
-    pick-cube env). ``reward_max`` None: the env's ``reward_max`` attribute if it has one (pick-cube: 1), else
-    Meta-World's 10. Evaluated with a zero action: Meta-World's step reward also depends on the action taken, and
-    a potential must be a function of the state alone.
-    """
-
-    METAWORLD_REWARD_MAX = 10.0
-
-    def __init__(self, reward_max: float | None = None) -> None:
-        self.reward_max = reward_max
-
-    def __call__(self, env: gym.Env, obs: Any, info: dict) -> float:
-        base = env.unwrapped
-        if not hasattr(base, "evaluate_state"):
-            raise TypeError(f"{type(base).__name__} has no evaluate_state(obs, action): the analytic potential "
-                            "needs a Meta-World or pick-cube env; pass a callable potential for other envs")
-        reward, _ = base.evaluate_state(obs, np.zeros(env.action_space.shape, np.float32))
-        scale = self.reward_max or float(getattr(base, "reward_max", self.METAWORLD_REWARD_MAX))
-        return float(reward) / scale
+from rewarding_dino_gym.common.warning_types import OutsideTrainingWarning  # noqa: F401  (re-exported)
+from rewarding_dino_gym.shaping.potentials import (  # noqa: F401  (re-exported: the wrappers' potentials)
+    AnalyticPotential,
+    ModelPotential,
+    make_potential,
+    warn_outside_training,
+)
+from rewarding_dino_gym.shaping.views import FRAMES_KEY, NS, RenderViews, no_frames_error  # noqa: F401  (re-exported)
 
 
 def check_gamma(gamma: float) -> float:
-    """The learner's discount, validated: shaping is potential-based only with the learner's own gamma."""
+    """The learner's discount, validated: shaping is potential-based only with the learner's own gamma.
+
+    Args:
+        gamma: the discount.
+
+    Returns:
+        ``gamma`` as a float.
+
+    Raises:
+        ValueError: ``gamma`` is not in (0, 1].
+    """
     if not 0.0 < float(gamma) <= 1.0:
         raise ValueError(f"gamma must be in (0, 1] (the learner's discount, SB3 PPO: {DEFAULT_GAMMA}), got {gamma}")
     return float(gamma)
 
 
 def check_finite(phi: Any, where: str) -> np.ndarray:
-    """Potentials as float64, refusing NaN/inf: a broken model or callable must not reach the learner as a reward."""
+    """Potentials as float64, refusing NaN/inf: a broken model or callable must not reach the learner as a reward.
+
+    Args:
+        phi: a potential or an array of them (one per sub-env).
+        where: what they are of (``"reset"``, ``"s'"``), for the error.
+
+    Returns:
+        ``phi`` as a float64 array.
+
+    Raises:
+        ValueError: a value is NaN or infinite (the message names the sub-envs).
+    """
     arr = np.asarray(phi, dtype=np.float64)
     bad = np.flatnonzero(~np.isfinite(arr.reshape(-1)))
     if len(bad):
@@ -174,6 +77,27 @@ def pbrs(phi: Any, phi_next: Any, terminated: Any, base: Any, gamma: float,
     ``reward = base + scale * (gamma * phi' - phi)`` with ``phi' = 0`` at a true terminal state: a terminal state
     has no future, or the agent could be paid for ending episodes. On truncation the episode is cut, not finished:
     the learner bootstraps from s', so ``phi(s')`` stays real.
+
+    Args:
+        phi: phi(s), a scalar or one per sub-env.
+        phi_next: phi(s'), the same shape (ignored where ``terminated``).
+        terminated: whether s' is a true terminal state.
+        base: the base reward of the transition.
+        gamma: the learner's discount.
+        scale: multiplies the shaping term.
+
+    Returns:
+        ``(reward, shaping, phi')`` as float64 arrays: ``phi'`` is 0 where ``terminated``.
+
+    Raises:
+        ValueError: ``phi`` or a non-terminal ``phi_next`` is not finite.
+
+    Example:
+        >>> reward, shaping, phi_next = pbrs(0.2, 0.5, False, 0.0, gamma=0.99, scale=10)
+        >>> round(float(reward), 3), round(float(shaping), 3), float(phi_next)
+        (2.95, 2.95, 0.5)
+        >>> pbrs([0.2, 0.2], [0.5, 0.5], [False, True], [0.0, 1.0], 0.99, 10)[0].round(3).tolist()
+        [2.95, -1.0]
     """
     phi_next = np.where(np.asarray(terminated, bool), 0.0, check_finite(phi_next, "s'"))
     shaping = float(scale) * (float(gamma) * phi_next - check_finite(phi, "s"))
@@ -182,7 +106,16 @@ def pbrs(phi: Any, phi_next: Any, terminated: Any, base: Any, gamma: float,
 
 def record_shaping(info: dict, env_reward: float, potential: float, shaping: float, base: float,
                    prompt: str | None) -> None:
-    """The info keys every shaping wrapper adds (single-env and vectorised alike)."""
+    """The info keys every shaping wrapper adds (single-env and vectorised alike), written into ``info``.
+
+    Args:
+        info: one env's step info.
+        env_reward: the env's own reward (``original_env_rew``).
+        potential: phi(s') (``rdino/potential``).
+        shaping: the shaping term (``rdino/shaping``).
+        base: the base reward (``rdino/base_reward``).
+        prompt: the goal text (``rdino/prompt``), None without a model potential.
+    """
     info["original_env_rew"] = float(env_reward)
     info[f"{NS}/potential"] = float(potential)
     info[f"{NS}/shaping"] = float(shaping)
@@ -191,6 +124,21 @@ def record_shaping(info: dict, env_reward: float, potential: float, shaping: flo
 
 
 def base_reward_value(kind: BaseReward, obs: Any, env_reward: float, info: dict) -> float:
+    """The base reward of one transition, the part shaping adds to.
+
+    Args:
+        kind: ``"success"`` (``info["success"]``), ``"env"`` (the env's reward) or ``f(obs, env_reward, info)``.
+        obs: the reached state's observation.
+        env_reward: the env's own reward.
+        info: the step's info.
+
+    Returns:
+        The base reward.
+
+    Raises:
+        KeyError: ``"success"`` and ``info`` has no ``success``.
+        ValueError: an unknown ``kind``.
+    """
     if callable(kind):
         return float(kind(obs, env_reward, info))
     if kind == "success":
@@ -209,6 +157,9 @@ class Shared:
     gymnasium deep-copies a wrapper's recorded arguments into every ``env.spec`` and, on ``env.spec.make()``,
     compares them with the remade env's: a deep-copied model is another object, never equal, so remaking failed,
     and copying a model per spec is waste. ``Shared`` copies as itself and compares by identity of what it holds.
+
+    Args:
+        obj: the argument.
     """
 
     def __init__(self, obj: Any) -> None:
@@ -241,6 +192,15 @@ class PBRSRewardWrapper(gym.Wrapper[ObsType, ActType, ObsType, ActType], gym.uti
         base_reward: ``"success"`` (default, Meta-World's binary success), ``"env"`` or ``f(obs, r, info)``.
         prompt_schedule: ``f(step, info) -> prompt`` called after every step; chains reward functions.
 
+    Raises:
+        ValueError: ``gamma`` is not in (0, 1], no or an unknown potential, or a model potential without a prompt
+            or with cameras the env lacks.
+        TypeError: ``potential`` is not a model, ``"analytic"`` or a callable, or a model potential's env is not a
+            MuJoCo env.
+
+    Warns:
+        OutsideTrainingWarning: a model potential's prompt is not one of its training prompts.
+
     ``info`` keeps the env's reward under ``original_env_rew`` and ``success``, and adds ``rdino/potential``,
     ``rdino/shaping``, ``rdino/base_reward`` and ``rdino/prompt``.
 
@@ -272,10 +232,22 @@ class PBRSRewardWrapper(gym.Wrapper[ObsType, ActType, ObsType, ActType], gym.uti
 
     @property
     def prompt(self) -> str | None:
+        """The current goal text; None for a potential that takes none."""
         return getattr(self.potential, "prompt", None)
 
     def set_prompt(self, prompt: str) -> None:
-        """Switch goals mid-episode; phi(s) is recomputed under the new prompt from the cached frame."""
+        """Switch goals mid-episode; phi(s) is recomputed under the new prompt from the cached frame.
+
+        Args:
+            prompt: the new goal text.
+
+        Raises:
+            TypeError: the potential is not a ``RewardModel``.
+            ValueError: ``prompt`` is empty.
+
+        Warns:
+            OutsideTrainingWarning: ``prompt`` is not one of the model's training prompts.
+        """
         if not isinstance(self.potential, ModelPotential):
             raise TypeError("only a RewardModel potential takes prompts")
         if prompt != self.potential.prompt:
@@ -284,6 +256,18 @@ class PBRSRewardWrapper(gym.Wrapper[ObsType, ActType, ObsType, ActType], gym.uti
                 self._phi = float(self.potential.rescore_cached()[0])
 
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[Any, dict]:
+        """Reset the env and compute phi of its first state.
+
+        Args:
+            seed: passed to the env's ``reset``.
+            options: passed to the env's ``reset``.
+
+        Returns:
+            The env's ``(obs, info)``; ``info`` gains ``rdino/potential`` and ``rdino/prompt``.
+
+        Raises:
+            ValueError: the potential is not finite.
+        """
         obs, info = self.env.reset(seed=seed, options=options)
         self._t = 0
         self._phi = float(check_finite(self.potential(self.env, obs, info), "reset"))
@@ -292,6 +276,19 @@ class PBRSRewardWrapper(gym.Wrapper[ObsType, ActType, ObsType, ActType], gym.uti
         return obs, info
 
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict]:
+        """Step the env and shape its reward (phi of a terminal state is 0 and is not rendered).
+
+        Args:
+            action: the env's action.
+
+        Returns:
+            ``(obs, reward, terminated, truncated, info)``: ``reward`` is the shaped one; ``info`` gains
+            ``original_env_rew``, ``rdino/potential``, ``rdino/shaping``, ``rdino/base_reward``, ``rdino/prompt``.
+
+        Raises:
+            RuntimeError: ``reset`` was not called first.
+            ValueError: the potential is not finite.
+        """
         if self._phi is None:
             raise RuntimeError("call reset() before step()")
         obs, env_reward, terminated, truncated, info = self.env.step(action)
@@ -304,63 +301,4 @@ class PBRSRewardWrapper(gym.Wrapper[ObsType, ActType, ObsType, ActType], gym.uti
         self._t += 1
         if self.prompt_schedule is not None and not (terminated or truncated):
             self.set_prompt(self.prompt_schedule(self._t, info))
-        return obs, reward, terminated, truncated, info
-
-
-def make_potential(potential: Any, prompt: str | None) -> Any:
-    if potential is None:
-        raise ValueError("potential is required: a RewardModel (with prompt=...), 'analytic', or a callable")
-    if isinstance(potential, str):
-        if potential == "analytic":
-            return AnalyticPotential()
-        raise ValueError(f"unknown potential {potential!r}; use a RewardModel, 'analytic' or a callable")
-    if hasattr(potential, "score") and hasattr(potential, "encode_views"):
-        if prompt is None:
-            raise ValueError("a RewardModel potential needs prompt=..., e.g. 'open the drawer'")
-        return ModelPotential(potential, prompt)
-    if callable(potential):
-        return potential
-    raise TypeError(f"potential must be a RewardModel, 'analytic' or a callable, got {type(potential).__name__}")
-
-
-FRAMES_KEY = f"{NS}/frames"
-
-
-def no_frames_error(where: str, envs: list[int] | None = None) -> RuntimeError:
-    """The one error every vector wrapper raises when a sub-env's info carries no rendered frames."""
-    who = "the sub-envs" if envs is None else f"sub-env(s) {envs}"
-    return RuntimeError(f"no rendered frames in the {where} info of {who}: wrap each sub-env in "
-                        "RenderViews(env, model.config.render.nominal()) (make_shaped_vec does)")
-
-
-class RenderViews(gym.Wrapper):
-    """Puts the views of the state after every ``reset``/``step`` into ``info["rdino/frames"]``.
-
-    Example:
-        >>> env = RenderViews(env, RenderSpec(cameras=("gripperPOV", "corner")))  # doctest: +SKIP
-        >>> obs, info = env.reset()  # doctest: +SKIP
-        >>> [f.shape for f in info["rdino/frames"]]  # doctest: +SKIP
-        [(224, 224, 3), (224, 224, 3)]
-    """
-
-    def __init__(self, env: gym.Env, spec: RenderSpec) -> None:
-        super().__init__(env)
-        self.renderer = MultiViewRenderer(spec)
-        self.renderer.check_cameras(env)
-        self._reset_info: dict | None = None
-
-    def reset(self, **kwargs: Any) -> tuple[Any, dict]:
-        obs, info = self.env.reset(**kwargs)
-        info[FRAMES_KEY] = self.renderer.render(self.env)
-        self._reset_info = info
-        return obs, info
-
-    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict]:
-        # SB3's SubprocVecEnv worker re-sends the last reset info with every step: drop its frames once they have
-        # travelled, so each frame crosses the pipe once.
-        if self._reset_info is not None:
-            self._reset_info.pop(FRAMES_KEY, None)
-            self._reset_info = None
-        obs, reward, terminated, truncated, info = self.env.step(action)
-        info[FRAMES_KEY] = self.renderer.render(self.env)
         return obs, reward, terminated, truncated, info

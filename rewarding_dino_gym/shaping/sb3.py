@@ -6,7 +6,7 @@ reset: the terminal frame travels in the step's ``info`` and the new episode's f
 ``venv.reset_infos``. :class:`PBRSVecEnvWrapper` then scores all those frames in one encoder pass.
 
 Gymnasium's own vector envs (``SyncVectorEnv``/``AsyncVectorEnv``, CleanRL-style code) have their batched
-wrapper in :mod:`rewarding_dino_gym.shaping.gym_vector`; all of them apply the one shaping rule, :func:`~.shaping.pbrs`.
+wrapper in :mod:`rewarding_dino_gym.shaping.gym_vector`; all of them apply the one shaping rule, :func:`~.pbrs.pbrs`.
 
 :class:`SB3VecEnv` is the other direction: SB3 training on a gymnasium ``VectorEnv`` (``gym.make_vec`` of a
 registered id, built with ``autoreset_mode=SAME_STEP``, SB3's semantics: a finished sub-env is reset inside
@@ -24,7 +24,6 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecEnvWrapper, VecMonitor
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvStepReturn
 
-from rewarding_dino_gym._deprecated import renamed
 from rewarding_dino_gym.shaping.gym_vector import SHAPING_KEYS, env_info, sub_obs
 from rewarding_dino_gym.shaping.pbrs import (  # noqa: F401  (RenderViews, FRAMES_KEY: re-exported, their historical home)
     DEFAULT_BASE_REWARD,
@@ -46,13 +45,40 @@ from rewarding_dino_gym.shaping.pbrs import (  # noqa: F401  (RenderViews, FRAME
 class PBRSVecEnvWrapper(VecEnvWrapper):
     """SB3 VecEnvWrapper: ``base + scale * (gamma * phi(s') - phi(s))`` for every sub-env, batched.
 
-    The sub-envs must be wrapped in :class:`RenderViews` with the model's render spec (use
-    :func:`make_shaped_vec_env`). Same semantics as ``PBRSRewardWrapper``: phi of a truly terminal state is 0,
-    on truncation (``info["TimeLimit.truncated"]``) the real terminal frame's potential is used.
+    The sub-envs must be wrapped in :class:`~.pbrs.RenderViews` with the model's render spec (:meth:`from_env_fns`
+    does it). Same semantics as :class:`~.pbrs.PBRSRewardWrapper`: phi of a truly terminal state is 0, on
+    truncation (``info["TimeLimit.truncated"]``) the real terminal frame's potential is used. Each step's
+    ``infos[i]`` gains ``original_env_rew``, ``rdino/potential``, ``rdino/shaping``, ``rdino/base_reward`` and
+    ``rdino/prompt``.
+
+    Args:
+        venv: an SB3 ``VecEnv`` whose sub-envs render the model's views (``RenderViews``).
+        model: the ``RewardModel``.
+        prompt: the goal text.
+        gamma: the learner's discount.
+        scale: multiplies the shaping term.
+        base_reward: ``"success"``, ``"env"`` or ``f(obs, reward, info)`` per sub-env.
+
+    Raises:
+        ValueError: ``gamma`` is not in (0, 1].
+
+    Warns:
+        OutsideTrainingWarning: ``prompt`` is not one of the model's training prompts.
 
     Example:
-        >>> venv = make_shaped_vec_env(lambda: gym.make(...), 8, model, "open the drawer")  # doctest: +SKIP
-        >>> obs = venv.reset()  # doctest: +SKIP
+        >>> from stable_baselines3.common.vec_env import DummyVecEnv
+        >>> from rewarding_dino_gym import PBRSVecEnvWrapper, RenderViews
+        >>> from rewarding_dino_gym.hub.load import load_head
+        >>> from rewarding_dino_gym.make import make_sparse
+        >>> model = load_head("rdino-surrogate-v2-s16d4-64m02-24task")  # a shipped head (rdino heads list)
+        >>> spec = model.config.render.nominal()
+        >>> venv = DummyVecEnv([lambda: RenderViews(make_sparse("drawer-open-v3"), spec)] * 2)
+        >>> venv = PBRSVecEnvWrapper(venv, model, "open the drawer")
+        >>> obs = venv.reset()
+        >>> obs, rewards, dones, infos = venv.step([venv.action_space.sample() for _ in range(2)])
+        >>> rewards.shape, sorted(k for k in infos[0] if k.startswith("rdino/"))
+        ((2,), ['rdino/base_reward', 'rdino/potential', 'rdino/prompt', 'rdino/shaping'])
+        >>> venv.close()
     """
 
 
@@ -64,11 +90,34 @@ class PBRSVecEnvWrapper(VecEnvWrapper):
         """``n_envs`` copies of ``env_fn`` (or the given list: your own envs), each rendering the model's views,
         shaped in batch.
 
-        ``seed``: sub-env i's first reset gets ``seed + i`` (SB3's ``VecEnv.seed``; Meta-World envs from
-        :func:`~rewarding_dino_gym.tasks.factory.make_task_env` follow it). ``monitor``: wrap the result in SB3's
-        ``VecMonitor``, so the episode
-        returns SB3 logs (``ep_rew_mean``) are of the shaped reward the agent learns from, as ``make_vec_env``'s
-        ``Monitor`` would; attribute access (``set_prompt``, ``potential``) reaches the :class:`PBRSVecEnvWrapper`.
+        Args:
+            env_fn: makes one sub-env (a MuJoCo env with the model's cameras), or a list of such functions.
+            n_envs: how many copies of ``env_fn`` (ignored for a list).
+            model: the ``RewardModel``.
+            prompt: the goal text.
+            gamma: the learner's discount.
+            scale: multiplies the shaping term.
+            base_reward: ``"success"``, ``"env"`` or ``f(obs, reward, info)``.
+            vec_env_cls: SB3's ``DummyVecEnv`` (default) or ``SubprocVecEnv``.
+            seed: sub-env i's first reset gets ``seed + i`` (SB3's ``VecEnv.seed``; Meta-World envs from
+                :func:`~rewarding_dino_gym.tasks.factory.make_task_env` follow it).
+            monitor: wrap the result in SB3's ``VecMonitor``, so the episode returns SB3 logs (``ep_rew_mean``)
+                are of the shaped reward the agent learns from, as ``make_vec_env``'s ``Monitor`` would; attribute
+                access (``set_prompt``, ``potential``) reaches the :class:`PBRSVecEnvWrapper`.
+
+        Returns:
+            The shaped ``VecEnv`` (a ``VecMonitor`` of it with ``monitor``).
+
+        Example:
+            >>> from stable_baselines3 import PPO
+            >>> from rewarding_dino_gym import PBRSVecEnvWrapper
+            >>> from rewarding_dino_gym.hub.load import load_head
+            >>> from rewarding_dino_gym.make import make_sparse
+            >>> model = load_head("rdino-surrogate-v2-s16d4-64m02-24task")
+            >>> venv = PBRSVecEnvWrapper.from_env_fns(lambda: make_sparse("drawer-open-v3"), 2, model,
+            ...                                       "open the drawer", seed=0)
+            >>> _ = PPO("MlpPolicy", venv, n_steps=8, batch_size=16, seed=0).learn(16)
+            >>> venv.close()
         """
         fns = env_fn if isinstance(env_fn, list) else [env_fn] * n_envs
         nominal = model.config.render.nominal()
@@ -87,7 +136,15 @@ class PBRSVecEnvWrapper(VecEnvWrapper):
         self._current = np.arange(self.num_envs)  # rows of the cached tokens holding each env's current state
 
     def set_prompt(self, prompt: str) -> None:
-        """New goal for all sub-envs; their current potentials are recomputed from cached tokens (head pass)."""
+        """New goal for all sub-envs; their current potentials are recomputed from cached tokens (head pass).
+
+        Args:
+            prompt: the new goal text.
+
+        Raises:
+            RuntimeError: called before ``reset``.
+            ValueError: ``prompt`` is empty.
+        """
         if prompt != self.potential.prompt:
             self.potential.set_prompt(prompt)
             self._phi = self.potential.rescore_cached()[self._current].astype(np.float64)
@@ -99,12 +156,31 @@ class PBRSVecEnvWrapper(VecEnvWrapper):
             raise no_frames_error(where) from e
 
     def reset(self) -> Any:
+        """Reset every sub-env and compute phi of their first states (one encoder pass).
+
+        Returns:
+            The ``VecEnv``'s batched observation.
+
+        Raises:
+            RuntimeError: a sub-env's reset info carries no rendered frames (not wrapped in ``RenderViews``).
+            ValueError: a potential is not finite.
+        """
         obs = self.venv.reset()
         self._phi = check_finite(self.potential.from_frames(self._frames(self.venv.reset_infos, "reset")), "reset")
         self._current = np.arange(self.num_envs)
         return obs
 
     def step_wait(self) -> tuple[Any, np.ndarray, np.ndarray, list[dict]]:
+        """The step's results with shaped rewards: the reached states and the new episodes' first states of the
+        sub-envs SB3 reset, all in one encoder pass.
+
+        Returns:
+            ``(obs, rewards, dones, infos)``: ``rewards`` float32 ``(num_envs,)``.
+
+        Raises:
+            RuntimeError: a sub-env's info carries no rendered frames.
+            ValueError: a potential is not finite.
+        """
         obs, env_rewards, dones, infos = self.venv.step_wait()
         n = self.num_envs
         done_idx = np.flatnonzero(dones)
@@ -144,6 +220,12 @@ class SB3VecEnv(VecEnv):
     ``final_info``), with ``terminal_observation`` and ``TimeLimit.truncated`` where SB3 expects them; the new
     episode's reset info goes to ``reset_infos[i]``.
 
+    Args:
+        env: a gymnasium vector env with ``autoreset_mode=SAME_STEP``.
+
+    Raises:
+        ValueError: the env's autoreset mode is not ``SAME_STEP``.
+
     Example:
         >>> import gymnasium as gym, rewarding_dino_gym
         >>> from gymnasium.vector import AutoresetMode
@@ -167,6 +249,11 @@ class SB3VecEnv(VecEnv):
         super().__init__(env.num_envs, env.single_observation_space, env.single_action_space)
 
     def reset(self) -> Any:
+        """Reset every sub-env, with the seeds and options ``seed``/``set_options`` gave (then cleared).
+
+        Returns:
+            The batched observation; the sub-envs' reset infos go to ``reset_infos``.
+        """
         seeds = None if all(s is None for s in self._seeds) else list(self._seeds)
         options = self._options[0] if self._options and all(o == self._options[0] for o in self._options) else {}
         obs, info = self.env.reset(seed=seeds, options=options or None)
@@ -176,9 +263,22 @@ class SB3VecEnv(VecEnv):
         return obs
 
     def step_async(self, actions: np.ndarray) -> None:
+        """Keep the actions for :meth:`step_wait`.
+
+        Args:
+            actions: one action per sub-env.
+        """
         self._actions = actions
 
     def step_wait(self) -> VecEnvStepReturn:
+        """Step the vector env with the actions of :meth:`step_async`.
+
+        Returns:
+            ``(obs, rewards, dones, infos)`` as SB3 expects them (above).
+
+        Raises:
+            RuntimeError: no ``step_async`` came first.
+        """
         if self._actions is None:
             raise RuntimeError("step_async(actions) must come before step_wait()")
         obs, rewards, terminated, truncated, info = self.env.step(self._actions)
@@ -197,6 +297,7 @@ class SB3VecEnv(VecEnv):
         return obs, np.asarray(rewards, np.float32), dones, infos
 
     def close(self) -> None:
+        """Close the vector env."""
         self.env.close()
 
     def _base(self) -> Any:
@@ -208,10 +309,26 @@ class SB3VecEnv(VecEnv):
         return [int(indices)] if isinstance(indices, int | np.integer) else [int(i) for i in indices]
 
     def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+        """An attribute of the sub-envs (gymnasium's ``VectorEnv.get_attr``).
+
+        Args:
+            attr_name: the attribute.
+            indices: the sub-envs (an index or several); None: all.
+
+        Returns:
+            Its value in each sub-env asked for.
+        """
         values = self._base().get_attr(attr_name)
         return [values[i] for i in self._indices(indices)]
 
     def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+        """Set an attribute of the sub-envs (gymnasium's ``VectorEnv.set_attr``).
+
+        Args:
+            attr_name: the attribute.
+            value: its new value.
+            indices: the sub-envs; None: all.
+        """
         values = list(self._base().get_attr(attr_name))
         for i in self._indices(indices):
             values[i] = value
@@ -219,10 +336,30 @@ class SB3VecEnv(VecEnv):
 
     def env_method(self, method_name: str, *method_args: Any, indices: VecEnvIndices = None,
                    **method_kwargs: Any) -> list[Any]:
+        """Call a method of every sub-env (gymnasium's ``VectorEnv.call``).
+
+        Args:
+            method_name: the method.
+            *method_args: its positional arguments.
+            indices: the sub-envs whose results to return; None: all (every sub-env is called).
+            **method_kwargs: its keyword arguments.
+
+        Returns:
+            The results of the sub-envs asked for.
+        """
         results = self._base().call(method_name, *method_args, **method_kwargs)
         return [results[i] for i in self._indices(indices)]
 
     def env_is_wrapped(self, wrapper_class: type[gym.Wrapper], indices: VecEnvIndices = None) -> list[bool]:
+        """Whether each sub-env is wrapped in ``wrapper_class``.
+
+        Args:
+            wrapper_class: the gymnasium wrapper class.
+            indices: the sub-envs; None: all.
+
+        Returns:
+            One flag per sub-env asked for (all False for an ``AsyncVectorEnv``, whose sub-envs live in workers).
+        """
         envs: Sequence[gym.Env] | None = getattr(self._base(), "envs", None)  # SyncVectorEnv's; async: unknown
         if envs is None:
             return [False] * len(self._indices(indices))
@@ -235,7 +372,3 @@ def _is_wrapped(env: gym.Env, wrapper_class: type[gym.Wrapper]) -> bool:
             return True
         env = env.env
     return False
-
-
-make_shaped_vec_env = renamed("rewarding_dino_gym.make_shaped_vec_env", PBRSVecEnvWrapper.from_env_fns,
-                              "rewarding_dino_gym.PBRSVecEnvWrapper.from_env_fns")

@@ -3,9 +3,10 @@
 :class:`PBRSTransform` adds ``base + scale * (gamma * phi(s') - phi(s))`` inside ``env.step``: its ``_step`` sees
 the step's tensordict (``rdino_potential``: phi(s), carried from the previous step or the reset) and the next one
 (the reached state's rendered views), and ``_reset`` starts the potential. The views come from each sub-env
-(:class:`ViewsInInfo`, a gymnasium wrapper that renders the model's cameras into ``info``, read by TorchRL's info
-dict reader), so a ``SerialEnv``/``ParallelEnv`` batch is scored in **one** encoder pass per step, and the rule is
-the one every other wrapper applies (:func:`~.shaping.pbrs`). The next tensordict gets the shaped ``reward``,
+(:class:`~.shaping.pbrs.RenderViews` with ``info_layout="torchrl"``, the gymnasium wrapper every batched path uses
+to render the model's cameras into ``info``, here read by TorchRL's info dict reader), so a
+``SerialEnv``/``ParallelEnv`` batch is scored in **one** encoder pass per step, and the rule is the one every other
+wrapper applies (:func:`~.shaping.pbrs`). The next tensordict gets the shaped ``reward``,
 the env's own reward as ``original_reward``, ``rdino_potential`` and ``rdino_shaping``.
 
 Every key is declared where TorchRL expects it, so the env passes ``torchrl.envs.utils.check_env_specs`` and a
@@ -14,13 +15,23 @@ Every key is declared where TorchRL expects it, so the env passes ``torchrl.envs
 only under ``"next"`` and ``step_mdp`` never carries them to the root). So ``env.reward_keys`` lists three keys:
 ``env.reward_key`` raises, name ``"reward"`` where one key is needed, and a bare ``RewardSum()`` sums all three.
 ``rdino_potential`` is phi of the current state: an observation, set by ``reset`` and by every step, and carried to
-the root by ``step_mdp``, which is where the next step reads phi(s) from.
+the root by ``step_mdp``, which is where the next step reads phi(s) from. The check also compares observations with
+the env's declared bounds: Meta-World envs from :func:`~.tasks.factory.make_task_env` declare their goal dims' true
+bounds (:class:`~.tasks.factory.MetaWorldGoalBounds`; Meta-World's own 0..0 failed the check).
+
+``ViewsInInfo``, this module's own render-into-info wrapper before, is a deprecated alias (kept for one release)
+of ``RenderViews(env, spec, info_layout="torchrl")``.
 
 Example:
-    >>> from rewarding_dino_gym import PBRSTransform  # doctest: +SKIP
-    >>> env = PBRSTransform.from_env_fns([make_env] * 2, model, "open the drawer", batch="parallel")  # doctest: +SKIP
-    >>> rollout = env.rollout(100)  # doctest: +SKIP
-    >>> rollout["next", "reward"], rollout["next", "original_reward"]  # doctest: +SKIP
+    >>> from rewarding_dino_gym import PBRSTransform
+    >>> from rewarding_dino_gym.hub.load import load_head
+    >>> from rewarding_dino_gym.make import make_sparse
+    >>> model = load_head("rdino-surrogate-v2-s16d4-64m02-24task")  # a shipped head (rdino heads list)
+    >>> env = PBRSTransform.from_env_fns([lambda: make_sparse("drawer-open-v3")] * 2, model, "open the drawer")
+    >>> rollout = env.rollout(3)
+    >>> rollout["next", "reward"].shape, rollout["next", "original_reward"].shape
+    (torch.Size([2, 3, 1]), torch.Size([2, 3, 1]))
+    >>> env.close()
 """
 
 from __future__ import annotations
@@ -30,68 +41,94 @@ from functools import partial
 from typing import Any
 
 import gymnasium as gym
-import numpy as np
 import torch
 from tensordict import TensorDictBase
 from torchrl.data import Composite, Unbounded
 from torchrl.envs import GymWrapper, ParallelEnv, SerialEnv, Transform, TransformedEnv
 from torchrl.envs.gym_like import default_info_dict_reader
 
-from rewarding_dino_gym._deprecated import renamed
+from rewarding_dino_gym._deprecated import warn_deprecated
 from rewarding_dino_gym.common.defaults import DEFAULT_BASE_REWARD, DEFAULT_GAMMA, DEFAULT_SCALE
-from rewarding_dino_gym.rendering.renderer import MultiViewRenderer
 from rewarding_dino_gym.rendering.spec import RenderSpec
-from rewarding_dino_gym.shaping.pbrs import ModelPotential, check_gamma, pbrs
+from rewarding_dino_gym.shaping.pbrs import ModelPotential, RenderViews, check_gamma, pbrs
 
-FRAMES, SUCCESS, POTENTIAL, SHAPING, ORIGINAL = ("rdino_frames", "rdino_success", "rdino_potential", "rdino_shaping",
-                                                 "original_reward")
+FRAMES, SUCCESS = RenderViews.TORCHRL_FRAMES_KEY, RenderViews.TORCHRL_SUCCESS_KEY  # "rdino_frames", "rdino_success"
+POTENTIAL, SHAPING, ORIGINAL = "rdino_potential", "rdino_shaping", "original_reward"
 
 
-class ViewsInInfo(gym.Wrapper):
-    """Renders the spec's cameras after every reset/step into ``info["rdino_frames"]`` (uint8 ``(V, H, W, 3)``)
-    and the success flag into ``info["rdino_success"]``, for TorchRL's info dict reader.
+class ViewsInInfo(RenderViews):
+    """Deprecated (kept for one release): ``RenderViews(env, spec, info_layout="torchrl")``, which it is; making one
+    warns (``DeprecationWarning``), naming ``RenderViews``. A subclass, not a function: ``isinstance`` still works.
 
-    Example:
-        >>> env = ViewsInInfo(make_env(), model.config.render.nominal())  # doctest: +SKIP
+    Args:
+        env: a MuJoCo env with the spec's cameras.
+        spec: what to render.
+
+    Warns:
+        DeprecationWarning: always (use ``RenderViews(env, spec, info_layout="torchrl")``).
     """
 
     def __init__(self, env: gym.Env, spec: RenderSpec) -> None:
-        super().__init__(env)
-        self.renderer = MultiViewRenderer(spec)
-        self.renderer.check_cameras(env)
-
-    def _add(self, info: dict) -> dict:
-        info[FRAMES] = np.stack(self.renderer.render(self.env))
-        info[SUCCESS] = np.float32(info.get("success", 0.0))
-        return info
-
-    def reset(self, **kwargs: Any) -> tuple[Any, dict]:
-        obs, info = self.env.reset(**kwargs)
-        return obs, self._add(info)
-
-    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict]:
-        obs, reward, terminated, truncated, info = self.env.step(action)
-        return obs, reward, terminated, truncated, self._add(info)
+        warn_deprecated("rewarding_dino_gym.shaping.torchrl_transform.ViewsInInfo",
+                        'rewarding_dino_gym.RenderViews(env, spec, info_layout="torchrl")')
+        super().__init__(env, spec, info_layout="torchrl")
 
 
 class PBRSTransform(Transform):
     """Shaping with a learned potential inside a TorchRL env's ``step``, batched over a batched env.
 
     Args:
-        model: the ``RewardModel``; ``prompt``: the goal text.
-        gamma, scale, base_reward: as every shaping wrapper (defaults: :mod:`.defaults`); ``base_reward`` is
-            ``"success"`` (the env's success flag) or ``"env"`` (its own reward).
+        model: the ``RewardModel``.
+        prompt: the goal text.
+        gamma: the learner's discount (default :data:`~rewarding_dino_gym.common.defaults.DEFAULT_GAMMA`).
+        scale: multiplies the shaping term (default :data:`~rewarding_dino_gym.common.defaults.DEFAULT_SCALE`).
+        base_reward: ``"success"`` (the env's success flag, ``rdino_success``) or ``"env"`` (its own reward); no
+            callable here.
+
+    Raises:
+        ValueError: ``base_reward`` is neither, or ``gamma`` is not in (0, 1].
+
+    Warns:
+        OutsideTrainingWarning: ``prompt`` is not one of the model's training prompts.
 
     Example:
-        >>> env = TransformedEnv(SerialEnv(2, make_torchrl_env), PBRSTransform(model, "reach"))  # doctest: +SKIP
+        >>> from functools import partial
+        >>> from torchrl.envs import SerialEnv, TransformedEnv
+        >>> from rewarding_dino_gym import PBRSTransform
+        >>> from rewarding_dino_gym.hub.load import load_head
+        >>> from rewarding_dino_gym.make import make_sparse
+        >>> from rewarding_dino_gym.shaping.torchrl_transform import make_torchrl_env
+        >>> model = load_head("rdino-surrogate-v2-s16d4-64m02-24task")
+        >>> make_env = partial(make_torchrl_env, lambda: make_sparse("drawer-open-v3"), model.config.render.nominal())
+        >>> env = TransformedEnv(SerialEnv(2, make_env), PBRSTransform(model, "open the drawer"))
+        >>> env.rollout(2)["next", "rdino_potential"].shape
+        torch.Size([2, 2, 1])
+        >>> env.close()
     """
 
     @classmethod
     def from_env_fns(cls, env_fns: Sequence[Callable[[], gym.Env]], model: Any, prompt: str,
                      batch: str = "serial", gamma: float = DEFAULT_GAMMA, scale: float = DEFAULT_SCALE,
                      base_reward: str = DEFAULT_BASE_REWARD) -> TransformedEnv:
-        """A ``SerialEnv`` (``batch="serial"``) or ``ParallelEnv`` of your own ``env_fns`` (each a gymnasium env
-        that renders the model's views into its info: :func:`make_torchrl_env`), shaped by this transform."""
+        """A ``SerialEnv`` (``batch="serial"``) or ``ParallelEnv`` of your own ``env_fns``, each made a TorchRL env
+        that renders the model's views into its info (:func:`make_torchrl_env`), shaped by this transform.
+
+        Args:
+            env_fns: one function per sub-env, each making a gymnasium MuJoCo env with the model's cameras.
+            model: the ``RewardModel``.
+            prompt: the goal text.
+            batch: ``"serial"`` (``SerialEnv``, this process) or ``"parallel"`` (``ParallelEnv``, worker
+                processes).
+            gamma: the learner's discount.
+            scale: multiplies the shaping term.
+            base_reward: ``"success"`` or ``"env"``.
+
+        Returns:
+            The shaped ``TransformedEnv``.
+
+        Raises:
+            ValueError: an unknown ``batch``, or as the constructor.
+        """
         if batch not in ("serial", "parallel"):
             raise ValueError(f"batch must be 'serial' or 'parallel', got {batch!r}")
         spec = model.config.render.nominal()
@@ -136,12 +173,31 @@ class PBRSTransform(Transform):
         return next_tensordict
 
     def transform_observation_spec(self, observation_spec: Composite) -> Composite:
+        """The env's observation spec with ``rdino_potential`` (float32 ``(..., 1)``) declared.
+
+        Args:
+            observation_spec: the base env's.
+
+        Returns:
+            The same spec, extended.
+        """
         # phi(s) is part of the state the next step shapes from: an observation, so step_mdp carries it to the root
         observation_spec[POTENTIAL] = Unbounded((*observation_spec.shape, 1), dtype=torch.float32,
                                                 device=observation_spec.device)
         return observation_spec
 
     def transform_reward_spec(self, reward_spec: Composite) -> Composite:
+        """The env's reward spec with ``original_reward`` (the env's reward's spec) and ``rdino_shaping`` declared.
+
+        Args:
+            reward_spec: the base env's.
+
+        Returns:
+            The same spec, extended.
+
+        Raises:
+            KeyError: the env declares no ``"reward"``.
+        """
         # Per-step rewards, not observations: declared as observations, step_mdp copied them to the root, where a
         # reset tensordict has none, so rollouts and the Collector's preallocated batch could not be stacked
         if "reward" not in reward_spec.keys():
@@ -154,14 +210,18 @@ class PBRSTransform(Transform):
 
 
 def make_torchrl_env(env_fn: Callable[[], gym.Env], spec: RenderSpec) -> GymWrapper:
-    """One TorchRL ``GymWrapper`` of ``env_fn()`` whose info carries the rendered views and the success flag."""
-    env = ViewsInInfo(env_fn(), spec)
+    """One TorchRL ``GymWrapper`` of ``env_fn()`` whose info carries the rendered views and the success flag.
+
+    Args:
+        env_fn: makes the gymnasium MuJoCo env.
+        spec: the views to render (a model's ``config.render.nominal()``).
+
+    Returns:
+        The TorchRL env, its info read into ``rdino_frames`` (uint8 ``(V, H, W, 3)``) and ``rdino_success``.
+    """
+    env = RenderViews(env_fn(), spec, info_layout="torchrl")
     wrapped = GymWrapper(env)
     views = (len(spec.cameras), spec.height, spec.width, 3)
     specs = {FRAMES: Unbounded(views, dtype=torch.uint8), SUCCESS: Unbounded((), dtype=torch.float32)}
     wrapped.set_info_dict_reader(default_info_dict_reader([FRAMES, SUCCESS], spec=specs))
     return wrapped
-
-
-make_shaped_torchrl_env = renamed("rewarding_dino_gym.make_shaped_torchrl_env", PBRSTransform.from_env_fns,
-                                  "rewarding_dino_gym.PBRSTransform.from_env_fns")

@@ -1,7 +1,7 @@
-"""Task envs: Meta-World MT1 envs, the pick-cube Franka env and any :class:`~.task_spec.TaskSpec`'s env, their
+"""Task envs: Meta-World MT1 envs, the pick-cube Franka env and any :class:`~.spec.TaskSpec`'s env, their
 TCP positions and experts.
 
-:func:`make_task_env` and :func:`expert_policy` read a task's spec (:func:`~.tasks.get_task`), so collection,
+:func:`make_task_env` and :func:`expert_policy` read a task's spec (:func:`~.catalogue.get_task`), so collection,
 shaping and registration treat the catalogue's tasks and a user's own alike.
 """
 
@@ -30,27 +30,45 @@ from metaworld.policies import ENV_POLICY_MAP  # noqa: E402  (after use_headless
 
 def make_metaworld_env(task: str, seed: int | None = 0, max_episode_steps: int | None = None,
                        record_episode_statistics: bool = False, **kwargs: Any) -> Any:
-    """One Meta-World v3 MT1 env without rendering (we render ourselves; see render.py).
+    """One Meta-World v3 MT1 env without rendering (the wrappers render; :mod:`rewarding_dino_gym.rendering.renderer`).
 
-    ``seed`` fixes the env's randomness: Meta-World builds 50 object/goal variants from it and draws one per reset
-    (None: seed 0's variants, drawn from fresh entropy);
     ``reset(seed=s)`` reseeds it (:class:`MetaWorldSeeding`), so vector envs' ``seed + i`` give distinct layouts.
-    Meta-World's ``gym.make`` wraps its env in ``RecordEpisodeStatistics``; that inner one records the *unshaped*
-    return and makes a user's own ``RecordEpisodeStatistics`` (CleanRL's stack) assert at the first episode end,
-    so it is taken out unless ``record_episode_statistics``.
+    Its observation space declares the goal dims 36:39 with the bounds the goal takes (:class:`MetaWorldGoalBounds`).
+
+    Args:
+        task: the Meta-World v3 task (``"drawer-open-v3"``).
+        seed: fixes the env's randomness: Meta-World builds 50 object/goal variants from it and draws one per
+            reset (None: seed 0's variants, drawn from fresh entropy).
+        max_episode_steps: the truncation (None: Meta-World's 500).
+        record_episode_statistics: keep the ``RecordEpisodeStatistics`` Meta-World's ``gym.make`` wraps its env
+            in. Off by default: that inner one records the *unshaped* return and makes a user's own
+            ``RecordEpisodeStatistics`` (CleanRL's stack) assert at the first episode end.
+        **kwargs: passed to ``gym.make("Meta-World/MT1", ...)``.
+
+    Returns:
+        The env.
+
+    Raises:
+        ValueError: not a Meta-World v3 task.
+
+    Example:
+        >>> env = make_metaworld_env("drawer-open-v3", seed=0)
+        >>> obs, info = env.reset(seed=0)
+        >>> obs.shape, env.spec.max_episode_steps
+        ((39,), 500)
     """
     names = metaworld_task_names()
     if task not in names:
         raise ValueError(f"unknown Meta-World task {task!r}; v3 tasks are e.g. {names[:5]} ... ({len(names)} in all)")
-    # Meta-World's goal dims violate its own observation space (docs/guides/metaworld.md); the checker would repeat
-    # that warning from every env and worker without telling anything new.
+    # gymnasium's passive checker would wrap Meta-World's own env, inside the gym.make, whose goal dims are declared
+    # 0..0 (MetaWorldGoalBounds fixes them outside it): it would warn from every env and worker about that alone.
     kwargs.setdefault("disable_env_checker", True)
     with _memoised_variants():
         env = gym.make("Meta-World/MT1", env_name=task, seed=CANONICAL_VARIANTS_SEED if seed is None else int(seed),
                        max_episode_steps=max_episode_steps, terminate_on_success=False, **kwargs)
     if seed is None:  # the canonical variants, drawn from fresh entropy until reset(seed=...)
         env.unwrapped.seed(int(np.random.SeedSequence().generate_state(1)[0]))
-    return MetaWorldSeeding(env if record_episode_statistics else without_episode_statistics(env))
+    return MetaWorldGoalBounds(MetaWorldSeeding(env if record_episode_statistics else without_episode_statistics(env)))
 
 
 @lru_cache(maxsize=256)
@@ -108,6 +126,9 @@ class MetaWorldSeeding(gym.Wrapper, gym.utils.RecordConstructorArgs):
     seeded reset first reseeds the base env (``SawyerXYZEnv.seed``, Meta-World's own way), so the layout, and
     everything after it, follows ``s``; unseeded resets continue that stream, as before.
 
+    Args:
+        env: a Meta-World MT1 env.
+
     Example:
         >>> env = make_metaworld_env("window-close-v3")
         >>> goal = lambda s: env.reset(seed=s)[0][36:39].round(3).tolist()
@@ -120,18 +141,120 @@ class MetaWorldSeeding(gym.Wrapper, gym.utils.RecordConstructorArgs):
         super().__init__(env)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[Any, dict]:
+        """Reset; a seed reseeds the base env first, so the layout follows it.
+
+        Args:
+            seed: the layout's seed; None: continue the stream.
+            options: passed to the env's ``reset``.
+
+        Returns:
+            The env's ``(obs, info)``.
+        """
         if seed is not None:
             self.env.unwrapped.seed(int(seed))
         return self.env.reset(seed=seed, options=options)
 
 
+# Meta-World's observations: hand, gripper, objects (18 dims), the same of the previous step (18), then the goal
+GOAL_DIMS = slice(36, 39)
+# A goal dim that a task's goal_space fixes (low == high) is declared this much wider each side: the margin Meta-World
+# itself gives fixed goal dims in other tasks (basketball-v3's z: 0.2499..0.2501, bin-picking-v3's x 0.1199..0.1201)
+GOAL_TOLERANCE = 1e-4
+
+
+def metaworld_observation_space(env: gym.Env) -> gym.spaces.Box:
+    """``env``'s observation space with the goal dims (36:39) bounded by the task's ``goal_space``.
+
+    Meta-World 3.1.1 builds ``observation_space`` in the env's constructor, while the env is still partially
+    observable, so the goal dims get bounds 0..0. MT1's tasks make it fully observable (``set_task``), after which
+    every observation carries the goal: ``_target_pos``, inside the task's ``goal_space`` (reset observations of
+    the 50 seed-0 variants of all 50 v3 tasks were checked; ``tests/tasks/test_factory.py`` repeats it for a few).
+    ``goal_space``'s bounds are also what Meta-World itself clips step observations to then
+    (``SawyerXYZEnv.sawyer_observation_space``, used by ``step``), so they are the honest bounds.
+
+    Where ``goal_space`` fixes a dim (7 tasks, e.g. assembly-v3's z), it is widened by :data:`GOAL_TOLERANCE` each
+    side: a zero-width dim makes gymnasium's checker warn ("maximum and minimum values are equal") and any
+    ``(x - low) / (high - low)`` normaliser divide by zero. The other dims keep Meta-World's bounds: hand
+    ``_HAND_SPACE``, gripper -1..1, objects ±inf (an object can be pushed off the table or flung by an unstable
+    step: no finite bound holds).
+
+    Args:
+        env: a Meta-World v3 env.
+
+    Returns:
+        The corrected observation space.
+
+    Raises:
+        TypeError: ``env`` is not a Meta-World v3 env (39-d observations, a 3-d ``goal_space``).
+    """
+    declared, goal = env.observation_space, getattr(env.unwrapped, "goal_space", None)
+    fix = "pass a Meta-World v3 env (make_metaworld_env's, or metaworld.ALL_V3_ENVIRONMENTS[task]())"
+    if not isinstance(declared, gym.spaces.Box) or declared.shape != (39,):
+        raise TypeError(f"expected a Meta-World v3 env's 39-d Box observation space, got {declared!r}: {fix}")
+    if not isinstance(goal, gym.spaces.Box) or goal.shape != (3,):
+        raise TypeError(f"expected a Meta-World v3 env's 3-d Box goal_space, got {goal!r} "
+                        f"(env {type(env.unwrapped).__name__}): {fix}")
+    low, high = declared.low.copy(), declared.high.copy()
+    fixed = goal.low == goal.high
+    low[GOAL_DIMS] = np.where(fixed, goal.low - GOAL_TOLERANCE, goal.low)
+    high[GOAL_DIMS] = np.where(fixed, goal.high + GOAL_TOLERANCE, goal.high)
+    return gym.spaces.Box(low, high, dtype=declared.dtype)
+
+
+class MetaWorldGoalBounds(gym.Wrapper, gym.utils.RecordConstructorArgs):
+    """Declares a Meta-World MT1 env's observation space with goal bounds its observations keep
+    (:func:`metaworld_observation_space`); observations, rewards and infos pass through unchanged.
+
+    Not an ``ObservationWrapper``: no observation is transformed, only the declaration is corrected, so that
+    gymnasium's ``check_env`` and TorchRL's ``check_env_specs`` (which compare observations with the declared space)
+    pass. It records its constructor's arguments, so ``env.spec.make()`` remakes it.
+
+    Args:
+        env: a Meta-World v3 env.
+
+    Raises:
+        TypeError: ``env`` is not one.
+
+    Example:
+        >>> env = make_metaworld_env("drawer-open-v3")
+        >>> env.observation_space.contains(env.reset(seed=0)[0])
+        True
+    """
+
+    def __init__(self, env: gym.Env) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self)
+        super().__init__(env)
+        self.observation_space = metaworld_observation_space(env)
+
+
 def without_episode_statistics(env: Any) -> Any:
-    """``env`` with every ``RecordEpisodeStatistics`` unlinked from its wrapper chain (for envs made here)."""
+    """``env`` with every ``RecordEpisodeStatistics`` unlinked from its wrapper chain (for envs made here).
+
+    Args:
+        env: a wrapped env (its chain is changed in place).
+
+    Returns:
+        The env, its outermost wrapper dropped too if it was one.
+    """
     return without_wrappers(env, (gym.wrappers.RecordEpisodeStatistics,))
 
 
 def without_wrappers(env: Any, kinds: tuple[type[gym.Wrapper], ...]) -> Any:
-    """``env`` with every wrapper of one of ``kinds`` unlinked from its wrapper chain (for envs made here)."""
+    """``env`` with every wrapper of one of ``kinds`` unlinked from its wrapper chain (for envs made here).
+
+    Args:
+        env: a wrapped env (its chain is changed in place).
+        kinds: the wrapper classes to drop.
+
+    Returns:
+        The env, its outermost wrapper dropped too if it was one of ``kinds``.
+
+    Example:
+        >>> import gymnasium as gym
+        >>> env = gym.wrappers.RecordEpisodeStatistics(gym.wrappers.ClipAction(gym.make("Pendulum-v1")))
+        >>> type(without_wrappers(env, (gym.wrappers.RecordEpisodeStatistics,))).__name__
+        'ClipAction'
+    """
     outer = env
     while isinstance(outer, gym.Wrapper):
         inner = outer.env
@@ -145,10 +268,27 @@ def without_wrappers(env: Any, kinds: tuple[type[gym.Wrapper], ...]) -> Any:
 
 def make_task_env(task: str | TaskSpec, seed: int | None = 0, max_episode_steps: int | None = None,
                   **kwargs: Any) -> Any:
-    """The env of any task (a name :func:`~.tasks.get_task` knows, or a :class:`~.task_spec.TaskSpec`), its
-    randomness fixed by ``seed``: :meth:`TaskSpec.make_env <.task_spec.TaskSpec.make_env>`.
+    """The env of any task (a name :func:`~.catalogue.get_task` knows, or a :class:`~.spec.TaskSpec`), its
+    randomness fixed by ``seed``: :meth:`TaskSpec.make_env <.spec.TaskSpec.make_env>`.
 
     Meta-World tasks: :func:`make_metaworld_env`. ``pick-cube``: :func:`make_pick_cube_env`.
+
+    Args:
+        task: a task name or spec.
+        seed: fixes the env's randomness.
+        max_episode_steps: the truncation; None: the task's own.
+        **kwargs: passed to the task's env factory.
+
+    Returns:
+        The env (no reward wrapper: the env's own reward).
+
+    Raises:
+        ValueError: an unknown task.
+
+    Example:
+        >>> env = make_task_env("pick-cube", seed=0, max_episode_steps=50)
+        >>> env.spec.max_episode_steps, "success" in env.reset(seed=0)[1]
+        (50, True)
     """
     if max_episode_steps is not None:
         kwargs["max_episode_steps"] = max_episode_steps
@@ -156,8 +296,18 @@ def make_task_env(task: str | TaskSpec, seed: int | None = 0, max_episode_steps:
 
 
 def make_pick_cube_env(seed: int | None = 0, max_episode_steps: int | None = None, **kwargs: Any) -> Any:
-    """``gym.make(PICK_CUBE_ENV_ID)`` (500 steps unless ``max_episode_steps``), reset once with ``seed`` so later
-    unseeded resets continue one seeded stream, as a Meta-World env's do."""
+    """``gym.make(PICK_CUBE_ENV_ID)``, reset once with ``seed`` so later unseeded resets continue one seeded stream,
+    as a Meta-World env's do.
+
+    Args:
+        seed: the first reset's seed.
+        max_episode_steps: the truncation; None: the id's 500.
+        **kwargs: passed to ``gym.make`` (:class:`~rewarding_dino_gym.tasks.pick_cube.env.PickCubeEnv`'s
+            arguments).
+
+    Returns:
+        The env.
+    """
     kwargs.pop("record_episode_statistics", None)  # the pick-cube env never adds one
     env = gym.make(PICK_CUBE_ENV_ID, max_episode_steps=max_episode_steps, **kwargs)
     env.reset(seed=None if seed is None else int(seed))
@@ -165,17 +315,45 @@ def make_pick_cube_env(seed: int | None = 0, max_episode_steps: int | None = Non
 
 
 def metaworld_task_names() -> list[str]:
+    """The task names of the installed Meta-World's MT1 benchmark.
+
+    Returns:
+        The names, sorted.
+    """
     return sorted(metaworld.MT1.ENV_NAMES) if hasattr(metaworld.MT1, "ENV_NAMES") else sorted(
         metaworld.ALL_V3_ENVIRONMENTS)
 
 
 def tcp_position(env: Any) -> np.ndarray:
-    """Tool-centre point (between the fingers), metres (``tcp_center`` of Meta-World's and the pick-cube env)."""
+    """Tool-centre point (between the fingers), metres (``tcp_center`` of Meta-World's and the pick-cube env).
+
+    Args:
+        env: a Meta-World or pick-cube env.
+
+    Returns:
+        ``xyz``, float64 ``(3,)``.
+    """
     return np.asarray(env.unwrapped.tcp_center, dtype=np.float64).copy()
 
 
 def expert_policy(task: str | TaskSpec) -> Any:
-    """The task's expert: an object with ``get_action(obs)`` (Meta-World's policies' interface)."""
+    """The task's expert: an object with ``get_action(obs)`` (Meta-World's policies' interface).
+
+    Args:
+        task: a task name or spec.
+
+    Returns:
+        The expert.
+
+    Raises:
+        ValueError: the task has none.
+
+    Example:
+        >>> env = make_task_env("drawer-open-v3", seed=0)
+        >>> obs, info = env.reset(seed=0)
+        >>> expert_policy("drawer-open-v3").get_action(obs).shape
+        (4,)
+    """
     expert = get_task(task).make_expert()
     if expert is None:
         name = getattr(task, "name", task)
@@ -185,7 +363,17 @@ def expert_policy(task: str | TaskSpec) -> Any:
 
 
 def metaworld_expert(task: str) -> Any:
-    """Meta-World's scripted policy of ``task``."""
+    """Meta-World's scripted policy of ``task``.
+
+    Args:
+        task: a Meta-World v3 task.
+
+    Returns:
+        The policy (``get_action(obs)``).
+
+    Raises:
+        ValueError: Meta-World has none for it.
+    """
     if task not in ENV_POLICY_MAP:
         raise ValueError(f"no scripted expert for {task!r}")
     return ENV_POLICY_MAP[task]()

@@ -9,12 +9,15 @@ the env's own generator for the reset and restored after, so nothing else in the
 
 The observation is a flat float32 vector of fixed layout (:data:`OBS_KEYS`: the end effector, the fingers, the
 arm's joints, then the task's objects), so :class:`LiftExpert` and :class:`StackExpert` act on the observation
-alone. :func:`task_spec` gives the :class:`~.task_spec.TaskSpec` of each task (``rdino collect --task-files``
+alone. :func:`task_spec` gives the :class:`~.spec.TaskSpec` of each task (``rdino collect --task-files``
 reads the same from ``examples/robosuite/*.json``).
 
 Example:
+    >>> # not run: robosuite is an optional extra (pip install -e ".[robosuite]") the docs test does not install
     >>> env = RobosuiteEnv("Lift", seed=0)  # doctest: +SKIP
     >>> obs, info = env.reset(seed=0)  # doctest: +SKIP
+    >>> obs.shape, info["success"]  # doctest: +SKIP
+    ((42,), False)
 """
 
 from __future__ import annotations
@@ -50,7 +53,21 @@ PROMPTS = {
 
 
 def obs_slices(task: str) -> dict[str, slice]:
-    """Where each observation key lies in :class:`RobosuiteEnv`'s flat observation of ``task``."""
+    """Where each observation key lies in :class:`RobosuiteEnv`'s flat observation of ``task``.
+
+    Args:
+        task: ``"Lift"`` or ``"Stack"``.
+
+    Returns:
+        Observation key -> its slice of the flat vector (:data:`OBS_KEYS` order).
+
+    Raises:
+        ValueError: another task.
+
+    Example:
+        >>> obs_slices("Lift")["cube_pos"]
+        slice(32, 35, None)
+    """
     if task not in OBS_KEYS:
         raise ValueError(f"robosuite task {task!r} has no observation layout here; known: {sorted(OBS_KEYS)}")
     out, i = {}, 0
@@ -67,7 +84,13 @@ class RobosuiteEnv(gym.Env[np.ndarray, np.ndarray]):
         task: ``"Lift"`` or ``"Stack"``.
         seed: fixes the env's randomness (None: fresh entropy); ``reset(seed=)`` reseeds it.
         horizon: steps per episode (truncation).
-        robots / control_freq / robosuite_kwargs: passed to ``robosuite.make``.
+        robots: passed to ``robosuite.make``.
+        control_freq: passed to ``robosuite.make``.
+        **robosuite_kwargs: passed to ``robosuite.make``.
+
+    Raises:
+        ImportError: robosuite is not installed (the ``[robosuite]`` extra).
+        ValueError: an unknown task.
     """
 
     metadata = {"render_modes": []}
@@ -98,10 +121,12 @@ class RobosuiteEnv(gym.Env[np.ndarray, np.ndarray]):
 
     @property
     def data(self) -> Any:
+        """The ``mujoco.MjData``."""
         return self._env.sim.data._data
 
     @property
     def tcp_center(self) -> np.ndarray:
+        """The end effector's position (m), as of the last observation."""
         return np.asarray(self._obs["robot0_eef_pos"], np.float64).copy()
 
     def _flat(self, obs: dict[str, np.ndarray]) -> np.ndarray:
@@ -110,6 +135,15 @@ class RobosuiteEnv(gym.Env[np.ndarray, np.ndarray]):
         return np.concatenate(parts)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
+        """Reset robosuite's env, its placements drawn from this env's generator.
+
+        Args:
+            seed: reseeds the env's generator; None: continue its stream.
+            options: unused.
+
+        Returns:
+            ``(obs, info)``: the flat observation, ``info["success"]``.
+        """
         super().reset(seed=seed)
         state = np.random.get_state()  # robosuite samples from the global RNG: seed it from ours, then restore
         try:
@@ -121,6 +155,15 @@ class RobosuiteEnv(gym.Env[np.ndarray, np.ndarray]):
         return self._flat(obs), {"success": bool(self._env._check_success())}
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """One control step (the action clipped to the action space).
+
+        Args:
+            action: the OSC_POSE controller's action.
+
+        Returns:
+            ``(obs, reward, terminated, truncated, info)``: robosuite's staged dense reward, never terminated,
+            truncated after ``horizon`` steps, ``info["success"]``.
+        """
         obs, reward, _, info = self._env.step(np.clip(np.asarray(action, np.float64), self.action_space.low,
                                                       self.action_space.high))
         self._t += 1
@@ -128,6 +171,7 @@ class RobosuiteEnv(gym.Env[np.ndarray, np.ndarray]):
                 {**info, "success": bool(self._env._check_success())})
 
     def close(self) -> None:
+        """Close robosuite's env."""
         self._env.close()
 
 
@@ -147,7 +191,16 @@ def _yaw_deg(quat_xyzw: np.ndarray) -> float:
 
 def yaw_error(obs: np.ndarray, s: dict[str, slice], obj: str) -> float:
     """Degrees to turn the gripper so its fingers close on two faces of the cube (a cube repeats every 90
-    degrees; a diagonal grasp does not hold)."""
+    degrees; a diagonal grasp does not hold).
+
+    Args:
+        obs: the flat observation.
+        s: its layout (:func:`obs_slices`).
+        obj: the cube's observation prefix (``"cube"``, ``"cubeA"``).
+
+    Returns:
+        The turn in degrees, in [-45, 45).
+    """
     err = _yaw_deg(obs[s[f"{obj}_quat"]]) - _yaw_deg(obs[s["robot0_eef_quat"]])
     return (err + 45.0) % 90.0 - 45.0
 
@@ -192,20 +245,40 @@ LIFT_Z = 1.0
 
 
 class LiftExpert(_PickExpert):
-    """Lift: grasp the cube and raise it to 0.2 m above the table."""
+    """Lift: grasp the cube and raise it to 0.2 m above the table (``get_action(obs)``, from the observation
+    alone)."""
 
     task, obj = "Lift", "cube"
 
     def target(self, obs: np.ndarray, held: np.ndarray) -> np.ndarray:
+        """Where to carry the held cube: straight up to :data:`LIFT_Z`.
+
+        Args:
+            obs: the flat observation.
+            held: the cube's position.
+
+        Returns:
+            The target position (m).
+        """
         return np.array([held[0], held[1], LIFT_Z])
 
 
 class StackExpert(_PickExpert):
-    """Stack: grasp cube A, carry it above cube B, lower it on top."""
+    """Stack: grasp cube A, carry it above cube B, lower it on top (``get_action(obs)``, from the observation
+    alone)."""
 
     task, obj = "Stack", "cubeA"
 
     def target(self, obs: np.ndarray, held: np.ndarray) -> np.ndarray:
+        """Where to carry cube A: clear of the table, above cube B, then onto it.
+
+        Args:
+            obs: the flat observation.
+            held: cube A's position.
+
+        Returns:
+            The target position (m).
+        """
         b = obs[self.s["cubeB_pos"]]
         above = b + np.array([0.0, 0.0, 0.06])
         if np.linalg.norm((held - b)[:2]) > 0.01:  # lift clear, then across
@@ -213,6 +286,14 @@ class StackExpert(_PickExpert):
         return b + np.array([0.0, 0.0, 0.045])
 
     def get_action(self, obs: np.ndarray) -> np.ndarray:
+        """The pick's action, opening the gripper once cube A rests on cube B.
+
+        Args:
+            obs: the flat observation.
+
+        Returns:
+            The OSC_POSE action (7,).
+        """
         a = super().get_action(obs)
         a_to_b = obs[self.s["cubeA_to_cubeB"]]
         if a[6] == CLOSE and np.linalg.norm(a_to_b[:2]) < 0.01 and abs(a_to_b[2] + 0.045) < 0.01:
@@ -224,14 +305,40 @@ EXPERTS = {"Lift": LiftExpert, "Stack": StackExpert}
 
 
 def expert(task: str) -> _PickExpert:
-    """The scripted expert of ``task`` (a TaskSpec's ``expert``)."""
+    """The scripted expert of ``task`` (a TaskSpec's ``expert``).
+
+    Args:
+        task: ``"Lift"`` or ``"Stack"``.
+
+    Returns:
+        A :class:`LiftExpert` or :class:`StackExpert`.
+
+    Raises:
+        ValueError: another task.
+    """
     if task not in EXPERTS:
         raise ValueError(f"no scripted expert for robosuite task {task!r}; known: {sorted(EXPERTS)}")
     return EXPERTS[task]()
 
 
 def task_spec(task: str, horizon: int = 200) -> TaskSpec:
-    """The :class:`~.task_spec.TaskSpec` of robosuite ``task`` (name ``robosuite-<task lower>``)."""
+    """The :class:`~.spec.TaskSpec` of robosuite ``task`` (name ``robosuite-<task lower>``).
+
+    Args:
+        task: ``"Lift"`` or ``"Stack"``.
+        horizon: steps per episode.
+
+    Returns:
+        The spec (its env and expert: this module's).
+
+    Raises:
+        KeyError: another task.
+
+    Example:
+        >>> spec = task_spec("Lift")
+        >>> spec.name, spec.cameras
+        ('robosuite-lift', ('robot0_eye_in_hand', 'agentview'))
+    """
     prompts, held_out = PROMPTS[task]
     return TaskSpec(name=f"robosuite-{task.lower()}", env="rewarding_dino_gym.tasks.robosuite_envs:RobosuiteEnv",
                     env_kwargs={"task": task, "horizon": horizon}, prompts=prompts, held_out_prompts=held_out,

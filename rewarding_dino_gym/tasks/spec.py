@@ -1,17 +1,16 @@
 """One task interface for every env: :class:`TaskSpec` (how to make the env, what to learn, how to collect it).
 
 Collection, training, the registered ids and the wrappers read a task only through its spec, so the catalogue's
-Meta-World and pick-cube tasks (:func:`~.tasks.catalogue`) and a user's own MuJoCo env (a task file, see
+Meta-World and pick-cube tasks (:func:`~.catalogue.catalogue`) and a user's own MuJoCo env (a task file, see
 :meth:`TaskSpec.from_file`) take the same path. Everything a spec names is a string (an import path
 ``module:callable``, a registered gymnasium id, an ``info`` key), so a spec is plain JSON, is recorded in datasets
 and model configs, and travels to worker processes by value.
 
 Example:
-    >>> spec = TaskSpec(name="reach", env="tests.fake_envs:PointMassEnv", prompts=("reach the green ball",),
-    ...                 expert="tests.fake_envs:PointMassExpert", cameras=("gripperPOV", "corner"))
-    >>> TaskSpec.from_dict(spec.to_dict()) == spec
+    >>> import json
+    >>> spec = TaskSpec(name="doc-reacher", env="Reacher-v5", seed_kwarg=None, prompts=("touch the red target",))
+    >>> TaskSpec.from_dict(json.loads(json.dumps(spec.to_dict()))) == spec
     True
-    >>> env = spec.make_env(seed=0)  # doctest: +SKIP
 """
 
 from __future__ import annotations
@@ -27,6 +26,8 @@ import gymnasium as gym
 import numpy as np
 
 from rewarding_dino_gym.common.trust import check_code_reference
+from rewarding_dino_gym.tasks.experts import CallablePolicy, SB3Expert, sb3_parts  # noqa: F401  (re-exported)
+from rewarding_dino_gym.tasks.signals import TaskSignals, mujoco_position
 
 SPLITS = ("train", "held_out")
 # not recorded: where a spec was read from, and whether the user trusts that artefact's code (common.trust)
@@ -34,7 +35,24 @@ UNRECORDED = ("origin", "trusted")
 
 
 def resolve(path: str, what: str) -> Any:
-    """The object ``module:attr.attr`` names (``what`` names the spec field, for the error)."""
+    """The object an import path names.
+
+    Args:
+        path: ``module:attr`` (``attr`` may be dotted: ``module:Class.method``).
+        what: the spec field that holds it, for the error.
+
+    Returns:
+        The object (the module is imported).
+
+    Raises:
+        ValueError: ``path`` is not of that form.
+        ImportError: the module cannot be imported.
+        AttributeError: the module has no such attribute.
+
+    Example:
+        >>> resolve("rewarding_dino_gym.tasks.spec:TaskSpec.from_file", "env").__name__
+        'from_file'
+    """
     module, sep, attr = str(path).partition(":")
     if not sep or not module or not attr:
         raise ValueError(f"{what}={path!r} is not an import path; write 'package.module:callable'")
@@ -77,24 +95,32 @@ class TaskSpec:
         tcp: the tool-centre point (deduplication cells): ``"attr:<name>"`` of ``env.unwrapped``, ``"site:<name>"``
             or ``"body:<name>"`` of the MuJoCo model, or ``module:callable`` ``f(env) -> xyz``.
         action_repeat: the random policy's action repeat (the paper's one collection hyperparameter per task).
-        cameras / virtual_cameras / gripper_camera / rotate180: the task's views (:class:`~.render.RenderSpec`
-            fields; None: the collection's own); size, fast mode, mesh simplification and jitter bounds stay the
-            collection's.
+        cameras / virtual_cameras / gripper_camera / rotate180: the task's views
+            (:class:`~rewarding_dino_gym.rendering.spec.RenderSpec` fields; None: the collection's own); size,
+            fast mode, mesh simplification and jitter bounds stay the collection's.
         held_out_prompts: paraphrases never used in training.
         split: ``"train"`` or ``"held_out"``.
         suite: which family the task belongs to (``metaworld``, ``pick_cube``, ``custom`` ...), informational.
         origin / trusted: not recorded. ``origin`` names the artefact a spec was read from (None: the user's own
             code or task file); an untrusted spec from an artefact resolves no code outside this package
-            (:mod:`~.trust`; read one with :meth:`from_record`).
+            (:mod:`~rewarding_dino_gym.common.trust`; read one with :meth:`from_record`).
+
+    Raises:
+        ValueError: a field is malformed (empty name or prompts, an unknown split, ``action_repeat < 1``, a
+            ``label``/``success``/``tcp``/``expert`` of none of its forms).
 
     Example:
-        >>> spec = TaskSpec(name="doc-point", env="tests.fake_envs:PointMassEnv", seed_kwarg=None,
-        ...                 prompts=("reach the green ball",), success="tests.fake_envs:point_near_goal",
-        ...                 tcp="body:hand", cameras=("gripperPOV", "corner"))
+        gymnasium's Reacher as a task: a registered id, its fingertip body as the TCP, a virtual top-down camera
+        (it names none):
+
+        >>> spec = TaskSpec(name="doc-reacher", env="Reacher-v5", seed_kwarg=None, prompts=("touch the red target",),
+        ...                 tcp="body:fingertip", cameras=("top",), rotate180=(),
+        ...                 virtual_cameras={"top": {"distance": 0.6, "elevation": -90.0}})
         >>> env = spec.make_env(seed=0)
         >>> obs, info = env.reset(seed=0)
-        >>> info["success"], spec.tcp_fn()(env).shape, spec.render_overrides()["cameras"]
-        (False, (3,), ('gripperPOV', 'corner'))
+        >>> spec.tcp_fn()(env).shape, spec.render_overrides()["cameras"]
+        ((3,), ('top',))
+        >>> env.close()
     """
 
     name: str
@@ -151,6 +177,11 @@ class TaskSpec:
 
     # ------------------------------------------------------------------------------------------- records
     def to_dict(self) -> dict[str, Any]:
+        """The spec as a JSON-able dict (what datasets and heads record; ``origin``/``trusted`` left out).
+
+        Returns:
+            Field name -> value (tuples as lists).
+        """
         d = asdict(self)
         for k in UNRECORDED:
             del d[k]
@@ -160,7 +191,18 @@ class TaskSpec:
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> TaskSpec:
-        """A spec from the user's own dict (trusted); for one read from an artefact use :meth:`from_record`."""
+        """A spec from the user's own dict (trusted); for one read from an artefact use :meth:`from_record`.
+
+        Args:
+            d: :class:`TaskSpec` fields (``to_dict``'s, or a task file's).
+
+        Returns:
+            The spec.
+
+        Raises:
+            ValueError: an unknown field (``origin``/``trusted`` included: a record cannot declare itself trusted)
+                or a malformed one.
+        """
         known = {f.name for f in fields(cls)} - set(UNRECORDED)  # a record cannot declare itself trusted
         unknown = sorted(set(d) - known)
         if unknown:
@@ -170,17 +212,53 @@ class TaskSpec:
     @classmethod
     def from_record(cls, d: Mapping[str, Any], origin: str, trust_remote_code: bool = False) -> TaskSpec:
         """A spec recorded in an artefact (a head's ``config.json``, a ``dataset.json``): its import paths resolve
-        only if they are this package's own, unless ``trust_remote_code``."""
+        only if they are this package's own, unless ``trust_remote_code``.
+
+        Args:
+            d: the recorded fields.
+            origin: the artefact's name (it appears in a refusal).
+            trust_remote_code: resolve any code it names.
+
+        Returns:
+            The spec, carrying its origin and trust.
+
+        Example:
+            >>> spec = TaskSpec.from_record({"name": "x", "env": "evil:make", "prompts": ["go"]}, "head h")
+            >>> spec.make_env()
+            Traceback (most recent call last):
+            ...
+            rewarding_dino_gym.common.trust.UntrustedCodeError: task 'x': env='evil:make' comes from head h ...
+        """
         return cls.from_dict(d).with_origin(origin, trust_remote_code)
 
     def with_origin(self, origin: str, trusted: bool) -> TaskSpec:
-        """This spec as read from the artefact ``origin``, trusted or not (:mod:`~.trust`)."""
+        """This spec as read from the artefact ``origin``, trusted or not (:mod:`~rewarding_dino_gym.common.trust`).
+
+        Args:
+            origin: the artefact's name.
+            trusted: whether the user trusts its code.
+
+        Returns:
+            A copy (equal to this one: origin and trust are not compared).
+        """
         return replace(self, origin=str(origin), trusted=bool(trusted))
 
     @classmethod
     def from_file(cls, path: str | Path) -> TaskSpec:
         """A task file: one JSON object of :class:`TaskSpec` fields (the user's own code: it resolves), checked
-        whole (:meth:`check_names`) before anything uses it."""
+        whole (:meth:`check_names`) before anything uses it.
+
+        Args:
+            path: the JSON file.
+
+        Returns:
+            The spec.
+
+        Raises:
+            FileNotFoundError: no such file.
+            ValueError: it is not valid JSON, has unknown or malformed fields, or names something that does not
+                resolve (the message names the file).
+        """
         p = Path(path)
         if not p.is_file():
             raise FileNotFoundError(f"task file {str(p)!r} not found")
@@ -192,8 +270,12 @@ class TaskSpec:
         return spec
 
     def code_references(self) -> list[tuple[str, str]]:
-        """``(field, reference)`` for every field that names code: import paths, a module-prefixed gymnasium id
-        (its module is imported), an ``sb3:`` model (unpickled)."""
+        """Every field that names code: import paths, a module-prefixed gymnasium id (its module is imported), an
+        ``sb3:`` model (unpickled).
+
+        Returns:
+            ``(field, reference)`` pairs.
+        """
         refs = [("env", self.env)] if ":" in self.env else []
         refs += [(k, getattr(self, k)) for k in ("label", "success", "tcp") if self._names_callable(k)]
         return refs + ([("expert", self.expert)] if self.expert is not None else [])
@@ -206,14 +288,28 @@ class TaskSpec:
         return not data and _is_import_path(value)
 
     def check_trusted(self) -> None:
-        """Raise :class:`~.trust.UntrustedCodeError` if this spec came from an untrusted artefact and names code
-        outside this package (before anything is imported)."""
+        """Refuse, before anything is imported, a spec from an untrusted artefact that names code outside this
+        package.
+
+        Raises:
+            rewarding_dino_gym.common.trust.UntrustedCodeError: it does.
+        """
         for what, ref in self.code_references():
             check_code_reference(f"task {self.name!r}: {what}", ref, self.origin, self.trusted)
 
     def check_names(self) -> None:
-        """Every field that names something resolves: the env (a registered gymnasium id or an import path), the
-        label, success, TCP and expert callables, the views. Imports the user's modules (only a trusted spec's)."""
+        """Check that every field that names something resolves: the env (a registered gymnasium id or an import
+        path), the label, success, TCP and expert callables, the views. Imports the user's modules (only a
+        trusted spec's).
+
+        Raises:
+            rewarding_dino_gym.common.trust.UntrustedCodeError: an untrusted spec names outside code.
+            ValueError: the env is neither an import path nor a registered id, ``success="info:"`` names no key,
+                or the views are not camera names.
+            ImportError: a named module cannot be imported.
+            AttributeError: a named module lacks the attribute.
+            FileNotFoundError: an ``sb3:`` expert's model file is missing.
+        """
         self.check_trusted()
         if _is_import_path(self.env):
             resolve(self.env, "env")
@@ -245,9 +341,18 @@ class TaskSpec:
     def make_env(self, seed: int | None = None, label_reward: bool = False, **kwargs: Any) -> Any:
         """The task's env, its randomness fixed by ``seed``, with ``info["success"]`` from :attr:`success`.
 
-        ``label_reward``: the reward is the label (the dense baseline; the same as the env's reward unless
-        :attr:`label` is a callable). ``kwargs`` go to the factory beside :attr:`env_kwargs` (e.g.
-        ``max_episode_steps``).
+        Args:
+            seed: the factory's ``seed_kwarg``, or the first ``reset(seed=)`` when the spec has none.
+            label_reward: the reward is the label (the dense baseline; the same as the env's reward unless
+                :attr:`label` is a callable).
+            **kwargs: passed to the factory (or ``gym.make``) beside :attr:`env_kwargs` (e.g.
+                ``max_episode_steps``).
+
+        Returns:
+            The env (in :class:`TaskSignals` when ``success`` or ``label`` is not the env's own).
+
+        Raises:
+            rewarding_dino_gym.common.trust.UntrustedCodeError: an untrusted spec names outside code.
         """
         kw = {**self.env_kwargs, **kwargs}
         self.check_trusted()
@@ -264,7 +369,11 @@ class TaskSpec:
         return env
 
     def success_fn(self) -> Callable[[Any, dict[str, Any]], bool]:
-        """``f(env, info) -> bool``: the success test."""
+        """The success test.
+
+        Returns:
+            ``f(env, info) -> bool``.
+        """
         if self.success.startswith("info:"):
             key = self.success[len("info:"):]
             return lambda env, info: bool(info.get(key, False))
@@ -273,7 +382,11 @@ class TaskSpec:
         return lambda env, info: bool(test(env))
 
     def label_fn(self) -> Callable[[Any, float], float] | None:
-        """``f(env, reward) -> float`` when :attr:`label` is a callable; None: the env's reward is the label."""
+        """The label, when :attr:`label` is a callable.
+
+        Returns:
+            ``f(env, reward) -> float``; None: the env's reward is the label.
+        """
         if self.label == "reward":
             return None
         self.check_trusted()
@@ -281,18 +394,31 @@ class TaskSpec:
         return lambda env, reward: float(f(env))
 
     def tcp_fn(self) -> Callable[[Any], np.ndarray]:
-        """``f(env) -> xyz`` (float64): the tool-centre point."""
+        """The tool-centre point.
+
+        Returns:
+            ``f(env) -> xyz`` (float64 ``(3,)``).
+        """
         kind, _, name = self.tcp.partition(":")
         if kind == "attr":
             return lambda env: np.asarray(getattr(env.unwrapped, name), np.float64).copy()
         if kind in ("site", "body"):
-            return lambda env: _mujoco_position(env, kind, name)
+            return lambda env: mujoco_position(env, kind, name)
         self.check_trusted()
         f = resolve(self.tcp, "tcp")
         return lambda env: np.asarray(f(env), np.float64).copy()
 
     def make_expert(self) -> Any | None:
-        """The expert as an object with ``get_action(obs)`` (None when the task has none)."""
+        """The expert, built from :attr:`expert` and :attr:`expert_kwargs`.
+
+        Returns:
+            An object with ``get_action(obs)``; None when the task has none.
+
+        Example:
+            >>> from rewarding_dino_gym import get_task
+            >>> type(get_task("drawer-open-v3").make_expert()).__name__
+            'SawyerDrawerOpenV3Policy'
+        """
         if self.expert is None:
             return None
         self.check_trusted()
@@ -302,7 +428,11 @@ class TaskSpec:
         return policy if hasattr(policy, "get_action") else CallablePolicy(policy)
 
     def render_overrides(self) -> dict[str, Any]:
-        """The :class:`~.render.RenderSpec` fields this task fixes (its views)."""
+        """The :class:`~rewarding_dino_gym.rendering.spec.RenderSpec` fields this task fixes (its views).
+
+        Returns:
+            Field name -> value, for the fields the spec sets.
+        """
         d: dict[str, Any] = {}
         for k in ("cameras", "gripper_camera", "rotate180"):
             if getattr(self, k) is not None:
@@ -310,84 +440,3 @@ class TaskSpec:
         if self.virtual_cameras:
             d["virtual_cameras"] = dict(self.virtual_cameras)
         return d
-
-
-def _mujoco_position(env: Any, kind: str, name: str) -> np.ndarray:
-    import mujoco  # MuJoCo only where a TCP is read from the model: importing a spec (the ids) stays light
-
-    from rewarding_dino_gym.rendering.renderer import mujoco_handles  # MuJoCo, as above
-
-    model, data = mujoco_handles(env)
-    obj = mujoco.mjtObj.mjOBJ_SITE if kind == "site" else mujoco.mjtObj.mjOBJ_BODY
-    i = mujoco.mj_name2id(model, obj, name)
-    if i < 0:
-        raise ValueError(f"tcp='{kind}:{name}': the model has no {kind} named {name!r}")
-    return np.asarray(data.site_xpos[i] if kind == "site" else data.xpos[i], np.float64).copy()
-
-
-class CallablePolicy:
-    """A plain ``obs -> action`` callable as an expert (``get_action``, Meta-World's policies' interface)."""
-
-    def __init__(self, f: Callable[[Any], Any]) -> None:
-        self.f = f
-
-    def get_action(self, obs: Any) -> np.ndarray:
-        return np.asarray(self.f(obs), np.float32)
-
-
-def sb3_parts(ref: str, default_algo: str = "PPO") -> tuple[str, str]:
-    """``(ALGO, path)`` of ``sb3:<ALGO>:path.zip``, or of a bare ``path.zip`` (``default_algo``)."""
-    if ref.startswith("sb3:"):
-        _, algo, path = (ref.split(":", 2) + ["", ""])[:3]
-        return algo, path
-    return default_algo, ref
-
-
-class SB3Expert:
-    """A saved Stable-Baselines3 model as an expert, acting deterministically (``sb3:<ALGO>:<path.zip>``)."""
-
-    def __init__(self, model: Any) -> None:
-        self.model = model
-
-    @classmethod
-    def load(cls, ref: str) -> SB3Expert:
-        algo, path = sb3_parts(ref)
-        import stable_baselines3  # heavy (torch), and only for SB3 experts
-
-        if not hasattr(stable_baselines3, algo) or not path:
-            raise ValueError(f"expert={ref!r}: write 'sb3:<ALGO>:<path.zip>' with an SB3 algorithm (PPO, SAC, ...)")
-        if not Path(path).is_file():
-            raise FileNotFoundError(f"expert={ref!r}: no saved model at {path!r}")
-        return cls(getattr(stable_baselines3, algo).load(path, device="cpu"))
-
-    def get_action(self, obs: Any) -> np.ndarray:
-        return np.asarray(self.model.predict(obs, deterministic=True)[0], np.float32)
-
-
-class TaskSignals(gym.Wrapper, gym.utils.RecordConstructorArgs):
-    """Writes a :class:`TaskSpec`'s success test into ``info["success"]`` and, when the spec's
-    label is a callable, the label into ``info["rdino/label"]``, so every wrapper and stage reads one key.
-
-    ``dense=True`` makes the label the reward (the dense baseline); the env's own reward stays in
-    ``info["original_env_rew"]``.
-    """
-
-    def __init__(self, env: gym.Env, spec: TaskSpec, dense: bool = False) -> None:
-        gym.utils.RecordConstructorArgs.__init__(self, spec=spec, dense=dense)  # env.spec.make() can remake it
-        super().__init__(env)
-        self.task_spec, self.dense = spec, dense
-        self._success, self._label = spec.success_fn(), spec.label_fn()
-
-    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[Any, dict]:
-        obs, info = self.env.reset(seed=seed, options=options)
-        return obs, {**info, "success": self._success(self.env, info)}
-
-    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict]:
-        obs, reward, terminated, truncated, info = self.env.step(action)
-        info = {**info, "success": self._success(self.env, info)}
-        if self._label is not None:
-            info["rdino/label"] = self._label(self.env, float(reward))
-            if self.dense:
-                info["original_env_rew"] = float(reward)
-                reward = info["rdino/label"]
-        return obs, reward, terminated, truncated, info

@@ -22,6 +22,7 @@ import logging
 import os
 import queue
 import threading
+from collections.abc import Callable, Iterator
 from typing import Any
 
 import numpy as np
@@ -35,7 +36,20 @@ STORAGES = ("auto", "resident", "memmap")
 
 
 def compute_dtype(precision: str, device: torch.device) -> torch.dtype:
-    """The head's autocast dtype under the one precision rule (:mod:`.precision`)."""
+    """The head's autocast dtype under the one precision rule (:mod:`rewarding_dino_gym.model.precision`).
+
+    Args:
+        precision: ``"auto"``, ``"bf16"`` or ``"fp32"``.
+        device: the training device.
+
+    Returns:
+        ``torch.bfloat16`` where that rule picks bf16, else ``torch.float32``.
+
+    Example:
+        >>> import torch
+        >>> compute_dtype("fp32", torch.device("cpu"))
+        torch.float32
+    """
     return torch.bfloat16 if uses_bf16(precision, device) else torch.float32
 
 
@@ -53,13 +67,18 @@ class TokenBatcher:
 
     Args:
         cache: the feature cache.
-        gripper: view 0's camera; ``second_views``: the cameras view 1 is drawn from (``PairBatch.second_view``).
-        device: where the head trains. ``dtype``: the head's compute dtype (:func:`compute_dtype`).
-        storage: "resident", "memmap" or "auto" (resident when it fits ``budget_bytes``, default half the free
-            memory of ``device``).
+        gripper: view 0's camera.
+        second_views: the cameras view 1 is drawn from (``PairBatch.second_view`` indexes them).
+        device: where the head trains.
+        dtype: the head's compute dtype (:func:`compute_dtype`); tokens are bfloat16 for bfloat16, else float16.
+        storage: "resident", "memmap" or "auto" (resident when it fits ``budget_bytes``).
+        budget_bytes: the memory resident storage may take; None: half the free memory of ``device``.
         ring: reused output buffers; a gathered batch stays valid for ``ring - 1`` further gathers. Default 1
             for resident storage (the training loop gathers inline) and 4 for memmap (its prefetch thread keeps
             at most ``depth + 2 = 4`` batches alive).
+
+    Raises:
+        ValueError: an unknown ``storage``.
     """
 
     def __init__(self, cache: Any, gripper: str, second_views: list[str], device: torch.device,
@@ -102,11 +121,18 @@ class TokenBatcher:
         return np.stack([rows, (1 + second) * self.rows + rows], axis=1).reshape(-1)
 
     def gather(self, batch: Any) -> torch.Tensor:
-        """Tokens ``(2B, 2, T, D)`` on the device in the head's 16-bit dtype (better states first).
+        """The tokens of a batch of pairs, on the device in the head's 16-bit dtype.
 
         The result lives in one of ``ring`` reused buffers: it stays valid for the next ``ring - 1`` gathers.
         Fresh 100-MB-scale allocations per batch cost more than the gather itself (page faults on every new
         mapping), so batches are written in place.
+
+        Args:
+            batch: a :class:`~rewarding_dino_gym.training.pairs.PairBatch` of B pairs.
+
+        Returns:
+            ``(2B, 2, T, D)``: the B better states, then the B worse; view 0 the gripper camera, view 1 each
+            pair's second view.
         """
         flat = self._flat_index(batch)
         n = len(flat) // 2
@@ -156,8 +182,21 @@ class TokenBatcher:
         self._stream.synchronize()  # this copy only; the pinned buffer may then be refilled
 
 
-def prefetch(make: Any, n: int, depth: int = 2) -> Any:
-    """Yield ``make(i)`` for i < n, computed one or two steps ahead on a thread (I/O overlaps compute)."""
+def prefetch(make: Callable[[int], Any], n: int, depth: int = 2) -> Iterator[Any]:
+    """``make(i)`` for i < n, computed up to ``depth`` steps ahead on a thread (I/O overlaps compute).
+
+    Args:
+        make: builds item i.
+        n: how many items.
+        depth: how many finished items may wait.
+
+    Yields:
+        ``make(0)``, ``make(1)``, ..., in order; an exception ``make`` raised is raised here.
+
+    Example:
+        >>> list(prefetch(lambda i: i * i, 4))
+        [0, 1, 4, 9]
+    """
     q: queue.Queue = queue.Queue(maxsize=depth)
 
     def work() -> None:

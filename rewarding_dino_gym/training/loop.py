@@ -16,21 +16,20 @@ import json
 import logging
 import time
 import warnings
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import dataclass, field, fields
 from pathlib import Path
-from typing import Any, Literal, get_args
+from typing import Any
 
 import numpy as np
 import torch
 from tqdm import tqdm
 
 from rewarding_dino_gym.collect.dataset import Dataset, run_relative
-from rewarding_dino_gym.common.defaults import DEFAULT_MIN_DELTA, DEFAULT_TAU
 from rewarding_dino_gym.features.compress import TrainingHead, cache_projection
 from rewarding_dino_gym.features.embed import FeatureCache
 from rewarding_dino_gym.model.encoders import SurrogateEncoderWarning, resolve_device
 from rewarding_dino_gym.model.head import HeadConfig, RewardHead
-from rewarding_dino_gym.model.precision import Precision
+from rewarding_dino_gym.model.precision import cache_precision
 from rewarding_dino_gym.model.provenance import Recipe, TrainingRecord
 from rewarding_dino_gym.model.reward_model import RewardModel, RewardModelConfig
 from rewarding_dino_gym.rendering.spec import RenderSpec
@@ -48,133 +47,34 @@ from rewarding_dino_gym.training.pairs import (
     PairSource,
     PreferenceFileSource,
     SparseSuccessSource,
-    check_policy_share,
     concat_batches,
     split_trajectories,
     task_prompts,
 )
-from rewarding_dino_gym.training.presets import PRESETS, Preset, preset  # noqa: F401  (re-exported: train.preset is the public name)
+from rewarding_dino_gym.training.presets import PRESETS, Preset, check_preset_encoder, preset  # noqa: F401  (re-exported: train.preset is the public name)
+from rewarding_dino_gym.training.train_config import (  # noqa: F401  (re-exported: loop was their home)
+    DEFAULT_PRESET,
+    PRESET_RECIPE,
+    LrSchedule,
+    Supervision,
+    TokenStorage,
+    TrainConfig,
+)
 
 log = logging.getLogger(__name__)
-Supervision = Literal["analytic", "sparse", "demo", "preferences"]
-LrSchedule = Literal["constant", "cosine"]
-TokenStorage = Literal["auto", "resident", "memmap"]
-
-#: The preset whose recipe a run without one gets (library and CLI alike): the one default recipe.
-DEFAULT_PRESET = "cpu-small"
-
-
-def _resume(**metadata: Any) -> dict[str, Any]:
-    """Field metadata of a setting a resumed run must share with the run it continues (train_state.resume_keys)."""
-    return {"resume": True, **metadata}
-
-
-@dataclass
-class TrainConfig:
-    """What ``rdino train`` trains.
-
-    Attributes:
-        features: feature cache directory (rdino embed).
-        out: run directory (re-run to resume).
-        epochs / pairs_per_epoch / batch_size / lr / lr_schedule: the recipe; None: the preset's.
-        weight_decay: AdamW weight decay (paper 0.03).
-        tau: RankNet temperature (paper 2).
-        min_delta: analytic pairs need |reward difference| >= this (normalised reward).
-        policy_share: analytic pairs only: the share of each task's training frames drawn from its saved-policy
-            episodes (rdino collect --policies), in tasks that have them, e.g. 0.3; None: every kept frame is
-            equally likely (the paper's sampling). Validation pairs stay uniform.
-        seed: seeds the head, the pairs and the validation split.
-        val_fraction: share of trajectories held out for validation (by trajectory, per task and policy kind).
-        val_pairs: validation pairs (fixed for the run).
-        supervision: analytic (paper) | sparse | demo | preferences (a CSV of labelled pairs).
-        preference_file: the CSV for supervision=preferences.
-        gripper_camera: the camera of view slot 0 (default: the dataset's, its RenderSpec.gripper_camera:
-            gripperPOV for Meta-World and pick-cube, a task spec's own for a user's env).
-        second_views: cameras view slot 1 is drawn from (default: every cached camera but the gripper camera).
-        tasks: tasks to train on (default: the preset's with --preset, else the dataset's tasks less held-out
-            ones; a held-out task is trained on only when named here).
-        film_hidden: width of the FiLM generator's hidden layer.
-        device: auto picks CUDA when present.
-        token_storage: resident (the cache as one 16-bit tensor on the device) | memmap (read per batch) | auto
-            (resident when it fits half the free memory).
-        precision: the head's autocast: auto (bf16 where the device runs it natively) | bf16 | fp32.
-        resume: continue the run in out if there is one.
-        preset: whose recipe fills the recipe fields left None (default cpu-small; rdino train --preset also
-            takes the preset's tasks).
-        task_partitions: task groups sampled with separate RNG streams (batch_size / task_partitions pairs each
-            per batch); under torchrun the world size, and a single process with the same value draws the same
-            global batches (see ddp.py).
-        metadata: free-form notes copied into the model config.
-    """
-
-    features: Path
-    out: Path
-    epochs: int | None = field(default=None, metadata=_resume())
-    pairs_per_epoch: int | None = field(default=None, metadata=_resume())
-    batch_size: int | None = field(default=None, metadata=_resume())
-    lr: float | None = field(default=None, metadata=_resume())
-    lr_schedule: LrSchedule | None = field(default=None, metadata=_resume())
-    weight_decay: float = field(default=0.03, metadata=_resume())
-    tau: float = field(default=DEFAULT_TAU, metadata=_resume())
-    min_delta: float = field(default=DEFAULT_MIN_DELTA, metadata=_resume())
-    policy_share: float | None = field(default=None, metadata=_resume())
-    seed: int = field(default=0, metadata=_resume())
-    val_fraction: float = field(default=0.2, metadata=_resume())
-    val_pairs: int = 4096
-    supervision: Supervision = field(default="analytic", metadata=_resume())
-    preference_file: Path | None = None
-    gripper_camera: str | None = field(default=None, metadata=_resume())
-    second_views: tuple[str, ...] | None = field(default=None, metadata=_resume())
-    tasks: tuple[str, ...] | None = field(default=None, metadata=_resume())
-    film_hidden: int = field(default=128, metadata=_resume())
-    device: str = "auto"
-    token_storage: TokenStorage = "auto"
-    precision: Precision = "auto"
-    resume: bool = True
-    preset: str | None = field(default=None, metadata={"choices": sorted(PRESETS)})
-    task_partitions: int = field(default=1, metadata=_resume())
-    metadata: dict[str, Any] = field(default_factory=dict)
-
-    def __post_init__(self) -> None:
-        self.features, self.out = Path(self.features), Path(self.out)
-        self.preset = self.preset or DEFAULT_PRESET
-        recipe = preset(self.preset)
-        for name in PRESET_RECIPE:
-            if getattr(self, name) is None:
-                setattr(self, name, getattr(recipe, name))
-        if self.task_partitions < 1 or self.batch_size % self.task_partitions:
-            raise ValueError(f"batch_size {self.batch_size} must be a multiple of task_partitions "
-                             f"{self.task_partitions} (the ranks under torchrun)")
-        if self.supervision not in get_args(Supervision):
-            raise ValueError(f"unknown supervision {self.supervision!r}; use one of {get_args(Supervision)}")
-        if self.supervision == "preferences" and not self.preference_file:
-            raise ValueError("supervision='preferences' needs preference_file (a CSV of labelled pairs)")
-        if self.epochs < 1 or self.pairs_per_epoch < self.batch_size or self.batch_size < 1:
-            raise ValueError(f"need epochs >= 1 and pairs_per_epoch >= batch_size >= 1, got {self.epochs}, "
-                             f"{self.pairs_per_epoch}, {self.batch_size}")
-        if self.lr_schedule not in get_args(LrSchedule):
-            raise ValueError(f"unknown lr_schedule {self.lr_schedule!r}; use one of {get_args(LrSchedule)}")
-        check_policy_share(self.policy_share)
-        if self.policy_share is not None and self.supervision != "analytic":
-            raise ValueError(f"policy_share={self.policy_share} needs supervision='analytic' (got "
-                             f"{self.supervision!r}); leave it None to draw frames uniformly")
-        if not 0 < self.val_fraction < 1:
-            raise ValueError(f"val_fraction must be in (0, 1), got {self.val_fraction}")
-
-    def to_dict(self) -> dict[str, Any]:
-        d = asdict(self)
-        for k in ("features", "out", "preference_file"):
-            d[k] = str(d[k]) if d[k] is not None else None
-        return d
-
-
-#: The recipe fields a preset fills (those a :class:`Preset` and a :class:`TrainConfig` share, tasks aside: a
-#: preset's tasks apply only when it is named).
-PRESET_RECIPE: tuple[str, ...] = tuple(f.name for f in fields(TrainConfig)
-                                       if f.name in {g.name for g in fields(Preset)} and f.name != "tasks")
 
 
 def make_source(config: TrainConfig, index: dict[str, np.ndarray]) -> PairSource:
+    """The pair source of a run's supervision.
+
+    Args:
+        config: the run's config (``supervision``, and ``min_delta``/``policy_share`` or ``preference_file``).
+        index: the dataset's per-frame index (:attr:`~rewarding_dino_gym.collect.dataset.Dataset.index`).
+
+    Returns:
+        ``analytic``: :class:`~.pairs.AnalyticRewardSource`; ``sparse``: :class:`~.pairs.SparseSuccessSource`;
+        ``demo``: :class:`~.pairs.DemoOrderSource`; ``preferences``: :class:`~.pairs.PreferenceFileSource`.
+    """
     kind = config.supervision
     if kind == "analytic":
         return AnalyticRewardSource(index["reward_norm"], config.min_delta, index["policy"], config.policy_share)
@@ -188,7 +88,23 @@ def make_source(config: TrainConfig, index: dict[str, np.ndarray]) -> PairSource
 # ------------------------------------------------------------------------------------------------- setup
 @dataclass
 class Setup:
-    """Everything a training run holds between steps (built by :func:`setup`)."""
+    """Everything a training run holds between steps (built by :func:`setup`).
+
+    Attributes:
+        model: the reward model whose head trains (its config collects the training record).
+        sampler: draws the training pairs of every task.
+        val_batch: the fixed validation pairs (held-out trajectories, analytic rewards); None: no task has any.
+        batcher: gathers a batch's tokens from the feature cache, in the head's dtype.
+        goals: ``(P, G)`` goal embeddings, one row per (task, prompt).
+        prompts: ``(task, prompt)`` per goal row.
+        device: where the head and the batches are.
+        dtype: the head's autocast dtype (``torch.bfloat16`` or ``torch.float32``).
+        val_batcher: float16 tokens from the memmap, in float32: validation scores as deployed.
+        group_samplers: one sampler per task partition (the sampler itself when there is one).
+        dist: the rank under torchrun; None: a single process.
+        forward: the head, or the head in ``DistributedDataParallel`` (what training calls).
+        trained: ``model.head`` (k-dim on a compressed cache), its projection and its folded form.
+    """
 
     model: RewardModel
     sampler: PairSampler
@@ -206,12 +122,13 @@ class Setup:
 
 
 def _build_model(config: TrainConfig, cache: Any, grip: str, second_views: list[str], device: Any) -> Any:
+    spec = cache.encoder_spec  # the cache's whole encoder record, its own seed included
+    check_preset_encoder(config.preset, spec, config.features, default=DEFAULT_PRESET)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", SurrogateEncoderWarning)  # the cache already says surrogate; logged below
-        enc = cache.encoder_spec.build("cpu")  # refuses weights whose fingerprint is not the cache's
+        enc = spec.build("cpu")  # refuses weights whose fingerprint is not the cache's
     render = RenderSpec(**cache.meta["render"]).with_cameras([grip, second_views[0]])
-    mcfg = RewardModelConfig(encoder_name=enc.name, encoder_weights=enc.weights, image_size=enc.image_size,
-                             num_views=2, seed=config.seed, encoder_kwargs=enc.model_kwargs, render=render,
+    mcfg = RewardModelConfig(encoder=spec, num_views=2, seed=config.seed, render=render,
                              head=HeadConfig(film_hidden=config.film_hidden))
     model = RewardModel.from_config(mcfg, image_encoder=enc)
     if cache.meta.get("compression"):
@@ -226,9 +143,26 @@ def _build_model(config: TrainConfig, cache: Any, grip: str, second_views: list[
 
 def training_task_list(asked: tuple[str, ...] | None, dataset_tasks: list[str],
                        held_out: set[str] | None = None) -> list[str]:
-    """The tasks to train on: those asked for by name, else the dataset's less the held-out ones (``held_out``;
-    default: the catalogue's). A held-out task (drawer-close-v3) is trained on only when named: a ``--tasks paper``
-    dataset holds it for evaluation, and training on it would leave the report without a held-out section."""
+    """The tasks to train on: those asked for by name, else the dataset's less the held-out ones.
+
+    A held-out task (drawer-close-v3) is trained on only when named (with a log warning): a ``--tasks paper``
+    dataset holds it for evaluation, and training on it would leave the report without a held-out section.
+
+    Args:
+        asked: the tasks named (``TrainConfig.tasks``); None or empty: the dataset's.
+        dataset_tasks: the dataset's tasks.
+        held_out: the held-out tasks; None: the catalogue's.
+
+    Returns:
+        The task names.
+
+    Raises:
+        ValueError: nothing is asked for and the dataset holds only held-out tasks.
+
+    Example:
+        >>> training_task_list(None, ["drawer-open-v3", "drawer-close-v3"])
+        ['drawer-open-v3']
+    """
     held_out = set(held_out_tasks()) if held_out is None else held_out
     if asked:
         named = [t for t in asked if t in held_out]
@@ -242,10 +176,20 @@ def training_task_list(asked: tuple[str, ...] | None, dataset_tasks: list[str],
     return tasks
 
 
-def setup(config: TrainConfig, dist: Any = None) -> Setup:
+def setup(config: TrainConfig, dist: ddp.DistInfo | None = None) -> Setup:
     """Everything training needs, with every bad config a clear error before the first step.
 
-    ``dist``: the rank's :class:`~rewarding_dino_gym.training.ddp.DistInfo` under torchrun (default: a single process).
+    Args:
+        config: the run's config.
+        dist: the rank's :class:`~rewarding_dino_gym.training.ddp.DistInfo` under torchrun; None: a single process.
+
+    Returns:
+        The run's state: model, samplers, validation pairs, batchers, goal embeddings.
+
+    Raises:
+        ValueError: the dataset changed since it was embedded, or a task asked for is not in the dataset (a camera
+            the cache lacks, a dataset of held-out tasks only and a preset made for another encoder than the
+            cache's are ``ValueError`` too, from the checks this calls).
     """
 
     cache = FeatureCache(config.features)
@@ -323,7 +267,10 @@ def _provenance(config: TrainConfig, ds: Any, cache: Any, tasks: list[str], seco
         task_specs={t: s for t, s in specs.items() if not is_builtin(t)})
     notes = {"dataset": run_relative(ds.root, config.out), "dataset_frames": ds.num_frames,
              "training_rows": int(len(cache.rows)) - n_val,
-             "surrogate_encoder": bool(cache.encoder_spec.surrogate)}
+             "surrogate_encoder": bool(cache.encoder_spec.surrogate),
+             # the tokens' precision (fp32, bf16, int8): the head binds to the fp32 encoder and runs under any
+             "embedding_precision": cache_precision(cache.meta),
+             **({"embedding_path": cache.meta["encoder_path"]} if cache.meta.get("encoder_path") else {})}
     return record, notes
 
 
@@ -344,6 +291,13 @@ def validate(s: Setup, batch_size: int = 512) -> float | None:
 
     Scored as deployed: float32, from the cache's float16 tokens. bfloat16 scores (training's autocast) flip
     pairs whose reward differs by 1-2% and cost ~0.05 validation accuracy, although training itself is unharmed.
+
+    Args:
+        s: the run's state.
+        batch_size: pairs scored at a time.
+
+    Returns:
+        The share of pairs ranked right; None when the run has no validation pairs.
     """
     if s.val_batch is None:
         return None
@@ -361,13 +315,39 @@ def validate(s: Setup, batch_size: int = 512) -> float | None:
 
 
 def learning_rate(config: TrainConfig, step: int, total: int) -> float:
-    """lr at a global step; a pure function of the step, so resuming needs no scheduler state."""
+    """The learning rate at a global step: a pure function of the step, so resuming needs no scheduler state.
+
+    Args:
+        config: the run's config (``lr``, ``lr_schedule``).
+        step: the global optimiser step (from 0).
+        total: the run's steps.
+
+    Returns:
+        ``lr`` (constant), or the cosine from ``lr`` down to ``0.05 lr`` at ``total``.
+
+    Example:
+        >>> c = TrainConfig(features="f", out="o", lr=1e-3, lr_schedule="cosine")
+        >>> learning_rate(c, 0, 100), round(learning_rate(c, 100, 100), 8)
+        (0.001, 5e-05)
+    """
     if config.lr_schedule == "constant":
         return config.lr
     return float(config.lr * (0.05 + 0.95 * 0.5 * (1 + np.cos(np.pi * min(step / max(total, 1), 1.0)))))
 
 
-def train_epoch(s: Setup, config: TrainConfig, optimizer: Any, epoch: int) -> list[float]:
+def train_epoch(s: Setup, config: TrainConfig, optimizer: torch.optim.Optimizer, epoch: int) -> list[float]:
+    """One epoch of optimiser steps, its pairs drawn from RNGs seeded by ``(seed, epoch)`` (an exact resume at
+    epoch boundaries).
+
+    Args:
+        s: the run's state.
+        config: the run's config (recipe, task partitions).
+        optimizer: the head's optimiser; its learning rate is set at every step (:func:`learning_rate`).
+        epoch: the epoch number, from 1.
+
+    Returns:
+        The loss of every step.
+    """
     rngs = partition_rngs(config.seed, epoch, config.task_partitions)  # per epoch: exact resume at epoch boundaries
     steps = config.pairs_per_epoch // config.batch_size
     mine = [s.dist.rank] if s.dist is not None and s.dist.enabled else range(config.task_partitions)
@@ -412,15 +392,34 @@ def _backward(s: Setup, batch: PairBatch, tokens: Any, parts: int, tau: float) -
 # ------------------------------------------------------------------------------------------------- driver
 @dataclass
 class TrainResult:
+    """What :func:`train` returns.
+
+    Attributes:
+        out: the run directory (``best/``, ``last/``, ``metrics.csv``, ...).
+        best_val_accuracy: the best validation pairwise accuracy; None: the run had no validation pairs.
+        history: one record per epoch: ``epoch``, ``train_loss``, ``val_accuracy``, ``pairs_per_s``, ``seconds``,
+            ``losses``.
+    """
+
     out: Path
     best_val_accuracy: float | None
     history: list[dict[str, Any]]
 
 
 def train(config: TrainConfig, progress: bool = True) -> TrainResult:
-    """Train (or resume) to ``config.epochs``; returns the best validation accuracy and the history.
+    """Train (or resume) to ``config.epochs``.
 
     Under ``torchrun`` every rank runs this; see :mod:`rewarding_dino_gym.training.ddp`.
+
+    Args:
+        config: the run's config.
+        progress: print a line per epoch (rank 0 only).
+
+    Returns:
+        The run directory, the best validation accuracy and the history.
+
+    Raises:
+        ValueError: ``task_partitions`` is neither 1 nor torchrun's world size (and :func:`setup`'s errors).
     """
 
     dist = ddp.launched_by_torchrun()
@@ -442,8 +441,8 @@ def _run_epochs(config: TrainConfig, s: Setup, progress: bool) -> TrainResult:
 
     main = s.dist.is_main
     if s.model.surrogate and main:
-        log.warning("training on the SURROGATE encoder (random-init ViT, not pretrained DINOv3): numbers check "
-                    "the pipeline, not DINO features")
+        log.warning("training on the SURROGATE encoder (random-init %s, not pretrained): numbers check "
+                    "the pipeline, not DINO features", s.model.config.encoder.name)
     config.out.mkdir(parents=True, exist_ok=True)
     optimizer = torch.optim.AdamW(s.model.head.parameters(), lr=config.lr, weight_decay=config.weight_decay)
     history = restore(config, s, optimizer)

@@ -18,6 +18,17 @@ def pairwise_logistic_loss(delta_s: torch.Tensor, y: torch.Tensor, tau: float = 
         delta_s: ``(P,)`` score differences ``s0 - s1``.
         y: ``(P,)`` labels, +1 where the first element is preferred, -1 where the second is.
         tau: temperature; lower values punish mis-ordered pairs harder.
+
+    Returns:
+        The scalar loss (0, still attached to the graph, for no pairs).
+
+    Raises:
+        ValueError: ``tau <= 0``, or the shapes differ.
+
+    Example:
+        >>> import torch
+        >>> round(float(pairwise_logistic_loss(torch.tensor([0.0]), torch.tensor([1.0]))), 4)  # log 2
+        0.6931
     """
     if tau <= 0:
         raise ValueError(f"tau must be > 0, got {tau}")
@@ -41,6 +52,20 @@ def ranknet_loss(
 
     Pairs with ``|r0 - r1| < min_delta`` express no strict preference and are excluded (paper: 0.01 on
     rewards normalised per task).
+
+    Args:
+        s0: ``(P,)`` predicted scores of the pairs' first states.
+        s1: ``(P,)`` predicted scores of their second states.
+        r0: ``(P,)`` ground-truth (normalised) rewards of the first states.
+        r1: ``(P,)`` ground-truth rewards of the second states.
+        tau: RankNet's temperature (paper: 2).
+        min_delta: the smallest reward difference that counts as a preference.
+
+    Returns:
+        The mean pairwise logistic loss over the pairs kept (0 when none is).
+
+    Raises:
+        ValueError: the four tensors differ in shape, or ``tau <= 0``.
 
     Example:
         >>> import torch

@@ -17,10 +17,8 @@ one second view drawn from the alternatives), shared by both frames of the pair.
 
 from __future__ import annotations
 
-import csv
 from collections.abc import Sequence
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Protocol
 
 import numpy as np
@@ -29,45 +27,60 @@ from rewarding_dino_gym.collect.dataset import POLICY_KINDS
 from rewarding_dino_gym.common.defaults import DEFAULT_MIN_DELTA
 from rewarding_dino_gym.tasks.catalogue import task_info
 from rewarding_dino_gym.tasks.spec import TaskSpec
+from rewarding_dino_gym.training.pair_draws import rejection_pairs
+from rewarding_dino_gym.training.supervision import (  # noqa: F401  (re-exported: the sources behind one interface)
+    DemoOrderSource,
+    PreferenceFileSource,
+    SparseSuccessSource,
+)
 
 #: The dataset index's ``policy`` value of saved-policy episodes (``rdino collect --policies``).
 POLICY_KIND = POLICY_KINDS.index("policy")
 
 
 class PairSource(Protocol):
+    """What every supervision source provides: oriented pairs of one task's dataset rows.
+
+    Attributes:
+        name: the source's name (``--supervision``), for errors.
+    """
+
     name: str
 
     def sample(self, rows: np.ndarray, n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-        """``n`` oriented pairs (better, worse) of dataset rows drawn from ``rows`` (one task's rows)."""
+        """``n`` oriented pairs of dataset rows drawn from ``rows`` (one task's rows).
+
+        Args:
+            rows: dataset rows of one task.
+            n: how many pairs.
+            rng: draws them.
+
+        Returns:
+            ``(better, worse)``, ``(n,)`` dataset rows each, the first preferred.
+        """
         ...
 
-    def has_pairs(self, rows: np.ndarray) -> bool: ...
+    def has_pairs(self, rows: np.ndarray) -> bool:
+        """Whether ``rows`` hold any strictly ordered pair.
 
+        Args:
+            rows: dataset rows of one task.
 
-def _rejection_pairs(rows: np.ndarray, n: int, rng: np.random.Generator, value: np.ndarray,
-                     min_delta: float, p: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """Pairs of ``rows`` whose ``value`` differs by >= min_delta, oriented higher first; each frame drawn
-    uniformly, or with probabilities ``p`` (one per row of ``rows``)."""
-    def draw() -> np.ndarray:
-        # the uniform path keeps its own RNG calls, so unweighted runs draw exactly the pairs they always did
-        return rows[rng.integers(0, len(rows), 2 * n) if p is None else rng.choice(len(rows), 2 * n, p=p)]
-
-    better, worse, have = [], [], 0
-    for _ in range(1000):
-        i, j = draw(), draw()
-        d = value[i] - value[j]
-        ok = np.abs(d) >= min_delta
-        i, j, d = i[ok], j[ok], d[ok]
-        better.append(np.where(d > 0, i, j))
-        worse.append(np.where(d > 0, j, i))
-        have += len(i)
-        if have >= n:
-            return np.concatenate(better)[:n], np.concatenate(worse)[:n]
-    raise ValueError(f"could not draw {n} pairs with |d| >= {min_delta} from {len(rows)} rows")
+        Returns:
+            True when at least one strictly ordered pair exists among them.
+        """
+        ...
 
 
 def check_policy_share(share: float | None) -> None:
-    """The one check of a ``policy_share`` setting (the train config's and the source's)."""
+    """The one check of a ``policy_share`` setting (the train config's and the source's).
+
+    Args:
+        share: the share of draws from saved-policy frames; None: uniform.
+
+    Raises:
+        ValueError: ``share`` is not in (0, 1).
+    """
     if share is not None and not 0.0 < share < 1.0:
         raise ValueError(f"policy_share must be in (0, 1), got {share}; None draws every frame uniformly")
 
@@ -75,7 +88,19 @@ def check_policy_share(share: float | None) -> None:
 def policy_share_weights(kinds: np.ndarray, share: float) -> np.ndarray | None:
     """Draw probabilities over one task's rows that give its saved-policy rows (kind 2) ``share`` of the
     draws and the other rows the rest, uniformly within each group; None (uniform) when the task has no
-    policy rows or only policy rows."""
+    policy rows or only policy rows.
+
+    Args:
+        kinds: each row's policy kind (the dataset index's ``policy`` column).
+        share: the saved-policy rows' share of the draws, in (0, 1).
+
+    Returns:
+        One probability per row (summing to 1), or None.
+
+    Example:
+        >>> policy_share_weights(np.array([0, 0, 2, 2]), 0.25).tolist()
+        [0.375, 0.375, 0.125, 0.125]
+    """
     is_policy = kinds == POLICY_KIND
     n_policy = int(is_policy.sum())
     if n_policy in (0, len(kinds)):
@@ -89,7 +114,24 @@ class AnalyticRewardSource:
 
     With ``policy`` (each dataset row's policy kind) and ``policy_share``, every frame of a pair comes from the
     task's saved-policy episodes with probability ``policy_share`` (where the task has them), so adding policy
-    episodes neither drowns the random and expert frames nor is drowned by them."""
+    episodes neither drowns the random and expert frames nor is drowned by them.
+
+    Attributes:
+        reward_norm: each dataset row's reward, normalised per task.
+        min_delta: the smallest reward difference that orders a pair.
+        policy: each row's policy kind; needed with ``policy_share``.
+        policy_share: the saved-policy frames' share of the draws; None: uniform.
+        name: ``"analytic"``.
+
+    Raises:
+        ValueError: ``policy_share`` outside (0, 1), or given without ``policy``.
+
+    Example:
+        >>> source = AnalyticRewardSource(np.array([0.0, 0.5, 1.0]))
+        >>> better, worse = source.sample(np.arange(3), 4, np.random.default_rng(0))
+        >>> bool((source.reward_norm[better] > source.reward_norm[worse]).all())
+        True
+    """
 
     reward_norm: np.ndarray
     min_delta: float = DEFAULT_MIN_DELTA
@@ -103,104 +145,47 @@ class AnalyticRewardSource:
             raise ValueError("policy_share needs policy: each row's policy kind (the dataset index's column)")
 
     def has_pairs(self, rows: np.ndarray) -> bool:
+        """Whether two of the rows' rewards differ by at least ``min_delta``.
+
+        Args:
+            rows: dataset rows of one task.
+
+        Returns:
+            True when at least one strictly ordered pair exists among them.
+        """
         v = self.reward_norm[rows]
         return len(rows) > 1 and float(v.max() - v.min()) >= self.min_delta
 
     def sample(self, rows: np.ndarray, n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        """``n`` pairs of the rows, the higher reward first (frames drawn by rejection).
+
+        Args:
+            rows: dataset rows of one task.
+            n: how many pairs.
+            rng: draws them.
+
+        Returns:
+            ``(better, worse)``, ``(n,)`` dataset rows each, the first preferred.
+
+        Raises:
+            ValueError: 1,000 rounds of draws found fewer than ``n`` ordered pairs.
+        """
         p = (None if self.policy_share is None else policy_share_weights(self.policy[rows], self.policy_share))
-        return _rejection_pairs(rows, n, rng, self.reward_norm, self.min_delta, p)
-
-
-@dataclass
-class SparseSuccessSource:
-    success: np.ndarray
-    name: str = "sparse"
-
-    def has_pairs(self, rows: np.ndarray) -> bool:
-        s = self.success[rows]
-        return bool(s.any() and (~s).any())
-
-    def sample(self, rows: np.ndarray, n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-        pos, neg = rows[self.success[rows]], rows[~self.success[rows]]
-        return pos[rng.integers(0, len(pos), n)], neg[rng.integers(0, len(neg), n)]
-
-
-class DemoOrderSource:
-    """Later frames of an expert trajectory are preferred; optionally only up to its first success."""
-
-    name = "demo"
-
-    def __init__(self, traj: np.ndarray, step: np.ndarray, policy: np.ndarray, success: np.ndarray,
-                 until_success: bool = True) -> None:
-        self.traj, self.step = traj, step
-        usable = policy == 1
-        if until_success:
-            first = {}
-            for r in np.flatnonzero(usable & success):
-                first.setdefault(int(traj[r]), int(step[r]))
-            usable &= np.array([step[r] <= first.get(int(traj[r]), np.iinfo(np.int64).max)
-                                for r in range(len(traj))], bool)
-        self.usable = usable
-
-    def _by_traj(self, rows: np.ndarray) -> list[np.ndarray]:
-        rows = rows[self.usable[rows]]
-        return [g for t in np.unique(self.traj[rows]) if len(g := rows[self.traj[rows] == t]) > 1]
-
-    def has_pairs(self, rows: np.ndarray) -> bool:
-        return bool(self._by_traj(rows))
-
-    def sample(self, rows: np.ndarray, n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-        groups = self._by_traj(rows)
-        pick = rng.integers(0, len(groups), n)
-        better, worse = np.empty(n, np.int64), np.empty(n, np.int64)
-        for k in range(n):
-            g = groups[pick[k]]
-            a, b = rng.choice(len(g), 2, replace=False)
-            i, j = g[a], g[b]
-            later = self.step[i] > self.step[j]
-            better[k], worse[k] = (i, j) if later else (j, i)
-        return better, worse
-
-
-class PreferenceFileSource:
-    """Labelled pairs from a CSV with columns ``a_shard,a_frame,b_shard,b_frame,label`` (label 1: a preferred,
-    -1: b preferred; 0 rows are ties and skipped). Shard numbers are positions in the dataset's shard list."""
-
-    name = "preferences"
-
-    def __init__(self, path: str | Path, shard: np.ndarray, frame: np.ndarray) -> None:
-        lookup = {(int(s), int(f)): r for r, (s, f) in enumerate(zip(shard, frame))}
-        better, worse = [], []
-        with open(path, newline="") as fh:
-            for line_no, rec in enumerate(csv.DictReader(fh), start=2):
-                try:
-                    a = lookup[int(rec["a_shard"]), int(rec["a_frame"])]
-                    b = lookup[int(rec["b_shard"]), int(rec["b_frame"])]
-                    label = int(rec["label"])
-                except KeyError as e:
-                    raise ValueError(f"{path}:{line_no}: unknown frame or missing column {e}; columns are "
-                                     "a_shard,a_frame,b_shard,b_frame,label") from e
-                if label not in (-1, 0, 1):
-                    raise ValueError(f"{path}:{line_no}: label must be 1, -1 or 0, got {label}")
-                if label:
-                    better.append(a if label > 0 else b)
-                    worse.append(b if label > 0 else a)
-        self.better, self.worse = np.array(better, np.int64), np.array(worse, np.int64)
-
-    def _mine(self, rows: np.ndarray) -> np.ndarray:
-        return np.flatnonzero(np.isin(self.better, rows) & np.isin(self.worse, rows))
-
-    def has_pairs(self, rows: np.ndarray) -> bool:
-        return len(self._mine(rows)) > 0
-
-    def sample(self, rows: np.ndarray, n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-        mine = self._mine(rows)
-        k = mine[rng.integers(0, len(mine), n)]
-        return self.better[k], self.worse[k]
+        return rejection_pairs(rows, n, rng, self.reward_norm, self.min_delta, p)
 
 
 @dataclass
 class PairBatch:
+    """One batch of pairs, as :meth:`PairSampler.sample` draws it (one entry per pair in each array).
+
+    Attributes:
+        better: dataset rows, preferred.
+        worse: dataset rows.
+        task: task index per pair.
+        prompt: index into the sampler's prompt list (global over tasks).
+        second_view: index into the sampler's second-view camera list.
+    """
+
     better: np.ndarray  # dataset rows, preferred
     worse: np.ndarray  # dataset rows
     task: np.ndarray  # task index per pair
@@ -212,6 +197,24 @@ class PairSampler:
     """Draws batches of pairs: same task, same prompt, same camera configuration within every pair.
 
     Tasks are drawn uniformly, so small tasks are not drowned by large ones.
+
+    Args:
+        source: the supervision.
+        task_of_row: each dataset row's task index.
+        task_rows: task index -> its dataset rows.
+        task_prompts: task index -> its rows of the goal table (:func:`task_prompts`).
+        second_views: the cameras a pair's second view is drawn from.
+
+    Raises:
+        ValueError: a task gives the source no ordered pair, or there is no second view.
+
+    Example:
+        >>> source = AnalyticRewardSource(np.array([0.0, 0.5, 1.0, 0.0, 1.0]))
+        >>> sampler = PairSampler(source, np.array([0, 0, 0, 1, 1]), {0: np.arange(3), 1: np.arange(3, 5)},
+        ...                       {0: [0, 1], 1: [2]}, ["corner", "corner2"])
+        >>> batch = sampler.sample(8, np.random.default_rng(0))
+        >>> batch.better.shape, bool((source.reward_norm[batch.better] > source.reward_norm[batch.worse]).all())
+        ((8,), True)
     """
 
     def __init__(self, source: PairSource, task_of_row: np.ndarray, task_rows: dict[int, np.ndarray],
@@ -227,6 +230,15 @@ class PairSampler:
         self.tasks = sorted(task_rows)
 
     def sample(self, n: int, rng: np.random.Generator) -> PairBatch:
+        """A batch of ``n`` pairs: a task per pair, two of its frames, one of its prompts, one second view.
+
+        Args:
+            n: how many pairs.
+            rng: draws everything.
+
+        Returns:
+            The batch.
+        """
         tasks = np.asarray(self.tasks)[rng.integers(0, len(self.tasks), n)]
         better, worse = np.empty(n, np.int64), np.empty(n, np.int64)
         prompt = np.empty(n, np.int64)
@@ -241,7 +253,19 @@ class PairSampler:
 
 def split_trajectories(traj: np.ndarray, task: np.ndarray, policy: np.ndarray, fraction: float,
                        seed: int) -> np.ndarray:
-    """Boolean per-row mask of validation rows: ~fraction of each task's trajectories, per policy kind."""
+    """The validation rows: ~``fraction`` of each task's trajectories, per policy kind (at least one of each kind
+    with two or more trajectories).
+
+    Args:
+        traj: each row's trajectory id.
+        task: each row's task index.
+        policy: each row's policy kind.
+        fraction: the validation share of trajectories.
+        seed: the split's seed.
+
+    Returns:
+        A boolean mask over the rows (True: validation).
+    """
     rng = np.random.default_rng([seed, 7])
     val_traj: set[int] = set()
     for t in np.unique(task):
@@ -254,6 +278,14 @@ def split_trajectories(traj: np.ndarray, task: np.ndarray, policy: np.ndarray, f
 
 
 def concat_batches(parts: list[PairBatch]) -> PairBatch:
+    """One batch of several (the ranks' or task groups' shares of a global batch).
+
+    Args:
+        parts: the batches, in order.
+
+    Returns:
+        Their pairs concatenated.
+    """
     if len(parts) == 1:
         return parts[0]
     return PairBatch(*(np.concatenate([getattr(b, f) for b in parts]) for f in PairBatch.__dataclass_fields__))
@@ -261,7 +293,22 @@ def concat_batches(parts: list[PairBatch]) -> PairBatch:
 
 def task_prompts(tasks: Sequence[str | TaskSpec]) -> tuple[list[tuple[str, str]], dict[int, list[int]]]:
     """The goal table a :class:`PairSampler` draws from: ``(task, prompt)`` rows over the tasks' *training*
-    prompts (held-out paraphrases stay unseen), and each task index's row numbers (tasks: names or specs)."""
+    prompts (held-out paraphrases stay unseen), and each task index's row numbers.
+
+    Args:
+        tasks: the training tasks (names or specs), by task index.
+
+    Returns:
+        ``(table, per_task)``: the ``(task, prompt)`` rows, and task index -> its row numbers.
+
+    Raises:
+        ValueError: a task is neither in the catalogue nor registered.
+
+    Example:
+        >>> table, per_task = task_prompts(["drawer-open-v3"])
+        >>> table[0], per_task[0][:2]
+        (('drawer-open-v3', 'open the drawer'), [0, 1])
+    """
     prompts: list[tuple[str, str]] = []
     per_task: dict[int, list[int]] = {}
     for ti, task in enumerate(tasks):

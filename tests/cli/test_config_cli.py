@@ -13,23 +13,25 @@ import pytest
 
 from rewarding_dino_gym.cli.config import add_config_arguments, config_from_args, field_docs
 from rewarding_dino_gym.cli.data import DataConfig
+from rewarding_dino_gym.cli.heads import HeadsConfig
 from rewarding_dino_gym.cli.main import SUBCOMMANDS, build_parser
+from rewarding_dino_gym.cli.quickstart import QuickstartConfig
 from rewarding_dino_gym.cli.smoke import SmokeConfig
-from rewarding_dino_gym.cli.weights import WeightsConfig
 from rewarding_dino_gym.collect.collector import CollectConfig
+from rewarding_dino_gym.evaluation.episode_video import EpisodeConfig
 from rewarding_dino_gym.evaluation.evaluate import EvalConfig
+from rewarding_dino_gym.evaluation.gallery import GalleryConfig
 from rewarding_dino_gym.evaluation.score import ScoreConfig
 from rewarding_dino_gym.features.compress import CompressConfig
 from rewarding_dino_gym.features.embed import EmbedConfig
-from rewarding_dino_gym.quickstart import QuickstartConfig
 from rewarding_dino_gym.rendering.spec import RenderSpec
 from rewarding_dino_gym.training.loop import TrainConfig
 
 GENERATED = {"embed": (EmbedConfig, ["data"]), "compress": (CompressConfig, ["feats"]),
              "evaluate": (EvalConfig, ["m", "d", "--out", "o"]), "score": (ScoreConfig, ["m", "v", "--prompt", "p"]),
              "collect": (CollectConfig, ["--out", "x"]), "train": (TrainConfig, ["feats", "--out", "run"]),
-             "quickstart": (QuickstartConfig, []), "data": (DataConfig, ["root"]), "weights": (WeightsConfig, []),
-             "smoke": (SmokeConfig, [])}
+             "quickstart": (QuickstartConfig, []), "data": (DataConfig, ["root"]), "heads": (HeadsConfig, []),
+             "smoke": (SmokeConfig, []), "gallery": (GalleryConfig, []), "episode": (EpisodeConfig, [])}
 NO_FLAG = {"metadata", "specs"}  # free-form notes; the task specs collect resolves from --tasks and --task-files
 
 
@@ -127,10 +129,10 @@ def test_every_subcommand_is_generated_from_a_config_and_every_option_has_help()
 
 
 def test_a_shipped_heads_registry_name_works_in_the_cli(capsys):
-    """rdino smoke --weights NAME (the RL grid's head by its registry name) loads it, as evaluate/score do: every
+    """rdino smoke --head NAME (the RL grid's head by its registry name) loads it, as evaluate/score do: every
     CLI that takes a head loads it through RewardModel.from_pretrained, which resolves registry names."""
     from rewarding_dino_gym.cli.main import main
 
-    assert main(["smoke", "--weights", "rdino-surrogate-v2-s16d4-64m02-24task", "--task", "window-close-v3"]) == 0
+    assert main(["smoke", "--head", "rdino-surrogate-v2-s16d4-64m02-24task", "--task", "window-close-v3"]) == 0
     out = capsys.readouterr().out
     assert "SURROGATE" in out.upper() and "gripperPOV 64x64" in out and "score=" in out

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from rewarding_dino_gym.hub.publish import publish, push
 from rewarding_dino_gym.hub.resolve import head_repo
 from rewarding_dino_gym.model.encoders import (
     OFFICIAL_MINILM_SHA256,
@@ -18,7 +19,6 @@ from rewarding_dino_gym.model.encoders import (
     TextEncoderMismatchError,
 )
 from rewarding_dino_gym.model.reward_model import EncoderMismatchError, RewardModel
-from rewarding_dino_gym.publish import publish, push
 from tests.conftest import TINY, tiny_config
 from tests.hub_cache import lay_out_hub_cache
 from tests.test_weights import FakeHubApi
@@ -69,11 +69,11 @@ def test_head_round_trip_through_the_hub_cache(tmp_path, tiny_encoder, text_enco
         pulled = RewardModel.from_pretrained(source, image_encoder=tiny_encoder, text_encoder=text_encoder)
         np.testing.assert_array_equal(pulled.score(views(), "open the drawer"), expected)
     # the drop-in path resolves the repo too (its own encoders, rebuilt from the head's config)
-    from rewarding_dino_gym.registration import load_model
+    from rewarding_dino_gym.hub.load import load_head
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        model = load_model(REPO, precision="fp32")
+        model = load_head(REPO, precision="fp32")
     np.testing.assert_allclose(model.score(views(), "open the drawer"), expected, atol=1e-5)
     # a different encoder is refused before anything is scored
     with warnings.catch_warnings():
@@ -90,7 +90,7 @@ def test_hub_head_checksums_and_errors(tmp_path, tiny_encoder, text_encoder, mon
     with pytest.raises(ValueError, match=r"checksum mismatch in \['head.safetensors'\]"):
         RewardModel.from_pretrained(REPO, image_encoder=tiny_encoder, text_encoder=text_encoder)
     (snap / "registry_entry.json").unlink()
-    with pytest.raises(FileNotFoundError, match="not a head pushed by `rdino weights push`"):
+    with pytest.raises(FileNotFoundError, match="not a head pushed by `rdino heads push`"):
         RewardModel.from_pretrained(REPO, image_encoder=tiny_encoder, text_encoder=text_encoder)
     with pytest.raises(FileNotFoundError, match="neither a local model directory nor a hub repo"):
         RewardModel.from_pretrained("someone/not-cached", image_encoder=tiny_encoder)
@@ -136,13 +136,12 @@ def test_text_encoder_copies_and_mismatches(tmp_path, tiny_encoder, text_encoder
 def test_a_shipped_heads_registry_name_is_taken_wherever_a_head_is(tmp_path, monkeypatch):
     import gymnasium as gym
 
-    from rewarding_dino_gym.hub.registry import read_registry
+    from rewarding_dino_gym.hub.registry import read_registry, shipped_head
     from rewarding_dino_gym.hub.resolve import resolve_head
-    from rewarding_dino_gym.registration import shipped_weights
 
     names = list(read_registry()["models"])
     for name in names:
-        assert resolve_head(name) == shipped_weights(name)
+        assert resolve_head(name) == shipped_head(name)
     monkeypatch.chdir(tmp_path)
     (tmp_path / names[0]).mkdir()
     assert resolve_head(names[0]) == Path(names[0])  # a local folder of that name wins, as for a hub repo id
@@ -150,7 +149,7 @@ def test_a_shipped_heads_registry_name_is_taken_wherever_a_head_is(tmp_path, mon
     grid_head = "rdino-surrogate-v2-s16d4-64m02-24task"  # the RL grid's head, by the name its settings record
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        env = gym.make("RewardingDINO/window-close-v3", weights=grid_head, max_episode_steps=3)
+        env = gym.make("RewardingDINO/window-close-v3", head=grid_head, max_episode_steps=3)
         _, info = env.reset(seed=0)
     assert np.isfinite(info["rdino/potential"])
     assert env.unwrapped is not None and env.get_wrapper_attr("potential").model.config.encoder_kwargs == {"depth": 4}

@@ -15,8 +15,8 @@ import torch
 from safetensors.torch import save_file
 
 from rewarding_dino_gym.hub.repo_ids import HubRepoIdError, hub_repo
-from rewarding_dino_gym.model.dinov3_formats import WeightsFormatError
 from rewarding_dino_gym.model.encoders import ImageEncoder
+from rewarding_dino_gym.model.families import WeightsFormatError
 from tests.hub_cache import lay_out_hub_cache
 
 NAME = "vit_small_patch16_dinov3.lvd1689m"
@@ -128,7 +128,7 @@ def test_meta_nonzero_bias_is_refused_or_kept(tmp_path):
 
 def test_unknown_formats_are_refused_with_the_formats_named(tmp_path):
     save_file({"encoder.layers.0.weight": torch.zeros(2, 2)}, str(tmp_path / "clip.safetensors"))
-    with pytest.raises(WeightsFormatError, match="timm's format.*Meta's original.*transformers"):
+    with pytest.raises(WeightsFormatError, match="DINOv3 weights must be.*Meta's original.*transformers.*timm's"):
         encoder(tmp_path / "clip.safetensors")
     (tmp_path / "empty").mkdir()
     with pytest.raises(FileNotFoundError, match="no single weights file"):

@@ -151,7 +151,10 @@ def test_the_seeds_3_5_grid_pages_hold_the_tables_its_committed_csvs_give():
     results = ROOT / "research" / "results"
     s345, oldhead, first = results / "rl-grid-s345", results / "rl-grid-s345-oldhead", results / "rl-grid"
     text = plot_rl.tables(s345, compare=[first, oldhead], goal=True, diagnostics=True, same_seeds=True)
-    pages = {s345 / "README.md": text, ROOT / "docs" / "results" / "rl-grid.md": text,
+    finished = plot_rl.tables(s345, compare=[first, oldhead], goal=True, diagnostics=True, same_seeds=True,
+                              finished_only=True)  # the docs page shows results, not runs still to be resumed
+    assert "in flight" not in finished
+    pages = {s345 / "README.md": text, ROOT / "docs" / "results" / "rl-grid.md": finished,
              oldhead / "README.md": plot_rl.tables(oldhead, per_task=True, compare=[s345, first])}
     for page, want in pages.items():
         block = page.read_text().split(plot_rl.BEGIN)[1].split(plot_rl.END)[0].strip("\n")

@@ -12,7 +12,7 @@ import torch
 
 from research import ppo
 from rewarding_dino_gym.common import defaults
-from rewarding_dino_gym.registration import shipped_or_path
+from rewarding_dino_gym.hub.registry import shipped_or_path
 
 ROOT = Path(__file__).resolve().parents[2]
 RESULTS = ROOT / "research" / "results"

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from rewarding_dino_gym.publish import absolute_paths
+from rewarding_dino_gym.hub.publish import absolute_paths
 
 ROOT = Path(__file__).resolve().parents[2]
 RESEARCH = ROOT / "research"

@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import json
 import sys
+import zipfile
 from pathlib import Path
 
 import pytest
@@ -80,12 +81,16 @@ def test_rl_grid_save_partial_names_the_head_as_the_grid_does(tmp_path, monkeypa
     assert (tmp_path / "results" / f"{run}.csv").is_file()
     # and back onto a fresh machine's --out, for a checkout whose rl_grid.py cannot restore it itself
     (tmp_path / "out" / "checkpoints").mkdir()
-    (tmp_path / "out" / "checkpoints" / f"{run}.zip").write_bytes(b"zip")
+    with zipfile.ZipFile(tmp_path / "out" / "checkpoints" / f"{run}.zip", "w") as z:  # an SB3 zip's "data" entry
+        z.writestr("data", json.dumps({"tensorboard_log": str(tmp_path / "runs" / "rl-grid" / "tb")}))
     rl_grid.save_partial(run, tmp_path / "out", tmp_path / "results")
+    committed = (tmp_path / "results" / "checkpoints" / f"{run}.zip").read_bytes()
+    with zipfile.ZipFile(tmp_path / "results" / "checkpoints" / f"{run}.zip") as z:
+        assert json.loads(z.read("data"))["tensorboard_log"] == "runs/rl-grid/tb"  # no machine's path committed
     monkeypatch.setattr(sys, "argv", ["rl_grid", "--restore-partial", run, "--out", str(tmp_path / "fresh"),
                                       "--results", str(tmp_path / "results")])
     rl_grid.main()
-    assert (tmp_path / "fresh" / "checkpoints" / f"{run}.zip").read_bytes() == b"zip"
+    assert (tmp_path / "fresh" / "checkpoints" / f"{run}.zip").read_bytes() == committed
     assert (tmp_path / "fresh" / f"{run}.csv").read_text() == (tmp_path / "out" / f"{run}.csv").read_text()
 
 
@@ -114,3 +119,26 @@ def test_rl_grid_sweeps_the_shaping_scale_over_shaped_modes_only(tmp_path):
     for x in (1, 30):
         rows = csv_rows(tmp_path / "results" / f"window-close-v3_shaped-analytic_s0_x{x}.csv")
         assert [float(r["scale"]) for r in rows] == [float(x)]
+
+
+def test_committed_checkpoints_name_no_machines_path(tmp_path):
+    """A run made with an absolute --out records that path in its SB3 checkpoint; the copy in the results folder
+    names it from runs/ on, and still loads."""
+    from stable_baselines3 import PPO
+
+    from rewarding_dino_gym.hub.publish import absolute_paths
+
+    grid = {**json.loads(GRID.read_text()), "tasks": ["window-close-v3"], "seeds": [0], "modes": ["sparse"]}
+    grid["ppo"] = {**grid["ppo"], "steps": 32, "eval_freq": 32, "eval_episodes": 1, "n_steps": 16, "n_envs": 2}
+    (tmp_path / "grid.json").write_text(json.dumps(grid))
+    out = (tmp_path / "runs" / "grid").resolve()  # absolute, as a worktree's --out often is
+    rl_grid.run_grid(tmp_path / "grid.json", ["sparse"], out, tmp_path / "results")
+    kept = tmp_path / "results" / "checkpoints" / "window-close-v3_sparse_s0.zip"
+    import zipfile
+
+    assert json.loads(zipfile.ZipFile(out / "checkpoints" / kept.name).read("data"))["tensorboard_log"] == str(
+        out / "tb")
+    data = json.loads(zipfile.ZipFile(kept).read("data"))
+    assert data["tensorboard_log"] == "runs/grid/tb" and absolute_paths(data) == []
+    assert PPO.load(kept, device="cpu").num_timesteps == 32
+    assert not rl_grid.relative_tensorboard_log(kept)  # already relative: left as it is

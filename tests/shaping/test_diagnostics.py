@@ -87,7 +87,7 @@ def test_callback_on_the_drop_in_path_sees_each_episode_as_the_vector_env_does(n
     from stable_baselines3 import PPO
 
     from rewarding_dino_gym.shaping.diagnostics import spearman
-    from rewarding_dino_gym.shaping.gym_vector import make_shaped_vector_env
+    from rewarding_dino_gym.shaping.gym_vector import PBRSVectorWrapper
     from rewarding_dino_gym.shaping.sb3 import SB3VecEnv
 
     class Record(VectorWrapper):
@@ -101,7 +101,7 @@ def test_callback_on_the_drop_in_path_sees_each_episode_as_the_vector_env_does(n
             return obs, rewards, term, trunc, info
 
     n, n_steps = 2, 8  # episodes of 5 steps: they end mid-rollout and run on into the next one
-    envs = Record(make_shaped_vector_env([lambda: PointMassEnv(max_steps=5)] * n, noisy_model, "reach the ball",
+    envs = Record(PBRSVectorWrapper.from_env_fns([lambda: PointMassEnv(max_steps=5)] * n, noisy_model, "reach the ball",
                                          base_reward="env", autoreset_mode=AutoresetMode.SAME_STEP))
     diag = ShapingDiagnostics(None)
     PPO("MlpPolicy", SB3VecEnv(envs), n_steps=n_steps, batch_size=16, n_epochs=1, seed=0,

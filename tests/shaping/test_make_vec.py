@@ -14,7 +14,7 @@ from gymnasium.vector import AutoresetMode
 
 import rewarding_dino_gym  # noqa: F401
 from rewarding_dino_gym.common import defaults
-from rewarding_dino_gym.registration import load_model
+from rewarding_dino_gym.hub.load import load_head
 from rewarding_dino_gym.shaping.gym_vector import PBRSVectorWrapper
 from rewarding_dino_gym.shaping.pbrs import PBRSRewardWrapper
 from tests.conftest import tiny_config
@@ -57,11 +57,11 @@ def test_metaworld_layout_follows_reset_seed():
 
 @pytest.mark.filterwarnings("ignore::UserWarning")
 def test_make_vec_batches_seeds_apart_and_repeats(weights):
-    envs = gym.make_vec(ID, num_envs=N, weights=weights)
+    envs = gym.make_vec(ID, num_envs=N, head=weights)
     assert isinstance(envs, PBRSVectorWrapper) and envs.num_envs == N
     assert envs.scale == defaults.DEFAULT_SCALE and envs.gamma == defaults.DEFAULT_GAMMA
     model = envs.potential.model
-    assert model is load_model(weights) is load_model(weights, device="cpu")  # the process's one copy of the head
+    assert model is load_head(weights) is load_head(weights, device="cpu")  # the process's one copy of the head
     calls = model.image_encoder.calls
     obs, _ = envs.reset(seed=0)
     assert model.image_encoder.calls == calls + 1  # every sub-env's first frame in one pass
@@ -70,7 +70,7 @@ def test_make_vec_batches_seeds_apart_and_repeats(weights):
         before = model.image_encoder.calls
         envs.step(envs.action_space.sample())
         assert model.image_encoder.calls == before + 1  # one encoder pass per vector step
-    again = gym.make_vec(ID, num_envs=N, weights=weights)
+    again = gym.make_vec(ID, num_envs=N, head=weights)
     assert goals(again.reset(seed=0)[0]) == goals(obs)  # a fresh make_vec with the same seed repeats them
     assert goals(again.reset(seed=1)[0])[:-1] == goals(obs)[1:]  # sub-env i of seed s follows seed s + i
     envs.close(), again.close()
@@ -79,9 +79,9 @@ def test_make_vec_batches_seeds_apart_and_repeats(weights):
 @pytest.mark.filterwarnings("ignore::UserWarning")
 @pytest.mark.parametrize("strategy", ["sync", "async"])
 def test_make_vec_rewards_equal_single_wrappers(weights, strategy):
-    envs = gym.make_vec(ID, num_envs=2, weights=weights, vector_strategy=strategy, max_episode_steps=6,
+    envs = gym.make_vec(ID, num_envs=2, head=weights, vector_strategy=strategy, max_episode_steps=6,
                         autoreset_mode=AutoresetMode.SAME_STEP)
-    singles = [gym.make(ID, weights=weights, max_episode_steps=6) for _ in range(2)]
+    singles = [gym.make(ID, head=weights, max_episode_steps=6) for _ in range(2)]
     obs, info = envs.reset(seed=7)
     for i, env in enumerate(singles):
         o, single_info = env.reset(seed=7 + i)

@@ -141,7 +141,7 @@ def test_bad_inputs(tiny_encoder, text_encoder):
         PBRSRewardWrapper(PointMassEnv(), "analytic").reset(seed=0)
 
 
-def test_over_metaworld_the_checkers_fail_only_as_metaworld_does():
+def test_over_metaworld_gymnasiums_checker_passes_and_sb3s_fails_only_as_metaworld_does():
     from gymnasium.utils.env_checker import check_env
     from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
@@ -151,15 +151,12 @@ def test_over_metaworld_the_checkers_fail_only_as_metaworld_does():
     for wrap in (False, True):
         env = make_metaworld_env("drawer-open-v3", seed=0)
         env = PBRSRewardWrapper(env, "analytic") if wrap else env
-        found = []
-        for checker in (lambda e: check_env(e, skip_render_check=True), lambda e: sb3_check_env(e, warn=False)):
-            with pytest.raises((AssertionError, ValueError)) as err:
-                checker(env)
-            found.append(str(err.value).split("\n")[0])
-        messages.append(found)
+        check_env(env, skip_render_check=True)  # its declared goal bounds hold (tasks.factory.MetaWorldGoalBounds)
+        with pytest.raises((AssertionError, ValueError)) as err:  # compute_reward: SB3 takes it for a GoalEnv
+            sb3_check_env(env, warn=False)
+        messages.append(str(err.value).split("\n")[0])
         env.close()
     assert messages[0] == messages[1]
-    assert "observation space" in messages[0][0]
 
 
 def test_non_finite_potential_is_a_clear_error():
@@ -209,3 +206,44 @@ def test_warns_once_outside_the_models_training_tasks_and_prompts(tiny_encoder, 
         assert not warn_outside_training(m, prompt="get the drawer open")
     with pytest.warns(OutsideTrainingWarning, match="prompt 'fly to the moon'"):
         PBRSRewardWrapper(PointMassEnv(), m, prompt="fly to the moon")
+
+
+def _render_views_steps(layout: str | None) -> tuple[list[dict], dict]:
+    """The infos of a reset (a copy, as it was returned) and two steps of a RenderViews point mass, and the reset's
+    own info dict after the steps (``layout`` None: the default layout)."""
+    from rewarding_dino_gym.rendering.spec import RenderSpec
+    from rewarding_dino_gym.shaping.pbrs import RenderViews
+
+    spec = RenderSpec(cameras=("corner", "topview"), width=16, height=16)
+    kw = {} if layout is None else {"info_layout": layout}
+    env = RenderViews(PointMassEnv(max_steps=5), spec, **kw)
+    reset_info = env.reset(seed=0)[1]
+    infos = [dict(reset_info)]
+    infos += [env.step(np.array([0.7, 0.4], np.float32))[4] for _ in range(2)]
+    env.close()
+    return infos, reset_info
+
+
+def test_render_views_default_layout_is_a_list_and_torchrl_layout_stacks_the_same_views():
+    from rewarding_dino_gym.shaping.pbrs import FRAMES_KEY, RenderViews
+
+    (plain, plain_reset), (torchrl, torchrl_reset) = _render_views_steps(None), _render_views_steps("torchrl")
+    for t, (g, r) in enumerate(zip(plain, torchrl, strict=True)):
+        assert isinstance(g[FRAMES_KEY], list) and [f.shape for f in g[FRAMES_KEY]] == [(16, 16, 3)] * 2
+        stacked = r[RenderViews.TORCHRL_FRAMES_KEY]  # one uint8 array: TorchRL's info reader takes no lists
+        assert isinstance(stacked, np.ndarray) and stacked.dtype == np.uint8 and stacked.shape == (2, 16, 16, 3)
+        np.testing.assert_array_equal(stacked, np.stack(g[FRAMES_KEY]))  # the same views, whichever layout
+        assert stacked.any(), t  # rendered, not blank
+        success = r[RenderViews.TORCHRL_SUCCESS_KEY]
+        assert success.dtype == np.float32 and success == float(g["success"])
+        assert RenderViews.TORCHRL_FRAMES_KEY not in g and FRAMES_KEY not in r
+    # a reset's frames leave its info at the first step (SB3's worker re-sends that dict with every step)
+    assert FRAMES_KEY not in plain_reset and RenderViews.TORCHRL_FRAMES_KEY not in torchrl_reset
+
+
+def test_render_views_refuses_an_unknown_info_layout():
+    from rewarding_dino_gym.rendering.spec import RenderSpec
+    from rewarding_dino_gym.shaping.pbrs import RenderViews
+
+    with pytest.raises(ValueError, match=r"info_layout must be one of \('gymnasium', 'torchrl'\), got 'tensordict'"):
+        RenderViews(PointMassEnv(), RenderSpec(cameras=("corner",), width=16, height=16), info_layout="tensordict")

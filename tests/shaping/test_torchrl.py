@@ -1,6 +1,7 @@
 """TorchRL: the shaping Transform equals the gymnasium wrapper on the same episodes and scores a batched env in
-one encoder pass per step (SerialEnv and ParallelEnv); its env passes TorchRL's own spec check and fills a
-``Collector``'s batches with the shaped reward."""
+one encoder pass per step (SerialEnv and ParallelEnv); its env passes TorchRL's own spec check (over a fake env and
+over real Meta-World envs) and fills a ``Collector``'s batches with the shaped reward; ``ViewsInInfo`` is a
+deprecated ``RenderViews``."""
 
 from __future__ import annotations
 
@@ -51,11 +52,10 @@ def run_torchrl(env, actions):
 
 @pytest.mark.parametrize("batch", ["serial", "parallel"])
 def test_transform_equals_the_gymnasium_wrapper_in_one_encoder_pass(noisy_model, batch):
-    from rewarding_dino_gym.shaping.torchrl_transform import make_shaped_torchrl_env
+    from rewarding_dino_gym.shaping.torchrl_transform import PBRSTransform
 
     actions = np.random.default_rng(0).uniform(-1, 1, (2 * MAX + 2, 2, 2)).astype(np.float32)
-    with pytest.warns(DeprecationWarning, match=r"PBRSTransform\.from_env_fns"):  # the old name still works
-        env = make_shaped_torchrl_env([fixed_start] * 2, noisy_model, PROMPT, batch=batch, base_reward="env")
+    env = PBRSTransform.from_env_fns([fixed_start] * 2, noisy_model, PROMPT, batch=batch, base_reward="env")
     rewards, original, calls = run_torchrl(env, actions)
     env.close()
     assert calls == [1] * len(actions)  # both sub-envs' frames in one encoder pass per step
@@ -125,3 +125,56 @@ def test_collector_batches_carry_the_shaped_reward_and_carried_potentials(noisy_
     assert not torch.equal(nxt["reward"], nxt["original_reward"])
     done = nxt["done"][:, :-1]  # phi(s') is the next step's phi(s) unless the sub-env was reset in between
     assert torch.equal(phi[:, 1:][~done], phi_next[:, :-1][~done])
+
+
+def drawer_env():
+    """A real Meta-World env, episodes of 2 steps so that the spec check's 3-step rollouts cross an episode end."""
+    from rewarding_dino_gym.tasks.factory import make_task_env
+
+    return make_task_env("drawer-open-v3", seed=None, max_episode_steps=2)
+
+
+def test_bare_metaworld_env_passes_torchrl_check_env_specs():
+    from torchrl.envs import GymWrapper
+    from torchrl.envs.utils import check_env_specs
+
+    env = GymWrapper(drawer_env())
+    try:
+        goal = env.observation_spec["observation"].space
+        assert bool((goal.low[36:39] < goal.high[36:39]).all())  # Meta-World's own 0..0 failed the check
+        check_env_specs(env, break_when_any_done="both")
+    finally:
+        env.close(raise_if_closed=False)
+
+
+@pytest.mark.parametrize("base_reward", ["success", "env"])
+def test_shaped_metaworld_envs_pass_torchrl_check_env_specs(tiny_model, base_reward):
+    from torchrl.envs.utils import check_env_specs
+
+    from rewarding_dino_gym.shaping.torchrl_transform import PBRSTransform
+
+    env = PBRSTransform.from_env_fns([drawer_env] * 2, tiny_model, "open the drawer", base_reward=base_reward)
+    try:
+        check_env_specs(env, break_when_any_done="both")  # rollouts stopped at and run across episode ends
+        frames = env.reset()["rdino_frames"]
+        assert frames.shape == (2, 2, 32, 32, 3) and frames.dtype == torch.uint8 and bool(frames.any())
+    finally:
+        env.close(raise_if_closed=False)
+
+
+def test_torchrl_envs_render_through_render_views_and_views_in_info_is_deprecated():
+    from rewarding_dino_gym.rendering.spec import RenderSpec
+    from rewarding_dino_gym.shaping.pbrs import RenderViews
+    from rewarding_dino_gym.shaping.torchrl_transform import ViewsInInfo, make_torchrl_env
+
+    spec = RenderSpec(cameras=("corner", "topview"), width=16, height=16)
+    env = make_torchrl_env(fixed_start, spec)
+    assert type(env._env) is RenderViews and env._env.info_layout == "torchrl"  # the one wrapper, not the alias
+    env.close()
+    with pytest.warns(DeprecationWarning, match=r"ViewsInInfo is deprecated .*RenderViews\(env, spec, "
+                                                r"info_layout=\"torchrl\"\)"):
+        old = ViewsInInfo(fixed_start(), spec)
+    _, info = old.reset()
+    assert isinstance(old, RenderViews) and info["rdino_frames"].shape == (2, 16, 16, 3)
+    assert info["rdino_success"].dtype == np.float32
+    old.close()

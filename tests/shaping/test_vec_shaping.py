@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from rewarding_dino_gym.shaping.pbrs import PBRSRewardWrapper
-from rewarding_dino_gym.shaping.sb3 import make_shaped_vec_env
+from rewarding_dino_gym.shaping.sb3 import PBRSVecEnvWrapper
 from tests.fake_envs import PointMassEnv
 from tests.tolerances import assert_float32_close
 
@@ -21,7 +21,7 @@ def model(noisy_model):
 def test_batched_equals_single_env_wrappers(model):
     rng = np.random.default_rng(0)
     actions = rng.uniform(-1, 1, (STEPS, N, 2)).astype(np.float32)
-    venv = make_shaped_vec_env(lambda: PointMassEnv(max_steps=MAX), N, model, "reach the green ball",
+    venv = PBRSVecEnvWrapper.from_env_fns(lambda: PointMassEnv(max_steps=MAX), N, model, "reach the green ball",
                                gamma=0.9, seed=10)
     calls = model.image_encoder.calls
     venv.reset()
@@ -57,7 +57,7 @@ def test_vec_prompt_change_and_missing_frames(model):
 
     from rewarding_dino_gym.shaping.sb3 import PBRSVecEnvWrapper
 
-    venv = make_shaped_vec_env(lambda: PointMassEnv(max_steps=MAX), 2, model, "reach the green ball")
+    venv = PBRSVecEnvWrapper.from_env_fns(lambda: PointMassEnv(max_steps=MAX), 2, model, "reach the green ball")
     venv.reset()
     calls = model.image_encoder.calls
     venv.set_prompt("go home")
@@ -74,7 +74,8 @@ def test_callable_base_reward_sees_the_reached_state_not_the_reset_one(model):
         seen.append(np.array(obs))
         return 0.0
 
-    venv = make_shaped_vec_env(lambda: PointMassEnv(max_steps=2), 1, model, "reach", base_reward=base, seed=0)
+    venv = PBRSVecEnvWrapper.from_env_fns(lambda: PointMassEnv(max_steps=2), 1, model, "reach", base_reward=base,
+                                          seed=0)
     venv.reset()
     for _ in range(2):
         venv.step_async(np.array([[1.0, 1.0]], np.float32))
@@ -85,7 +86,7 @@ def test_callable_base_reward_sees_the_reached_state_not_the_reset_one(model):
 
 
 def test_vec_non_finite_potential_is_a_clear_error(model):
-    venv = make_shaped_vec_env(lambda: PointMassEnv(max_steps=4), 2, model, "reach")
+    venv = PBRSVecEnvWrapper.from_env_fns(lambda: PointMassEnv(max_steps=4), 2, model, "reach")
     venv.reset()
     venv.potential.offset = float("nan")
     venv.step_async(np.zeros((2, 2), np.float32))
@@ -103,8 +104,8 @@ def test_subproc_shaping_equals_dummy_and_sends_each_frame_once(model):
     runs = {}
     for cls in ("dummy", "subproc"):
         kw = {"vec_env_cls": SubprocVecEnv} if cls == "subproc" else {}
-        venv = make_shaped_vec_env(lambda: PointMassEnv(max_steps=MAX), 2, model, "reach the green ball", gamma=0.9,
-                                   seed=3, **kw)
+        venv = PBRSVecEnvWrapper.from_env_fns(lambda: PointMassEnv(max_steps=MAX), 2, model, "reach the green ball",
+                                              gamma=0.9, seed=3, **kw)
         venv.reset()
         rewards, resent = [], 0
         for t in range(len(actions)):

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from gymnasium.vector import AutoresetMode
 
-from rewarding_dino_gym.shaping.gym_vector import PBRSVectorWrapper, make_shaped_vector_env
+from rewarding_dino_gym.shaping.gym_vector import PBRSVectorWrapper
 from rewarding_dino_gym.shaping.overlap import DEFAULT_OVERLAP_GROUPS, groups_of
 from rewarding_dino_gym.shaping.pbrs import PBRSRewardWrapper
 from tests.fake_envs import PointMassEnv
@@ -34,7 +34,7 @@ def vector_and_single_runs(model, mode, vectorization, steps: int = STEPS,
     episode boundaries, the env's own reward.
     """
     actions = np.random.default_rng(0).uniform(-1, 1, (steps, N, 2)).astype(np.float32)
-    envs = make_shaped_vector_env([point_mass] * N, model, PROMPT, gamma=0.9, base_reward="env",
+    envs = PBRSVectorWrapper.from_env_fns([point_mass] * N, model, PROMPT, gamma=0.9, base_reward="env",
                                   vectorization=vectorization, autoreset_mode=mode, overlap_groups=overlap_groups)
     passes = len(groups_of(N, envs.overlap_groups))
     assert passes == min(N, overlap_groups or DEFAULT_OVERLAP_GROUPS)
@@ -101,11 +101,11 @@ def test_vector_wrapper_needs_rendered_frames_and_a_supported_mode(model):
     with pytest.raises(ValueError, match="autoreset_mode"):
         PBRSVectorWrapper(SyncVectorEnv([point_mass] * 2, autoreset_mode=AutoresetMode.DISABLED), model, PROMPT)
     with pytest.raises(ValueError, match="gamma"):
-        make_shaped_vector_env([point_mass] * 2, model, PROMPT, gamma=1.5)
+        PBRSVectorWrapper.from_env_fns([point_mass] * 2, model, PROMPT, gamma=1.5)
 
 
 def test_prompt_change_rescores_current_states_without_the_encoder(model):
-    envs = make_shaped_vector_env([point_mass] * 2, model, PROMPT, base_reward="env",
+    envs = PBRSVectorWrapper.from_env_fns([point_mass] * 2, model, PROMPT, base_reward="env",
                                   autoreset_mode=AutoresetMode.SAME_STEP)
     envs.reset(seed=0)
     for _ in range(MAX):  # past an auto-reset: the cached rows hold final frames first, current states last

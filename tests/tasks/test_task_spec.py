@@ -119,7 +119,7 @@ def test_own_env_through_collect_embed_train_and_shape(tmp_path):
     with pytest.raises(UntrustedCodeError, match="tests.fake_envs:PointMassEnv"):
         register_head_tasks(run / "best")
     assert register_head_tasks(run / "best", trust_remote_code=True) == ["RewardingDINO/point-reach-v0"]
-    env = gym.make("RewardingDINO/point-reach-v0", weights=str(run / "best"), seed=0)
+    env = gym.make("RewardingDINO/point-reach-v0", head=str(run / "best"), seed=0)
     check_env(env, skip_render_check=True)  # the shaped env itself (gymnasium's checker, then SB3's)
     sb3_check_env(env, warn=False)
     obs, info = env.reset(seed=0)
@@ -138,8 +138,8 @@ def test_own_env_through_collect_embed_train_and_shape(tmp_path):
     expected = scale * sum(gamma * b - a for a, b in zip(phis[:-1], phis[1:]))
     assert shaped == pytest.approx(expected, rel=1e-4, abs=1e-4)
     # the vector id: sub-envs made from the spec by value, scored in one pass, equal to the single env
-    envs = gym.make_vec("RewardingDINO/point-reach-v0", num_envs=2, weights=str(run / "best"), seed=0)
-    single = gym.make("RewardingDINO/point-reach-v0", weights=str(run / "best"), seed=1)
+    envs = gym.make_vec("RewardingDINO/point-reach-v0", num_envs=2, head=str(run / "best"), seed=0)
+    single = gym.make("RewardingDINO/point-reach-v0", head=str(run / "best"), seed=1)
     vobs, _ = envs.reset(seed=0)
     sobs, _ = single.reset(seed=1)
     assert np.allclose(vobs[1], sobs)

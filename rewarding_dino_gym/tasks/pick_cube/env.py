@@ -54,6 +54,18 @@ class PickCubeEnv(gym.Env[np.ndarray, np.ndarray]):
     truncation (``max_episode_steps`` 500 when made through ``gym.make``, like Meta-World).
     Control runs at 30 Hz (20 physics steps of 1/600 s), the paper's pick-cube sample interval.
 
+    Args:
+        render_mode: ``"rgb_array"`` for :meth:`render`, or None.
+        action_scale: metres of TCP displacement per unit action.
+        frame_skip: physics steps per control step.
+        width: :meth:`render`'s frame width in pixels.
+        height: :meth:`render`'s frame height in pixels.
+        camera_name: the camera :meth:`render` draws (the scene names ``gripperPOV``, ``corner`` ...
+            ``corner4``, ``topview``).
+
+    Raises:
+        ValueError: an unsupported ``render_mode``, ``action_scale <= 0`` or ``frame_skip < 1``.
+
     Example:
         >>> env = PickCubeEnv()
         >>> obs, info = env.reset(seed=0)
@@ -141,6 +153,7 @@ class PickCubeEnv(gym.Env[np.ndarray, np.ndarray]):
     # ------------------------------------------------------------------------------------------ state
     @property
     def dt(self) -> float:
+        """Seconds per control step."""
         return float(self.model.opt.timestep) * self.frame_skip
 
     @property
@@ -150,17 +163,28 @@ class PickCubeEnv(gym.Env[np.ndarray, np.ndarray]):
 
     @property
     def cube_position(self) -> np.ndarray:
+        """The cube's centre, metres."""
         return self.data.qpos[self._cube_qpos:self._cube_qpos + 3].copy()
 
     @property
     def goal_position(self) -> np.ndarray:
+        """The goal, metres."""
         return self._goal.copy()
 
     def finger_opening(self) -> float:
+        """The gap between the fingers.
+
+        Returns:
+            Metres, in [0, 0.08].
+        """
         return float(np.clip(self.data.qpos[self._finger_qpos].sum(), 0.0, 0.08))
 
     def is_grasped(self) -> bool:
-        """Both fingers touch the cube (contacts are a function of the configuration)."""
+        """Whether both fingers touch the cube (contacts are a function of the configuration).
+
+        Returns:
+            True while the cube is held.
+        """
         touch = [False, False]
         for c in self.data.contact[:self.data.ncon]:
             pair = {int(c.geom1), int(c.geom2)}
@@ -177,9 +201,17 @@ class PickCubeEnv(gym.Env[np.ndarray, np.ndarray]):
 
     def evaluate_state(self, obs: np.ndarray | None = None, action: np.ndarray | None = None
                        ) -> tuple[float, dict[str, Any]]:
-        """The normalised dense reward and the info of the current state (``obs``/``action`` unused).
+        """The normalised dense reward and the info of the current state.
 
         The Meta-World signature, so the analytic potential and collection treat both suites alike.
+
+        Args:
+            obs: unused (the state is the env's own).
+            action: unused (the reward is a function of the state).
+
+        Returns:
+            ``(reward, info)``: the reward in [0, 1]; ``info`` with ``success``, ``grasp_success``, ``placed``,
+            ``tcp_to_cube``, ``cube_to_goal``, ``cube_speed``, ``unscaled_reward``.
         """
         tcp, cube = self.tcp_center, self.cube_position
         d_reach, d_goal = float(np.linalg.norm(tcp - cube)), float(np.linalg.norm(cube - self._goal))
@@ -197,6 +229,15 @@ class PickCubeEnv(gym.Env[np.ndarray, np.ndarray]):
 
     # ------------------------------------------------------------------------------------------ gym API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
+        """The arm at home, the cube at a random place on the table, the goal at least 10 cm from it.
+
+        Args:
+            seed: reseeds the env's generator.
+            options: unused.
+
+        Returns:
+            ``(obs, info)``, ``info`` as :meth:`evaluate_state`'s.
+        """
         super().reset(seed=seed)
         d, rng = self.data, self.np_random
         mujoco.mj_resetData(self.model, d)
@@ -219,6 +260,18 @@ class PickCubeEnv(gym.Env[np.ndarray, np.ndarray]):
         return self._obs(), self.evaluate_state()[1]
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """One control step: move the TCP target, set the fingers, run ``frame_skip`` physics steps.
+
+        Args:
+            action: (4,) in [-1, 1] (clipped): TCP displacement and the gripper command.
+
+        Returns:
+            ``(obs, reward, terminated, truncated, info)``: never terminated or truncated here (``gym.make``'s
+            time limit truncates).
+
+        Raises:
+            ValueError: the action is not of shape (4,) or not finite.
+        """
         a = np.asarray(action, dtype=np.float64)
         if a.shape != (4,):
             raise ValueError(f"action must have shape (4,), got {a.shape}")
@@ -236,6 +289,11 @@ class PickCubeEnv(gym.Env[np.ndarray, np.ndarray]):
         return self._obs(), reward, False, False, info
 
     def render(self) -> np.ndarray | None:
+        """The ``camera_name`` view of the current state (full quality: shadows and reflections on).
+
+        Returns:
+            uint8 ``(height, width, 3)``; None without a ``render_mode`` (with a gymnasium warning).
+        """
         if self.render_mode is None:
             gym.logger.warn("PickCubeEnv.render() called without a render_mode; make it with render_mode='rgb_array'")
             return None
@@ -246,4 +304,5 @@ class PickCubeEnv(gym.Env[np.ndarray, np.ndarray]):
         return self._renderer.render(self)[0]
 
     def close(self) -> None:
+        """Drop the renderer (the pool keeps it: :func:`~rewarding_dino_gym.rendering.renderer.release_renderers`)."""
         self._renderer = None

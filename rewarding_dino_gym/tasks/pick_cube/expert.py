@@ -21,6 +21,10 @@ CLOSED_EMPTY = 2 * CUBE_HALF - 0.01  # finger opening below this: closed on noth
 class PickCubeExpert:
     """``get_action(obs) -> action`` for :class:`~rewarding_dino_gym.tasks.pick_cube.env.PickCubeEnv` observations.
 
+    Args:
+        action_scale: the env's ``action_scale`` (metres per unit action): the TCP moves to its target in as
+            few steps as the action bound allows.
+
     Example:
         >>> from rewarding_dino_gym.tasks.pick_cube import PickCubeEnv
         >>> env, expert = PickCubeEnv(), PickCubeExpert()
@@ -35,6 +39,14 @@ class PickCubeExpert:
         self.action_scale = action_scale
 
     def get_action(self, obs: np.ndarray) -> np.ndarray:
+        """The expert's action for a state, from the observation alone.
+
+        Args:
+            obs: a :class:`~rewarding_dino_gym.tasks.pick_cube.env.PickCubeEnv` observation (14,).
+
+        Returns:
+            The action (4,), float32: TCP displacement in [-1, 1] and the gripper command (-1 open, +1 closed).
+        """
         obs = np.asarray(obs, dtype=np.float64)
         tcp, opening, cube, goal = obs[0:3], float(obs[3]), obs[4:7], obs[11:14]
         grasp_point = cube + np.array([0.0, 0.0, 0.004])

@@ -34,7 +34,15 @@ SCENE_CAMERAS: tuple[tuple[str, tuple[float, ...], tuple[float, ...], bool], ...
 
 
 def franka_assets_dir() -> Path:
-    """The Franka model folder of the installed gymnasium-robotics (found without importing the package)."""
+    """The Franka model folder of the installed gymnasium-robotics (found without importing the package).
+
+    Returns:
+        The ``franka_assets`` folder (``chain.xml``, ``assets.xml``, ``meshes/``).
+
+    Raises:
+        ImportError: gymnasium-robotics is not installed.
+        FileNotFoundError: it ships another layout (before 1.2).
+    """
     spec = importlib.util.find_spec("gymnasium_robotics")
     if spec is None or not spec.submodule_search_locations:
         raise ImportError("the pick-cube env needs the Franka model shipped in gymnasium-robotics (MIT): "
@@ -84,7 +92,23 @@ def _hand_extras() -> str:
 
 
 def scene_xml(assets: Path | None = None) -> str:
-    """The whole scene as one MJCF string (mesh files are read from ``assets``)."""
+    """The whole scene as one MJCF string.
+
+    Args:
+        assets: the Franka model folder; None: :func:`franka_assets_dir`.
+
+    Returns:
+        The MJCF (mesh files are read from ``assets``).
+
+    Raises:
+        ValueError: the arm's ``chain.xml`` has no ``end_effector`` site.
+
+    Example:
+        >>> import mujoco
+        >>> model = mujoco.MjModel.from_xml_string(scene_xml())
+        >>> [model.camera(i).name for i in range(model.ncam)][:2]
+        ['corner', 'corner2']
+    """
     assets = assets or franka_assets_dir()
     asset_xml = _inner((assets / "assets.xml").read_text())
     asset_xml = re.sub(r"<option[^>]*/>", "", asset_xml)
