@@ -112,7 +112,8 @@ def probe_run(run: str, results: Path, episodes: int, max_steps: int | None = No
     of a run with two heads score the same states."""
     from stable_baselines3 import PPO
 
-    from rewarding_dino_gym.registration import env_id, shipped_or_path
+    from rewarding_dino_gym.hub.registry import shipped_or_path
+    from rewarding_dino_gym.registration import env_id
 
     settings = json.loads((results / f"{run}.json").read_text())
     if not settings["mode"].startswith("shaped"):
@@ -127,7 +128,7 @@ def probe_run(run: str, results: Path, episodes: int, max_steps: int | None = No
     model = PPO.load(ckpt, device="cpu")
     head = shipped_or_path(weights or settings["weights"])  # the grid's settings name a shipped head by name
     # the batched drop-in path (one encoder pass per vector step), as the grid's runs were trained through
-    envs = gym.make_vec(env_id(settings["task"]), num_envs=episodes, weights=head, scale=settings["scale"],
+    envs = gym.make_vec(env_id(settings["task"]), num_envs=episodes, head=head, scale=settings["scale"],
                         prompt=settings["prompt"])
     rows: list[dict[str, Any]] = []
     try:

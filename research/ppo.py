@@ -54,8 +54,8 @@ import gymnasium as gym  # noqa: E402
 
 import rewarding_dino_gym  # noqa: E402,F401  (registers RewardingDINO/*)
 from rewarding_dino_gym.common.defaults import DEFAULT_SCALE  # noqa: E402
+from rewarding_dino_gym.hub.registry import shipped_or_path  # noqa: E402
 from rewarding_dino_gym.model.precision import cpu_kind_line  # noqa: E402
-from rewarding_dino_gym.registration import shipped_or_path  # noqa: E402
 
 MODES = ("sparse", "dense", "shaped", "shaped-analytic")
 VEC_ENVS = ("make_vec", "dummy", "subproc")
@@ -77,7 +77,7 @@ class Args:
     eval_freq: int = 50_000
     eval_episodes: int = 10
     scale: float = DEFAULT_SCALE  # shaping scale (shaped modes); the library's default
-    weights: str | None = None  # reward model directory (shaped mode); default: the shipped one
+    weights: str | None = None  # the reward head (shaped mode; the runs' settings' name for it); default: shipped
     prompt: str | None = None
     n_steps: int = 2048  # PPO samples per rollout, over all envs (SB3 default for one env); tiny for smoke tests
     batch_size: int = 64
@@ -116,7 +116,7 @@ def make_env(a: Args, seed: int) -> gym.Env:
         from rewarding_dino_gym.tasks.factory import make_task_env
 
         return make_task_env(a.task, seed=seed)
-    kwargs = {"potential": "analytic"} if a.mode == "shaped-analytic" else {"weights": a.weights, "prompt": a.prompt}
+    kwargs = {"potential": "analytic"} if a.mode == "shaped-analytic" else {"head": a.weights, "prompt": a.prompt}
     return gym.make(env_id(a.task), seed=seed, scale=a.scale, **kwargs)
 
 
@@ -134,7 +134,7 @@ def make_drop_in_vec_env(a: Args) -> Any:
         envs = gym.make_vec(env_id(a.task, reward=a.mode), num_envs=a.n_envs, vectorization_mode="sync",
                             vector_kwargs={"autoreset_mode": same_step})
     else:
-        kwargs = {"potential": "analytic"} if a.mode == "shaped-analytic" else {"weights": a.weights,
+        kwargs = {"potential": "analytic"} if a.mode == "shaped-analytic" else {"head": a.weights,
                                                                                 "prompt": a.prompt}
         envs = gym.make_vec(env_id(a.task), num_envs=a.n_envs, scale=a.scale, autoreset_mode=same_step,
                             vector_strategy=a.vector_strategy, **kwargs)
@@ -152,15 +152,16 @@ def make_vec_env(a: Args) -> Any:
     seeds = [a.seed + 1000 * i for i in range(a.n_envs)]  # env i of seed s; n_envs=1 is the single-env run
     if a.mode != "shaped" or a.n_envs == 1:
         return cls([lambda s=s: Monitor(make_env(a, s)) for s in seeds])
-    from rewarding_dino_gym.registration import default_prompt, model_for_task
-    from rewarding_dino_gym.shaping.sb3 import make_shaped_vec_env
+    from rewarding_dino_gym.hub.load import model_for_task
+    from rewarding_dino_gym.shaping.sb3 import PBRSVecEnvWrapper
+    from rewarding_dino_gym.tasks.catalogue import default_prompt
     from rewarding_dino_gym.tasks.factory import make_task_env
 
     model = model_for_task(a.task, a.weights)
     fns = [lambda s=s: make_task_env(a.task, seed=s) for s in seeds]
     # VecMonitor outside the shaping: episode returns of the reward the agent gets
-    return make_shaped_vec_env(fns, a.n_envs, model, a.prompt or default_prompt(a.task), scale=a.scale,
-                               vec_env_cls=cls, monitor=True)
+    return PBRSVecEnvWrapper.from_env_fns(fns, a.n_envs, model, a.prompt or default_prompt(a.task),
+                                          scale=a.scale, vec_env_cls=cls, monitor=True)
 
 
 def evaluate(model, env: gym.Env, episodes: int) -> float:

@@ -22,6 +22,7 @@ import argparse
 import json
 import shutil
 import sys
+import zipfile
 from pathlib import Path
 
 from research import plot_rl, ppo
@@ -69,7 +70,7 @@ def grid_scales(grid: dict) -> list[float | None]:
 
 def head_path(head: str | None) -> str | None:
     """A grid's head: a shipped head's registry name (``rdino weights list``) or a model directory."""
-    from rewarding_dino_gym.registration import shipped_or_path
+    from rewarding_dino_gym.hub.registry import shipped_or_path
 
     return shipped_or_path(head)
 
@@ -121,8 +122,32 @@ def save_partial(run: str, out: Path, results: Path) -> list[Path]:
         if (out / name).is_file():
             (results / name).parent.mkdir(parents=True, exist_ok=True)
             shutil.copy2(out / name, results / name)
+            if name.endswith(".zip"):
+                relative_tensorboard_log(results / name)
             copied.append(results / name)
     return copied
+
+
+def relative_tensorboard_log(checkpoint: Path) -> bool:
+    """Make the TensorBoard folder an SB3 checkpoint records (its ``data`` entry) relative, from its ``runs``
+    folder on (``/work/runs/rl-oracle/tb`` -> ``runs/rl-oracle/tb``), so a committed checkpoint names no machine's
+    path (a run made with an absolute ``--out``). Rewritten beside and renamed over; returns whether it changed."""
+    with zipfile.ZipFile(checkpoint) as z:
+        entries = {i: z.read(i) for i in z.infolist()}
+    data_info = next(i for i in entries if i.filename == "data")
+    data = json.loads(entries[data_info])
+    log = data.get("tensorboard_log")
+    if not isinstance(log, str) or not Path(log).is_absolute():
+        return False
+    parts = Path(log).parts
+    data["tensorboard_log"] = str(Path(*parts[parts.index("runs"):]) if "runs" in parts else Path(*parts[-2:]))
+    entries[data_info] = json.dumps(data, indent=4).encode()
+    tmp = checkpoint.with_name(checkpoint.name + ".tmp")
+    with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
+        for info, blob in entries.items():
+            z.writestr(info, blob)
+    tmp.replace(checkpoint)
+    return True
 
 
 def restore_partial(run: str, results: Path, out: Path) -> None:
@@ -177,6 +202,9 @@ def main() -> None:
                    "default). Two learned processes on 2 cores: 1 each")
     p.add_argument("--save-partial", nargs="+", default=None, metavar="RUN",
                    help="copy these runs' CSVs and last checkpoints from --out to the results (runs in flight)")
+    p.add_argument("--relative-checkpoints", type=Path, default=None, metavar="FOLDER",
+                   help="make the TensorBoard paths recorded in FOLDER's checkpoints relative (runs made with an "
+                   "absolute --out by a checkout whose save_partial predates doing it itself)")
     p.add_argument("--restore-partial", nargs="+", default=None, metavar="RUN",
                    help="copy these committed partial runs into --out, for a checkout whose rl_grid.py predates "
                    "restoring them itself (the baselines' cdb78e6)")
@@ -195,6 +223,11 @@ def main() -> None:
         lines, ok = head_table(path, grid["tasks"], grid.get("tau_exempt"))
         print("\n".join(lines) + f"\n\n{path}: {'meets' if ok else 'does NOT meet'} the grid's criteria")
         sys.exit(0 if ok else 1)
+    if a.relative_checkpoints:
+        for z in sorted(a.relative_checkpoints.rglob("*.zip")):
+            if relative_tensorboard_log(z):
+                print(f"{z}: tensorboard_log made relative")
+        return
     if a.save_partial:
         grid, results = json.loads(a.grid.read_text()), a.results or a.grid.parent
         for run in a.save_partial:

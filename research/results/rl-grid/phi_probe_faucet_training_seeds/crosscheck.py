@@ -16,7 +16,8 @@ import numpy as np
 from stable_baselines3 import PPO
 
 from research import phi_probe, ppo
-from rewarding_dino_gym.registration import env_id, shipped_or_path
+from rewarding_dino_gym.hub.registry import shipped_or_path
+from rewarding_dino_gym.registration import env_id
 from rewarding_dino_gym.shaping.diagnostics import ShapingDiagnostics, spearman
 
 RESULTS = Path(__file__).resolve().parents[1]
