@@ -139,8 +139,8 @@ class EmbedConfig:
             image_size: the dataset's image side.
 
         Returns:
-            Its :class:`~.encoders.EncoderSpec` (``encoder_weights`` as a string: ``"None"`` when left None, so
-            :func:`embed` fills it in first).
+            Its :class:`~rewarding_dino_gym.model.encoder_spec.EncoderSpec` (``encoder_weights`` as a string:
+            ``"None"`` when left None, so :func:`embed` fills it in first).
         """
         return EncoderSpec(name=self.encoder_name, weights=str(self.encoder_weights), image_size=image_size,
                            seed=self.seed, model_kwargs=dict(self.encoder_kwargs))
