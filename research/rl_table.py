@@ -7,12 +7,16 @@ finished, with a 95% Wilson interval of the fraction solved (seeds, not single r
 differ across CPU kinds), and the median steps to the first 10/10 evaluation over all finished runs (unsolved runs
 count as never solving, so the median is ``>cap`` once half of them did not solve).
 
-A learned arm is judged by its **share of the oracle's gain**: ``(L - S) / (O - S)`` of the fractions solved, over
+A learned arm (or a ``variant``: the oracle at another shaping setting, in the sweep's table) is judged by its
+**share of the oracle's gain**: ``(L - S) / (O - S)`` of the fractions solved, over
 the (task, seed) runs all three arms finished, where the oracle beats sparse (overall: every such task's runs
 pooled). Its 95% interval is a bootstrap over those runs, resampled within each task and paired across the arms (a
 resample draws a task's (seed) runs and takes each arm's outcome on them), 10,000 resamples, seed 0.
 
   python -m research.rl_table research/results/rl-table.json --markdown README.md docs/results/rl-grid.md
+
+A source may name the ``seeds`` it contributes (default: all it ran), so that two folders' arms compare on the same
+seeds.
 """
 
 from __future__ import annotations
@@ -34,12 +38,14 @@ RESAMPLES = 10_000
 
 @dataclass(frozen=True)
 class Arm:
-    """One row group of the table: a label, its role (sparse, dense, oracle, learned) and its runs' sources, each a
-    results folder (relative to the repository) and the run mode label there (``research.plot_rl.load_runs``)."""
+    """One row group of the table: a label, its role (sparse, dense, oracle, learned, variant) and its runs'
+    sources, each a results folder (relative to the repository), the run mode label there
+    (``research.plot_rl.load_runs``) and the seeds it contributes (empty: all)."""
 
     label: str
     role: str
     sources: tuple[tuple[str, str], ...]
+    seeds: tuple[tuple[int, ...], ...] = ()
 
 
 @dataclass(frozen=True)
@@ -54,7 +60,8 @@ class Outcome:
 def read_table_file(path: Path) -> tuple[list[Arm], list[str], str]:
     """The arms, the tasks (in the table's order) and the note of a table file."""
     spec = json.loads(path.read_text())
-    arms = [Arm(a["label"], a["role"], tuple((s["folder"], s["mode"]) for s in a["sources"])) for a in spec["arms"]]
+    arms = [Arm(a["label"], a["role"], tuple((s["folder"], s["mode"]) for s in a["sources"]),
+                tuple(tuple(s.get("seeds", ())) for s in a["sources"])) for a in spec["arms"]]
     roles = [a.role for a in arms]
     for needed in ("sparse", "oracle"):
         if roles.count(needed) != 1:
@@ -66,7 +73,8 @@ def outcomes(arm: Arm, root: Path = ROOT) -> dict[tuple[str, int], Outcome]:
     """``(task, seed) -> Outcome`` of the arm's finished runs (runs in flight are left out); a (task, seed) found in
     two sources is an error, since pooling must not count a seed twice."""
     out: dict[tuple[str, int], Outcome] = {}
-    for folder, mode in arm.sources:
+    for i, (folder, mode) in enumerate(arm.sources):
+        keep = arm.seeds[i] if i < len(arm.seeds) else ()
         runs = load_runs(root / folder)
         if mode not in runs:
             raise ValueError(f"arm {arm.label!r}: {folder} has no runs of mode {mode!r} (it has {sorted(runs)})")
@@ -75,6 +83,8 @@ def outcomes(arm: Arm, root: Path = ROOT) -> dict[tuple[str, int], Outcome]:
             if not is_finished(run, cap):
                 continue
             key = (run[0]["task"], int(run[0]["seed"]))
+            if keep and key[1] not in keep:
+                continue
             if key in out:
                 raise ValueError(f"arm {arm.label!r}: {key} is in two of its sources")
             out[key] = Outcome(first_solve(run), cap or max(int(r["steps"]) for r in run), folder)
@@ -124,10 +134,10 @@ def shares(arms: list[Arm], got: dict[str, dict[tuple[str, int], Outcome]], task
     """Per learned arm: its share of the oracle's gain overall and per task where the oracle beats sparse."""
     sparse = next(a.label for a in arms if a.role == "sparse")
     oracle = next(a.label for a in arms if a.role == "oracle")
-    lines = ["| learned arm | runs compared | share of the oracle's gain, overall [95% CI] | per task (where the "
+    lines = ["| arm | runs compared | share of the oracle's gain, overall [95% CI] | per task (where the "
              "oracle beats sparse) |", "|---|---|---|---|"]
     rng = np.random.default_rng(0)
-    for arm in (a for a in arms if a.role == "learned"):
+    for arm in (a for a in arms if a.role in ("learned", "variant")):
         by_task: dict[str, np.ndarray] = {}
         for task in tasks:
             keys = sorted(k for k in got[arm.label] if k[0] == task and k in got[sparse] and k in got[oracle])
@@ -163,9 +173,10 @@ def headline(arms: list[Arm], got: dict[str, dict[tuple[str, int], Outcome]], ta
             runs = [o for o in got[a.label].values() if o.folder == folder]
             folders[folder].append(f"{a.label} {sum(o.steps is not None for o in runs)}/{len(runs)}")
     per_grid = "; ".join(f"`{Path(f).name}`: {', '.join(v)}" for f, v in folders.items())
-    return (f"**Headline (learned heads on the surrogate encoder, not DINOv3):** runs solved, every grid pooled: "
+    what = " (learned heads on the surrogate encoder, not DINOv3)" if any(a.role == "learned" for a in arms) else ""
+    return (f"**Headline{what}:** runs solved, every grid pooled: "
             f"{pooled}. Per results folder: {per_grid}. The oracle beats sparse on {len(beats)} of the "
-            f"{len(tasks)} tasks ({', '.join(beats) or 'none'}): only there does a learned head's share of the "
+            f"{len(tasks)} tasks ({', '.join(beats) or 'none'}): only there does an arm's share of the "
             "oracle's gain exist.")
 
 

@@ -108,3 +108,16 @@ def test_headline_pools_every_arm_and_names_the_tasks_the_oracle_helps_on(result
     # sparse solves 1 of its 5 finished runs, the oracle 4 of 5 (u unsolved), learned 2 of 4 (u's run in flight)
     assert "sparse 1/5, oracle 4/5, learned 2/4" in first and "not DINOv3" in first
     assert "on 1 of the 2 tasks (t)" in first
+
+
+def test_a_source_contributes_only_the_seeds_it_names(results):
+    oracle_s01 = rl_table.Arm("oracle", "oracle", (("oracle", "shaped-analytic x10"),), ((0, 1),))
+    assert sorted(rl_table.outcomes(oracle_s01, results)) == [("t", 0), ("t", 1)]
+    spec = {"tasks": ["t"], "arms": [
+        {"label": "sparse", "role": "sparse", "sources": [{"folder": "grid-a", "mode": "sparse"}]},
+        {"label": "oracle", "role": "oracle", "sources": [{"folder": "oracle", "mode": "shaped-analytic x10",
+                                                           "seeds": [0, 1]}]}]}
+    (results / "table.json").write_text(json.dumps(spec))
+    arms_, _, _ = rl_table.read_table_file(results / "table.json")
+    assert arms_[1].seeds == ((0, 1),) and arms_[0].seeds == ((),)
+    assert "(learned heads" not in rl_table.table(arms_, ["t"], results).splitlines()[0]  # no learned arm: no claim
