@@ -13,7 +13,8 @@ the (task, seed) runs all three arms finished, where the oracle beats sparse (ov
 pooled). Its 95% interval is a bootstrap over those runs, resampled within each task and paired across the arms (a
 resample draws a task's (seed) runs and takes each arm's outcome on them), 10,000 resamples, seed 0.
 
-  python -m research.rl_table research/results/rl-table.json --markdown README.md docs/results/rl-grid.md
+  python -m research.rl_table research/results/rl-table.json --markdown README.md docs/results/rl-grid.md \
+      --figure research/results/rl-table.png
 
 A source may name the ``seeds`` it contributes (default: all it ran), so that two folders' arms compare on the same
 seeds.
@@ -200,17 +201,54 @@ def table(arms: list[Arm], tasks: list[str], root: Path = ROOT) -> str:
     return "\n".join([headline(arms, got, tasks), "", *lines, "", legend, "", *shares(arms, got, tasks)])
 
 
+def figure(arms: list[Arm], tasks: list[str], out: Path, root: Path = ROOT) -> Path:
+    """Fraction of runs solved per task and arm, every grid pooled, with 95% Wilson intervals (the table as a
+    picture: tasks no arm solves are drawn too, so a reader sees how few decide)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    got = {a.label: outcomes(a, root) for a in arms}
+    fig, ax = plt.subplots(figsize=(max(7.0, 1.1 * (len(tasks) + 1)), 4.2))
+    width = 0.8 / len(arms)
+    for i, arm in enumerate(arms):
+        for j, task in enumerate([*tasks, "all"]):
+            runs = [o for (t, _), o in got[arm.label].items() if task in ("all", t)]
+            if not runs:
+                continue
+            solved = np.array([float(o.steps is not None) for o in runs])
+            lo, hi = ci95(solved)
+            x = j + (i - (len(arms) - 1) / 2) * width
+            ax.bar(x, solved.mean(), width, color=f"C{i}", label=arm.label if j == 0 else None)
+            ax.errorbar(x, solved.mean(), yerr=[[solved.mean() - lo], [hi - solved.mean()]], color="k", lw=0.8,
+                        capsize=2)
+    ax.set_xticks(range(len(tasks) + 1), [t.removesuffix("-v3") for t in tasks] + ["all"], rotation=30, ha="right")
+    ax.set_ylabel("runs solved (10/10), 95% Wilson CI")
+    ax.set_ylim(0, 1.05)
+    ax.legend(fontsize=7, ncol=2, loc="upper left")
+    ax.set_title("PPO at 150k steps, every grid pooled", fontsize=10)
+    fig.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
+
+
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("table", type=Path, help="the table file: arms, their sources, the tasks")
     ap.add_argument("--markdown", type=Path, nargs="+", default=None, metavar="PAGE",
                     help=f"also write the table into these pages, between their {BEGIN} and {END} lines")
+    ap.add_argument("--figure", type=Path, default=None, help="also draw the fractions solved into this PNG")
     a = ap.parse_args(argv)
     arms, tasks, _ = read_table_file(a.table)
     text = table(arms, tasks)
     print(text)
     for page in a.markdown or []:
         print(f"wrote the table into {write_block(page, text, (BEGIN, END))}")
+    if a.figure is not None:
+        print(f"wrote {figure(arms, tasks, a.figure)}")
 
 
 if __name__ == "__main__":

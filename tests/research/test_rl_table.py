@@ -121,3 +121,11 @@ def test_a_source_contributes_only_the_seeds_it_names(results):
     arms_, _, _ = rl_table.read_table_file(results / "table.json")
     assert arms_[1].seeds == ((0, 1),) and arms_[0].seeds == ((),)
     assert "(learned heads" not in rl_table.table(arms_, ["t"], results).splitlines()[0]  # no learned arm: no claim
+
+
+def test_the_figure_draws_every_task_and_the_pooled_bars(results, tmp_path):
+    from PIL import Image
+
+    out = rl_table.figure(arms(results), ["t", "u"], tmp_path / "fig" / "table.png", results)
+    with Image.open(out) as im:
+        assert im.format == "PNG" and im.size[0] > 300 and len(set(im.convert("L").getdata())) > 10
