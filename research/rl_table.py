@@ -181,9 +181,10 @@ def headline(arms: list[Arm], got: dict[str, dict[tuple[str, int], Outcome]], ta
             "oracle's gain exist.")
 
 
-def table(arms: list[Arm], tasks: list[str], root: Path = ROOT) -> str:
-    """The per-task table and the shares, as Markdown."""
-    got = {a.label: outcomes(a, root) for a in arms}
+def table(arms: list[Arm], tasks: list[str], root: Path = ROOT,
+          got: dict[str, dict[tuple[str, int], Outcome]] | None = None) -> str:
+    """The per-task table and the shares, as Markdown (``got``: the arms' outcomes when already read)."""
+    got = got or {a.label: outcomes(a, root) for a in arms}
     by: dict[str, dict[str, list[Outcome]]] = {a.label: defaultdict(list) for a in arms}
     for label, runs in got.items():
         for (task, _), o in runs.items():
@@ -201,15 +202,17 @@ def table(arms: list[Arm], tasks: list[str], root: Path = ROOT) -> str:
     return "\n".join([headline(arms, got, tasks), "", *lines, "", legend, "", *shares(arms, got, tasks)])
 
 
-def figure(arms: list[Arm], tasks: list[str], out: Path, root: Path = ROOT) -> Path:
+def figure(arms: list[Arm], tasks: list[str], out: Path, root: Path = ROOT,
+           got: dict[str, dict[tuple[str, int], Outcome]] | None = None) -> Path:
     """Fraction of runs solved per task and arm, every grid pooled, with 95% Wilson intervals (the table as a
-    picture: tasks no arm solves are drawn too, so a reader sees how few decide)."""
+    picture: tasks no arm solves are drawn too, so a reader sees how few decide); ``got``: the arms' outcomes when
+    already read (:func:`outcomes`), so the CSVs are read once."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    got = {a.label: outcomes(a, root) for a in arms}
+    got = got or {a.label: outcomes(a, root) for a in arms}
     fig, ax = plt.subplots(figsize=(max(7.0, 1.1 * (len(tasks) + 1)), 4.2))
     width = 0.8 / len(arms)
     for i, arm in enumerate(arms):
@@ -243,12 +246,13 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--figure", type=Path, default=None, help="also draw the fractions solved into this PNG")
     a = ap.parse_args(argv)
     arms, tasks, _ = read_table_file(a.table)
-    text = table(arms, tasks)
+    got = {arm.label: outcomes(arm) for arm in arms}
+    text = table(arms, tasks, got=got)
     print(text)
     for page in a.markdown or []:
         print(f"wrote the table into {write_block(page, text, (BEGIN, END))}")
     if a.figure is not None:
-        print(f"wrote {figure(arms, tasks, a.figure)}")
+        print(f"wrote {figure(arms, tasks, a.figure, got=got)}")
 
 
 if __name__ == "__main__":
