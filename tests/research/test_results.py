@@ -36,9 +36,10 @@ def readmes() -> list[Path]:
 
 
 def test_every_results_folder_with_a_figure_or_run_has_a_readme():
-    """Each folder of figures or run CSVs is described by a README in it or above it within its result."""
+    """Each folder of figures or run CSVs is described by a README in it or above it within its result; a figure
+    directly in results/ (the pooled table's) by results/README.md, which no result's folder may lean on."""
     for folder in sorted({p.parent for p in RESULTS.rglob("*") if p.suffix in (".png", ".csv")}):
-        above = [folder, *folder.parents][: len(folder.relative_to(RESULTS).parts)]
+        above = [folder, *folder.parents][: max(1, len(folder.relative_to(RESULTS).parts))]
         assert any((d / "README.md").is_file() for d in above), folder
 
 
