@@ -133,6 +133,22 @@ def build_eager(ctx: Ctx) -> Tokens:
     return _torch_tokens(ctx, ctx.model.forward_features)
 
 
+def build_eager_bf16(ctx: Ctx) -> Tokens:
+    """ImageEncoder's ``precision="bf16"``: the timm forward under bfloat16 autocast (what ``auto`` ran on CPUs with
+    native bf16 before int8 was measured against it). Built only where bf16 is native: emulated, it is 2-3.4x slower
+    than fp32 (``bench_precision.py``) and would only lengthen the run."""
+    from rewarding_dino_gym.model.precision import cpu_has_fast_bf16
+
+    if not cpu_has_fast_bf16():
+        raise RuntimeError("no native bf16 on this CPU (or capped off)")
+
+    def run(images: np.ndarray) -> torch.Tensor:
+        with torch.inference_mode(), torch.autocast("cpu", dtype=torch.bfloat16):
+            return ctx.model.forward_features(ctx.preprocess(images))[:, ctx.npt :].float()
+
+    return run
+
+
 def build_eager_one_thread(ctx: Ctx) -> Tokens:
     """Eager on one thread inside a cell of more: whether the extra threads pay under this machine's load."""
     if ctx.threads == 1:
@@ -318,6 +334,7 @@ def build_openvino(ctx: Ctx) -> Tokens:
 #: name -> (builder, what it is); ``eager-fp32`` is the reference every ratio and error is against
 VARIANTS: dict[str, tuple[Callable[[Ctx], Tokens], str]] = {
     "eager-fp32": (build_eager, "today's ImageEncoder: timm forward_features, fp32, inference_mode, fused SDPA"),
+    "eager-bf16": (build_eager_bf16, "ImageEncoder precision='bf16': bfloat16 autocast, native only"),
     "eager-fp32-1thread": (build_eager_one_thread, "eager-fp32 on one thread (cells of 2 threads only)"),
     "eager-math-attn": (build_eager_math_attention, "timm with fused_attn=False (softmax(QK^T)V in matmuls)"),
     "mkl-packed-linear": (build_mkl_packed, "nn.Linear -> torch.ops.mkl._mkl_linear with prepacked weights"),

@@ -81,8 +81,9 @@ def make_shaped(task: str | TaskSpec, head: str | os.PathLike | None = None, pro
         base_reward: ``"success"`` (the env's binary ``info["success"]``), ``"env"`` or ``f(obs, reward, info)``.
         seed: fixes the env's randomness at make (None: fresh entropy); ``reset(seed=s)`` reseeds the layout.
         device: where the model runs.
-        precision: the encoder's (``"auto"``: :func:`~.precision.resolve_encoder_numerics`: bf16 where native,
-            else int8 for the surrogate with the fast extra, else fp32), ``"bf16"``, ``"fp32"`` or ``"int8"``.
+        precision: the encoder's (``"auto"``: :func:`~.precision.resolve_encoder_numerics`: int8 for the
+            surrogate on a CPU with the fast extra and no AMX, else bf16 where native, else fp32),
+            ``"bf16"``, ``"fp32"`` or ``"int8"``.
         encoder_weights: this machine's copy of the head's image encoder weights (default: what the head
             recorded; the fingerprint check refuses any other weights).
         **env_kwargs: passed to the task's env factory (e.g. ``max_episode_steps``).

@@ -181,8 +181,8 @@ class QuickstartConfig:
         workers: collection worker processes.
         epochs: override the preset's epochs.
         dry_run: the preset's settings with tiny counts (about a minute).
-        precision: every stage's: auto (model.precision's rule: bf16 where native, else int8 for the surrogate
-            encoder with the fast extra, else fp32) | bf16 | fp32 | int8.
+        precision: every stage's: auto (model.precision's rule: int8 for the surrogate encoder on
+            a CPU with the fast extra and no AMX, else bf16 where native, else fp32) | bf16 | fp32 | int8.
 
     Example:
         >>> import argparse

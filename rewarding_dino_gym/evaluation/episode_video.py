@@ -69,8 +69,9 @@ class EpisodeConfig:
             recorded views have none (0).
         fps: animation frames (states) per second.
         batch_size: states per encoder pass.
-        precision: the encoder's (``auto``: :func:`~.precision.resolve_encoder_numerics`: bf16 where native, else
-            int8 for the surrogate with the fast extra, else fp32), ``bf16``, ``fp32`` or ``int8``.
+        precision: the encoder's (``auto``: :func:`~.precision.resolve_encoder_numerics`: int8 for the
+            surrogate on a CPU with the fast extra and no AMX, else bf16 where native, else fp32), ``bf16``,
+            ``fp32`` or ``int8``.
         trust_remote_code: let the head's recorded task specs (a --task of your own it was trained on) import the code
             they name (the CLI registers them); without it only this package's tasks and registered ids resolve.
 

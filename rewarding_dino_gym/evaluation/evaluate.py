@@ -62,10 +62,11 @@ class EvalConfig:
         curves: trajectories per task drawn in the reward-curve plot.
         save_calibration: also write ``calibration.json`` into the model directory (always written to ``out``).
             Off by default: a shipped model directory has checksums that a write would break.
-        precision: the evaluation set's embedding (:mod:`.precision`; ``auto``: bf16 where native, else int8 for
-            the surrogate encoder on a CPU with the fast extra, else fp32; an existing ``features`` cache is taken
-            in its own precision). A named one (``fp32``, ``bf16``, ``int8``) refuses a cache of another. The head
-            scores in float32 from the cache's float16 tokens, as deployed. The report records both.
+        precision: the evaluation set's embedding (:mod:`.precision`; ``auto``: int8 for the surrogate
+            encoder on a CPU with the fast extra and no AMX, else bf16 where native, else fp32; an existing
+            ``features`` cache is taken in its own precision). A named one (``fp32``, ``bf16``, ``int8``) refuses
+            a cache of another. The head scores in float32 from the cache's float16 tokens, as deployed. The report
+            records both.
 
     Raises:
         ValueError: an unknown precision.

@@ -49,8 +49,9 @@ class GalleryConfig:
         seed: the env's layout (reset(seed=...)).
         states: states per task: reset, then states of the expert's episode spread evenly up to its first success.
         max_steps: the expert's step budget (its last step stands in for a success it never reaches).
-        precision: the encoder's (``auto``: :func:`~.precision.resolve_encoder_numerics`: bf16 where native, else
-            int8 for the surrogate with the fast extra, else fp32), ``bf16``, ``fp32`` or ``int8``.
+        precision: the encoder's (``auto``: :func:`~.precision.resolve_encoder_numerics`: int8 for the
+            surrogate on a CPU with the fast extra and no AMX, else bf16 where native, else fp32), ``bf16``,
+            ``fp32`` or ``int8``.
         trust_remote_code: let the head's recorded task specs (a task of your own it was trained on) import the code
             they name (the CLI registers them); without it only this package's tasks and registered ids resolve.
 

@@ -36,8 +36,9 @@ class ScoreConfig:
         views: one folder of images or one video per camera view (the model's camera order), or a single .npz.
         out: the CSV of scores; the reward-curve PNG goes beside it.
         batch_size: frames per encoder pass.
-        precision: the encoder's (``auto``: :func:`~.precision.resolve_encoder_numerics`: bf16 where native, else
-            int8 for the surrogate with the fast extra, else fp32), ``bf16``, ``fp32`` or ``int8``.
+        precision: the encoder's (``auto``: :func:`~.precision.resolve_encoder_numerics`: int8 for the
+            surrogate on a CPU with the fast extra and no AMX, else bf16 where native, else fp32), ``bf16``,
+            ``fp32`` or ``int8``.
 
     Raises:
         ValueError: an empty prompt.

@@ -1,11 +1,13 @@
 """Faster CPU inference of the frozen image encoder's patch tokens: the backend of
 :class:`~rewarding_dino_gym.model.encoders.ImageEncoder` when its ``precision`` is ``int8`` (``precision="auto"``
-picks it for the surrogate encoder on a CPU without native bf16: :func:`~.precision.resolve_encoder_numerics`).
+picks it for the surrogate encoder on a CPU without AMX: :func:`~.precision.resolve_encoder_numerics`).
 
 Why: at the RL configuration (64 px, 4 blocks, batches of 8-16 frames) the float32 eager encoder spends ~80% of its
 time in Linear GEMMs that already run at ~75-90% of a measured large-SGEMM peak (``benchmarks/results/
 encoder_floor/``), so no float32 path can go much below ~0.7x of it: the lever left on an AVX2 CPU is int8 GEMMs,
-whose ``vpmaddubsw`` kernels do up to ~2x the multiply-adds per cycle of float32 FMA. The paths (:data:`FAST_PATHS`):
+whose ``vpmaddubsw`` kernels do up to ~2x the multiply-adds per cycle of float32 FMA (AVX512-VNNI's ``vpdpbusd``:
+6-7x measured, which makes int8 faster than bf16 autocast on CPUs with AVX512-BF16 but no AMX). The paths
+(:data:`FAST_PATHS`):
 
 * ``"eager-fp32"``: the timm module itself (the reference; what ``ImageEncoder.encode`` runs today);
 * ``"ort-fp32"``: the same float32 graph through ONNX Runtime (same sums in another order: float32 rounding);

@@ -2,14 +2,16 @@
 
 Two functions apply it, and are the only places it is decided:
 
-* the image encoder's (:func:`resolve_encoder_numerics`): ``auto`` (the default everywhere) runs bfloat16 autocast
-  where the device runs it natively (CUDA; CPUs with AVX512-BF16 or AMX); on a CPU without it, ONNX Runtime
-  dynamic int8 (:mod:`.fast_inference`, 0.51-0.59x of float32 eager's time at the RL configuration,
-  ``benchmarks/results/encoder_floor/``) when ``onnxruntime`` imports (the ``fast`` extra) *and* the weights are the
-  surrogate (``weights="random"``), else float32. Real DINOv3/DINOv2 weights stay float32 under ``auto``: trained
-  ViTs have activation outliers random weights lack, and int8 has been checked only on the surrogate (and a
-  stress copy of it) so far; ``precision="int8"`` opts them in. On a CPU without native bf16, autocast emulates it
-  and is 2-3.4x *slower* than float32 for a ViT-S forward (``benchmarks/bench_precision.py``).
+* the image encoder's (:func:`resolve_encoder_numerics`): ``auto`` (the default everywhere) runs the surrogate
+  encoder (``weights="random"``) on a CPU in ONNX Runtime dynamic int8 (:mod:`.fast_inference`) when
+  ``onnxruntime`` imports (the ``fast`` extra) and the CPU has no AMX: measured at the RL configuration
+  (``benchmarks/results/encoder_floor/``) 0.51-0.59x of float32 eager's time on an AVX2-only CPU and 0.22-0.24x on
+  one with AVX512-VNNI and AVX512-BF16, where bf16 autocast took 0.40-0.44x. Otherwise it runs bfloat16 autocast
+  where the device runs it natively (CUDA; CPUs with AVX512-BF16 or AMX: on AMX bf16 stays first, int8 against it
+  is unmeasured), else float32. Real DINOv3/DINOv2 weights never get int8 from ``auto``: trained ViTs have
+  activation outliers random weights lack, and int8 has been checked only on the surrogate (and a stress copy of
+  it) so far; ``precision="int8"`` opts them in. On a CPU without native bf16, autocast emulates it and is 2-3.4x
+  *slower* than float32 for a ViT-S forward (``benchmarks/bench_precision.py``).
 * a head's (:func:`resolve_precision`): ``auto`` is bf16 where native, else fp32; int8 is the encoder's only, so
   for a head it means fp32.
 
@@ -52,6 +54,20 @@ NATIVE_BF16_ISAS = ("AVX512_CORE_BF16", "AVX512_CORE_FP16", "AVX512_CORE_AMX", "
                     "AVX10_1_512_AMX", "AVX10_1_512_AMX_FP16", "AVX10_2_512", "AVX10_2_512_AMX_2", "ALL")
 
 
+def cpuinfo() -> str:
+    """``/proc/cpuinfo``'s text, or ``""`` where there is none (not Linux); the file is closed again (an open file
+    left to the garbage collector is a ``ResourceWarning`` in the user's process).
+
+    Returns:
+        The text.
+    """
+    try:
+        with open("/proc/cpuinfo") as f:
+            return f.read()
+    except OSError:
+        return ""
+
+
 def isa_caps_allow_native_bf16(environ: dict[str, str] | None = None) -> bool:
     """Whether the ISA caps of an environment leave native bf16 possible.
 
@@ -90,11 +106,40 @@ def cpu_has_fast_bf16() -> bool:
         return False
     try:
         if torch.ops.mkldnn._is_mkldnn_bf16_supported():
-            flags = open("/proc/cpuinfo").read() if os.path.exists("/proc/cpuinfo") else ""
+            flags = cpuinfo()
             return not flags or any(f in flags for f in ("avx512_bf16", "amx_bf16"))
     except (AttributeError, RuntimeError):
         pass
     return False
+
+
+def amx_usable(flags: str, environ: dict[str, str] | None = None) -> bool:
+    """Whether CPU flags and an environment's ISA caps leave oneDNN its AMX bf16 kernels.
+
+    Args:
+        flags: the CPU's flags (``/proc/cpuinfo``'s text will do).
+        environ: the environment to read; None: ``os.environ``.
+
+    Returns:
+        True when ``amx_bf16`` is among the flags and ``DNNL_MAX_CPU_ISA`` is unset, ``ALL`` or an AMX ISA.
+
+    Example:
+        >>> amx_usable("avx512_bf16 amx_bf16", {}), amx_usable("avx512_bf16 amx_bf16", {"DNNL_MAX_CPU_ISA": "AVX2"})
+        (True, False)
+    """
+    env = os.environ if environ is None else environ
+    dnnl = env.get("DNNL_MAX_CPU_ISA", "").strip().upper()
+    return "amx_bf16" in flags.split() and (not dnnl or dnnl == "ALL" or "AMX" in dnnl)
+
+
+@cache
+def cpu_has_amx() -> bool:
+    """Whether this CPU runs bf16 on AMX tiles (:func:`amx_usable`, with native bf16 not capped off), probed once.
+
+    Returns:
+        True on an AMX CPU whose caps leave AMX on.
+    """
+    return cpu_has_fast_bf16() and amx_usable(cpuinfo())
 
 
 def check_precision(precision: str) -> str:
@@ -110,8 +155,8 @@ def check_precision(precision: str) -> str:
         ValueError: it is none of :data:`PRECISIONS`.
     """
     if precision not in PRECISIONS:
-        raise ValueError(f"unknown precision {precision!r}; use one of {PRECISIONS} (auto: bf16 where native, else "
-                         "int8 for the surrogate encoder on a CPU with onnxruntime, else fp32)")
+        raise ValueError(f"unknown precision {precision!r}; use one of {PRECISIONS} (auto: int8 for the surrogate "
+                         "encoder on a CPU with onnxruntime and no AMX, else bf16 where native, else fp32)")
     return precision
 
 
@@ -162,11 +207,12 @@ def resolve_encoder_numerics(precision: str, device: Any, weights: str | os.Path
     """What the image encoder runs in: the one place this is decided (embedding, scoring, shaping, evaluation).
 
     Args:
-        precision: ``auto``: bf16 where the device runs it natively (CUDA, CPUs with AVX512-BF16/AMX); else, on a
-            CPU, ``int8`` when :func:`int8_available` and the weights are the surrogate (``"random"``); else
-            ``fp32``. Real weights stay fp32 under ``auto`` until a real-weights head has been checked in int8
-            (trained ViTs have activation outliers the surrogate lacks). ``bf16``, ``fp32`` (float32 eager:
-            exact tokens) and ``int8`` (ONNX Runtime dynamic int8, :mod:`.fast_inference`) force one.
+        precision: ``auto``: on a CPU, ``int8`` when :func:`int8_available`, the weights are the surrogate
+            (``"random"``) and the CPU has no AMX (:func:`cpu_has_amx`); else bf16 where the device runs it
+            natively (CUDA, CPUs with AVX512-BF16/AMX), else ``fp32``. Real weights never get int8 from ``auto``
+            until a real-weights head has been checked in int8 (trained ViTs have activation outliers the
+            surrogate lacks). ``bf16``, ``fp32`` (float32 eager: exact tokens) and ``int8`` (ONNX Runtime dynamic
+            int8, :mod:`.fast_inference`) force one.
         device: a ``torch.device`` or its name.
         weights: the encoder's weights source (``"random"``: the surrogate; a file, ``hub``, ...).
 
@@ -189,10 +235,11 @@ def resolve_encoder_numerics(precision: str, device: Any, weights: str | os.Path
         return "int8"
     if precision != "auto":
         return precision
-    if resolve_precision("auto", device) == "bf16":
-        return "bf16"
     surrogate = weights is not None and str(weights) == "random"
-    return "int8" if kind == "cpu" and surrogate and int8_available() else "fp32"
+    # int8 before native bf16 on CPUs without AMX: faster there (module docstring); on AMX, bf16 is kept (unmeasured)
+    if kind == "cpu" and surrogate and int8_available() and not cpu_has_amx():
+        return "int8"
+    return resolve_precision("auto", device)
 
 
 def uses_bf16(precision: str, device: Any) -> bool:
@@ -248,7 +295,7 @@ def check_cache_precision(cache: Any, precision: str) -> None:
 # the three libraries in torch that pick their kernels by CPU, and the variable that caps each (AVX2-only emulation:
 # ATEN_CPU_CAPABILITY=avx2 DNNL_MAX_CPU_ISA=AVX2 MKL_ENABLE_INSTRUCTIONS=AVX2)
 ISA_CAPS = ("ATEN_CPU_CAPABILITY", "DNNL_MAX_CPU_ISA", "MKL_ENABLE_INSTRUCTIONS")
-CPU_FLAGS = ("avx2", "fma", "avx512f", "avx512_bf16", "amx_bf16")
+CPU_FLAGS = ("avx2", "fma", "avx512f", "avx512_vnni", "avx_vnni", "avx512_bf16", "amx_bf16")
 
 _LIBRARY_PROBE = """
 import torch  # torch off the import path: registration (import rewarding_dino_gym) imports this module
@@ -291,7 +338,7 @@ def describe_cpu(probe_libraries: bool = True) -> dict[str, str]:
     """
     import torch  # torch off the import path: registration (import rewarding_dino_gym) imports this module
 
-    info = open("/proc/cpuinfo").read() if os.path.exists("/proc/cpuinfo") else ""
+    info = cpuinfo()
     model = re.search(r"model name\s*:\s*(.+)", info)
     listed = re.search(r"^flags\s*:\s*(.+)$", info, re.M)
     flags = set(listed.group(1).split()) if listed else set()

@@ -58,6 +58,7 @@ def _rel(a: torch.Tensor, b: torch.Tensor) -> float:
 def test_auto_is_int8_only_for_the_surrogate_on_a_cpu_with_onnxruntime(monkeypatch):
     resolve = precision.resolve_encoder_numerics
     monkeypatch.setattr(precision, "cpu_has_fast_bf16", lambda: False)
+    monkeypatch.setattr(precision, "cpu_has_amx", lambda: False)
     monkeypatch.setattr(precision, "int8_available", lambda: True)
     assert resolve("auto", "cpu", "random") == "int8"
     for real in ("hub", "hf-hub:facebook/dinov3-vits16-pretrain-lvd1689m", "/models/dinov3.pth", "torch-hub", None):
@@ -69,7 +70,11 @@ def test_auto_is_int8_only_for_the_surrogate_on_a_cpu_with_onnxruntime(monkeypat
     with pytest.raises(ValueError, match=r"'int8' is a CPU path.*'cuda'.*'bf16' or 'fp32'"):
         resolve("int8", "cuda", "random")
     monkeypatch.setattr(precision, "cpu_has_fast_bf16", lambda: True)
-    assert resolve("auto", "cpu", "random") == "bf16"  # native bf16 first, as before
+    assert resolve("auto", "cpu", "random") == "int8"  # AVX512-BF16 without AMX: int8 is the faster there
+    assert resolve("auto", "cpu", "hub") == "bf16"  # real weights: native bf16, never int8 from auto
+    monkeypatch.setattr(precision, "cpu_has_amx", lambda: True)
+    assert resolve("auto", "cpu", "random") == "bf16"  # AMX: bf16 stays first (int8 against it unmeasured)
+    monkeypatch.setattr(precision, "cpu_has_amx", lambda: False)
     monkeypatch.setattr(precision, "cpu_has_fast_bf16", lambda: False)
     monkeypatch.setattr(precision, "int8_available", lambda: False)
     assert resolve("auto", "cpu", "random") == "fp32"  # no onnxruntime: as before the fast path

@@ -31,6 +31,15 @@ def test_auto_is_bf16_only_where_native(monkeypatch):
         EmbedConfig(dataset="x", precision="fp16")
 
 
+def test_amx_counts_only_where_its_flag_is_and_the_caps_leave_it():
+    assert precision.amx_usable("fma avx512_bf16 amx_bf16 amx_tile", {})
+    assert precision.amx_usable("amx_bf16", {"DNNL_MAX_CPU_ISA": "AVX512_CORE_AMX"})
+    assert precision.amx_usable("amx_bf16", {"DNNL_MAX_CPU_ISA": "all"})
+    assert not precision.amx_usable("amx_bf16", {"DNNL_MAX_CPU_ISA": "AVX512_CORE_BF16"})
+    assert not precision.amx_usable("avx512_bf16 avx512_vnni", {})  # AVX512-BF16 without AMX (e.g. Zen 4/5)
+    assert not precision.amx_usable("xamx_bf16", {})  # a whole flag, not a substring
+
+
 def test_isa_caps_emulating_a_cpu_without_bf16_turn_auto_to_fp32():
     assert precision.isa_caps_allow_native_bf16({})
     assert precision.isa_caps_allow_native_bf16({"DNNL_MAX_CPU_ISA": "AVX512_CORE_AMX"})
