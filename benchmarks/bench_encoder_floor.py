@@ -142,11 +142,11 @@ def build_eager_bf16(ctx: Ctx) -> Tokens:
     if not cpu_has_fast_bf16():
         raise RuntimeError("no native bf16 on this CPU (or capped off)")
 
-    def run(images: np.ndarray) -> torch.Tensor:
-        with torch.inference_mode(), torch.autocast("cpu", dtype=torch.bfloat16):
-            return ctx.model.forward_features(ctx.preprocess(images))[:, ctx.npt :].float()
+    def forward(x: torch.Tensor) -> torch.Tensor:
+        with torch.autocast("cpu", dtype=torch.bfloat16):
+            return ctx.model.forward_features(x).float()
 
-    return run
+    return _torch_tokens(ctx, forward)
 
 
 def build_eager_one_thread(ctx: Ctx) -> Tokens:

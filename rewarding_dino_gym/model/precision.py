@@ -5,8 +5,8 @@ Two functions apply it, and are the only places it is decided:
 * the image encoder's (:func:`resolve_encoder_numerics`): ``auto`` (the default everywhere) runs the surrogate
   encoder (``weights="random"``) on a CPU in ONNX Runtime dynamic int8 (:mod:`.fast_inference`) when
   ``onnxruntime`` imports (the ``fast`` extra) and the CPU has no AMX: measured at the RL configuration
-  (``benchmarks/results/encoder_floor/``) 0.51-0.59x of float32 eager's time on an AVX2-only CPU and 0.22-0.24x on
-  one with AVX512-VNNI and AVX512-BF16, where bf16 autocast took 0.40-0.44x. Otherwise it runs bfloat16 autocast
+  (``benchmarks/results/encoder_floor/``) 0.51-0.59x of float32 eager's time on an AVX2-only CPU and 0.23-0.24x on
+  one with AVX512-VNNI and AVX512-BF16, where bf16 autocast took 0.43-0.45x. Otherwise it runs bfloat16 autocast
   where the device runs it natively (CUDA; CPUs with AVX512-BF16 or AMX: on AMX bf16 stays first, int8 against it
   is unmeasured), else float32. Real DINOv3/DINOv2 weights never get int8 from ``auto``: trained ViTs have
   activation outliers random weights lack, and int8 has been checked only on the surrogate (and a stress copy of
